@@ -1,0 +1,285 @@
+"""ROS 2 parameter files: schemas, loading and validation, without rclpy.
+
+A parameter file has the layout ``ros2 run --ros-args --params-file`` reads::
+
+    /**:                       # every node
+      ros__parameters: {use_sim_time: true, dt_s: 0.001}
+    plant:                     # one node, by name
+      ros__parameters: {model: paper}
+
+Nested mappings under ``ros__parameters`` become dotted names (``a: {b: 1}`` is ``a.b``), as in
+rclpy. Values are typed as strictly as rclpy types them: ``10`` is an integer and is refused for a
+double parameter (write ``10.0``), because a node started with that file would refuse it too.
+
+Every node describes its parameters once, as a list of :class:`ParamSpec` (its *schema*). The same
+schema gives the node's ``declare_parameter`` descriptors (see ``dualarm_msgs_util.ros_params``)
+and validates files for the in-process engine, so a value is checked the same way on both paths.
+Errors are :class:`ParamError` and name the file, the key and the value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import yaml
+
+WILDCARD = "/**"
+
+KINDS = ("double", "int", "bool", "string", "double_array", "int_array", "bool_array", "string_array")
+
+
+class ParamError(ValueError):
+    """A parameter file or value is wrong. The message names file, key and value."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter of one node.
+
+    kind: one of :data:`KINDS`. min/max: inclusive bounds for numbers and every element of numeric
+    arrays (``exclusive_min`` makes the lower bound strict). length: required array length.
+    choices: allowed values of a string parameter.
+    """
+
+    name: str
+    kind: str
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+    exclusive_min: bool = False
+    length: int | None = None
+    min_length: int | None = None
+    choices: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"ParamSpec {self.name}: unknown kind {self.kind!r}")
+        check_value(self, self.default, where=f"default of {self.name}")
+
+    @property
+    def range_text(self) -> str:
+        parts = []
+        if self.min is not None:
+            parts.append(f"{'>' if self.exclusive_min else '>='} {self.min:g}")
+        if self.max is not None:
+            parts.append(f"<= {self.max:g}")
+        if self.length is not None:
+            parts.append(f"length {self.length}")
+        if self.min_length is not None:
+            parts.append(f"length >= {self.min_length}")
+        if self.choices:
+            parts.append("one of " + "|".join(self.choices))
+        return ", ".join(parts)
+
+
+def _scalar_ok(kind: str, v: Any) -> bool:
+    if kind == "double":
+        return isinstance(v, float)
+    if kind == "int":
+        return isinstance(v, int) and not isinstance(v, bool)
+    if kind == "bool":
+        return isinstance(v, bool)
+    if kind == "string":
+        return isinstance(v, str)
+    raise AssertionError(kind)
+
+
+def check_value(spec: ParamSpec, value: Any, where: str) -> Any:
+    """Validate ``value`` against ``spec``; return it normalized (arrays as lists).
+
+    ``where`` is how the error message names the value's origin, e.g. ``"params/plant.yaml: plant.dt_s"``.
+    """
+    def fail(why: str):
+        raise ParamError(f"{where} = {value!r}: {why} ({spec.description})")
+
+    scalar_kind = spec.kind.removesuffix("_array")
+    if spec.kind.endswith("_array"):
+        if isinstance(value, tuple):
+            value = list(value)
+        if not isinstance(value, list):
+            fail(f"expected a list of {scalar_kind}s")
+        items = value
+        if spec.length is not None and len(items) != spec.length:
+            fail(f"expected {spec.length} elements, got {len(items)}")
+        if spec.min_length is not None and len(items) < spec.min_length:
+            fail(f"expected at least {spec.min_length} elements, got {len(items)}")
+    else:
+        items = [value]
+    for v in items:
+        if not _scalar_ok(scalar_kind, v):
+            if scalar_kind == "double" and isinstance(v, int) and not isinstance(v, bool):
+                fail(f"{v} is an integer; write {float(v)!r} (ROS 2 types parameters strictly)")
+            fail(f"expected {spec.kind}, got {type(v).__name__}")
+        if scalar_kind in ("double", "int"):
+            if not math.isfinite(v):
+                fail("must be finite")
+            if spec.min is not None and (v < spec.min or (spec.exclusive_min and v == spec.min)):
+                fail(f"must be {'>' if spec.exclusive_min else '>='} {spec.min:g}")
+            if spec.max is not None and v > spec.max:
+                fail(f"must be <= {spec.max:g}")
+        if spec.choices is not None and v not in spec.choices:
+            fail(f"must be one of {', '.join(spec.choices)}")
+    return list(value) if spec.kind.endswith("_array") else value
+
+
+def _flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, name + "."))
+        else:
+            out[name] = v
+    return out
+
+
+def _section_node(key: str) -> str:
+    """Normalize a section key: '/**' stays, '/plant' and 'plant' become 'plant'."""
+    if key == WILDCARD:
+        return WILDCARD
+    return key.lstrip("/")
+
+
+def read_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Parse one ROS 2 parameter file into ``{section: {dotted_name: value}}``.
+
+    Sections are ``'/**'`` or a node name (leading '/' removed).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParamError(f"{path}: cannot read parameter file: {exc.strerror}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParamError(f"{path}: not valid YAML: {exc}") from None
+    if doc is None:
+        return {}
+    if not isinstance(doc, Mapping):
+        raise ParamError(f"{path}: expected a mapping of node names to 'ros__parameters', got {type(doc).__name__}")
+    sections: dict[str, dict[str, Any]] = {}
+    for key, body in doc.items():
+        if not isinstance(key, str):
+            raise ParamError(f"{path}: section key {key!r} is not a node name")
+        if not isinstance(body, Mapping) or set(body) != {"ros__parameters"}:
+            raise ParamError(f"{path}: section {key!r} must contain exactly 'ros__parameters'")
+        params = body["ros__parameters"]
+        if params is None:
+            params = {}
+        if not isinstance(params, Mapping):
+            raise ParamError(f"{path}: {key}.ros__parameters must be a mapping")
+        sections.setdefault(_section_node(key), {}).update(_flatten(params))
+    return sections
+
+
+@dataclass
+class ResolvedParams:
+    """Parameter values of one node, with the origin of each (file or 'default' or 'override')."""
+
+    node: str
+    values: dict[str, Any]
+    origin: dict[str, str] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> Any:
+        return self.values[key]
+
+
+# Parameters every rclpy node has; files may set them for any node.
+ROS_BUILTIN = ("use_sim_time",)
+
+
+def resolve_node_params(
+    files: Sequence[str | Path],
+    node: str,
+    schema: Sequence[ParamSpec],
+    overrides: Mapping[str, Any] | None = None,
+) -> ResolvedParams:
+    """Values of ``node``'s parameters from ``files`` (in order, later wins; within a file the
+    ``/**`` section first, then the node's own), then ``overrides``; defaults for the rest.
+
+    A key in the node's own section that the schema does not know is an error. Keys in ``/**``
+    that this node does not have are ignored here (other nodes have them; :func:`check_files`
+    checks that some node does).
+    """
+    specs = {s.name: s for s in schema}
+    values = {s.name: (list(s.default) if isinstance(s.default, (list, tuple)) else s.default) for s in schema}
+    origin = {s.name: "default" for s in schema}
+    for f in files:
+        sections = read_params_file(f)
+        for section in (WILDCARD, node):
+            for key, value in sections.get(section, {}).items():
+                if key in ROS_BUILTIN:
+                    continue
+                if key not in specs:
+                    if section == WILDCARD:
+                        continue
+                    known = ", ".join(sorted(specs))
+                    raise ParamError(f"{f}: {node}.{key} = {value!r}: unknown parameter of node '{node}' (known: {known})")
+                values[key] = check_value(specs[key], value, where=f"{f}: {section}.{key}")
+                origin[key] = str(f)
+    for key, value in (overrides or {}).items():
+        if key not in specs:
+            raise ParamError(f"override {node}.{key} = {value!r}: unknown parameter of node '{node}'")
+        values[key] = check_value(specs[key], value, where=f"override {node}.{key}")
+        origin[key] = "override"
+    return ResolvedParams(node=node, values=values, origin=origin)
+
+
+def check_files(files: Sequence[str | Path], schemas: Mapping[str, Sequence[ParamSpec]]) -> None:
+    """Check whole files against every node's schema before anything starts.
+
+    ``schemas`` maps node name to schema. Every section must name a known node (or be ``/**``),
+    every key of a node section must be in that node's schema, and every ``/**`` key must belong
+    to at least one node (or be a ROS built-in such as ``use_sim_time``); all values are validated.
+    """
+    all_specs: dict[str, list[ParamSpec]] = {}
+    for schema in schemas.values():
+        for s in schema:
+            all_specs.setdefault(s.name, []).append(s)
+    for f in files:
+        sections = read_params_file(f)
+        for section, params in sections.items():
+            if section != WILDCARD and section not in schemas:
+                raise ParamError(f"{f}: section '{section}' names no node of this graph "
+                                 f"(nodes: {', '.join(sorted(schemas))})")
+            for key, value in params.items():
+                if key in ROS_BUILTIN:
+                    if key == "use_sim_time" and not isinstance(value, bool):
+                        raise ParamError(f"{f}: {section}.{key} = {value!r}: expected bool")
+                    continue
+                if section == WILDCARD:
+                    if key not in all_specs:
+                        raise ParamError(f"{f}: /**.{key} = {value!r}: no node has a parameter '{key}'")
+                    for spec in all_specs[key]:
+                        check_value(spec, value, where=f"{f}: /**.{key}")
+                else:
+                    specs = {s.name: s for s in schemas[section]}
+                    if key not in specs:
+                        raise ParamError(f"{f}: {section}.{key} = {value!r}: unknown parameter of node '{section}'")
+                    check_value(specs[key], value, where=f"{f}: {section}.{key}")
+
+
+def params_files_from_args(args: Iterable[str]) -> list[str]:
+    """The ``--params-file FILE`` values of a ROS argument list, in order."""
+    args = list(args)
+    out = []
+    for i, a in enumerate(args):
+        if a == "--params-file" and i + 1 < len(args):
+            out.append(args[i + 1])
+    return out
+
+
+def overrides_from_args(args: Iterable[str]) -> dict[str, Any]:
+    """The ``-p name:=value`` overrides of a ROS argument list, values parsed as YAML (as rcl does)."""
+    args = list(args)
+    out: dict[str, Any] = {}
+    for i, a in enumerate(args):
+        if a in ("-p", "--param") and i + 1 < len(args) and ":=" in args[i + 1]:
+            name, text = args[i + 1].split(":=", 1)
+            out[name] = yaml.safe_load(text)
+    return out
