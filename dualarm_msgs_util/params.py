@@ -198,11 +198,13 @@ def resolve_node_params(
     node: str,
     schema: Sequence[ParamSpec],
     overrides: Mapping[str, Any] | None = None,
+    partial: bool = False,
 ) -> ResolvedParams:
     """Values of ``node``'s parameters from ``files`` (in order, later wins; within a file the
     ``/**`` section first, then the node's own), then ``overrides``; defaults for the rest.
 
-    A key in the node's own section that the schema does not know is an error. Keys in ``/**``
+    A key in the node's own section that the schema does not know is an error, unless ``partial``
+    (the schema is only a part of the node's, e.g. the shared robot parameters). Keys in ``/**``
     that this node does not have are ignored here (other nodes have them; :func:`check_files`
     checks that some node does).
     """
@@ -216,7 +218,7 @@ def resolve_node_params(
                 if key in ROS_BUILTIN:
                     continue
                 if key not in specs:
-                    if section == WILDCARD:
+                    if section == WILDCARD or partial:
                         continue
                     known = ", ".join(sorted(specs))
                     raise ParamError(f"{f}: {node}.{key} = {value!r}: unknown parameter of node '{node}' (known: {known})")

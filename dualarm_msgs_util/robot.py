@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -42,11 +43,31 @@ TASK_SCHEMA = (
 
 
 def params_dir() -> Path:
-    """The project's ``params/`` directory (``DUALARM_PARAMS_DIR`` overrides)."""
+    """The project's ``params/`` directory (``DUALARM_PARAMS_DIR`` overrides).
+
+    The source tree's ``params/`` (checkout, editable install); in a regular (non-editable)
+    install, where that does not exist, the copy installed into ``<prefix>/share/dualarm_sim/params``.
+    """
     env = os.environ.get("DUALARM_PARAMS_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[1] / "params"
+    src = Path(__file__).resolve().parents[1] / "params"
+    installed = Path(sys.prefix) / "share" / "dualarm_sim" / "params"
+    return installed if not src.is_dir() and installed.is_dir() else src
+
+
+#: Parameter files of a run, in the order they are applied (later wins); the scenario comes last.
+PARAM_FILE_ORDER = ("robot.yaml", "trajectory.yaml", "controllers.yaml", "plant.yaml", "disturbances.yaml")
+
+
+def default_param_files(scenario: str | Path = "paper") -> list[Path]:
+    """The params files of a run: the robot and every node's file, then ``scenarios/<scenario>.yaml``
+    (or ``scenario`` itself when it is a path to a file)."""
+    d = params_dir()
+    sc = Path(scenario)
+    if sc.suffix not in (".yaml", ".yml"):
+        sc = d / "scenarios" / f"{scenario}.yaml"
+    return [d / f for f in PARAM_FILE_ORDER] + [sc]
 
 
 @dataclass(frozen=True)
@@ -74,7 +95,7 @@ class RobotParams:
 
     @classmethod
     def from_files(cls, files: Sequence[str | Path], node: str = "plant") -> "RobotParams":
-        return cls.from_values(resolve_node_params(files, node, ROBOT_SCHEMA).values)
+        return cls.from_values(resolve_node_params(files, node, ROBOT_SCHEMA, partial=True).values)
 
     @classmethod
     def default(cls) -> "RobotParams":
@@ -117,8 +138,8 @@ class TaskParams:
                    transport_rate=float(v["transport_rate_1_s2"]))
 
     @classmethod
-    def from_files(cls, files: Sequence[str | Path], node: str = "plant") -> "TaskParams":
-        return cls.from_values(resolve_node_params(files, node, TASK_SCHEMA).values)
+    def from_files(cls, files: Sequence[str | Path], node: str = "plant", overrides=None) -> "TaskParams":
+        return cls.from_values(resolve_node_params(files, node, TASK_SCHEMA, overrides, partial=True).values)
 
     @classmethod
     def default(cls) -> "TaskParams":

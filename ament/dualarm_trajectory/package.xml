@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>dualarm_trajectory</name>
+  <version>0.1.0</version>
+  <description>Load and joint reference trajectories (paper Eqs. 29-30, inverse kinematics, grip feed-forward) of the dualarm stack.</description>
+  <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <!-- executables in lib/dualarm_trajectory/: trajectory_node (installed by pip from the dualarm project; see pyproject.toml data-files) -->
+  <exec_depend>dualarm_msgs_util</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

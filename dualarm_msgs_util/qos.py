@@ -1,0 +1,37 @@
+"""QoS profiles of the dualarm graph: the one place they are chosen (docs/interfaces.md).
+
+* Data (state, reference, commands, disturbance, interaction, controller terms): reliable, volatile,
+  keep-last :data:`DATA_DEPTH`. Reliable serves reliable and best-effort subscribers alike (what
+  ``joint_state_broadcaster`` does). The depth is deep enough that in lockstep nothing is ever
+  dropped even when a slow subscriber (the recorder) falls a whole second of sim time behind at
+  dt = 1 ms: a reliable keep-last writer overwrites samples a reader has not acknowledged once its
+  history is full.
+* ``/clock``: best effort, keep-last 1, what rclpy's time source subscribes with.
+* Events and the start trigger: reliable, transient local (a late subscriber still gets them).
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: History depth of every data topic (messages); 1000 = 1 s of sim time at dt = 1 ms.
+DATA_DEPTH = 1000
+
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DATA_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+START_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def describe(profile: QoSProfile) -> str:
+    """Short human text of a profile, e.g. ``reliable, volatile, keep_last 1000``."""
+    rel = "reliable" if profile.reliability == ReliabilityPolicy.RELIABLE else "best effort"
+    dur = "transient local" if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"
+    hist = f"keep_last {profile.depth}" if profile.history == HistoryPolicy.KEEP_LAST else "keep_all"
+    return f"{rel}, {dur}, {hist}"

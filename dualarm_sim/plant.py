@@ -1,0 +1,472 @@
+"""The plant: both arms and the load, integrated over one control period at a time. No rclpy.
+
+One interface for every interaction model (``make_plant``):
+
+* free phase (before the grasp, and after a release): two independent arms, Eqs. 3-6 with F = 0;
+  the load rests at ``task.load_initial`` (or stays where it was let go);
+* ``paper`` (:class:`PaperPlant`): while grasped, the tip forces follow the minimum-grip law
+  (``dualarm_trajectory.load_reference.min_grip_forces``) of the load's *reference* acceleration;
+  each arm is integrated on its own, the tips are not tied to the load; the grasp mismatch
+  (tip1.x - tip2.x - d1, tip1.y - tip2.y) is that model's inconsistency and is reported;
+* ``closed_chain`` (:class:`ClosedChainPlant`): while grasped, the tips are rigidly on the load faces
+  (tip1 = p + (d1/2, 0), tip2 = p - (d1/2, 0)), the load translates only; the state is (p, dp) and
+  the contact forces come out of the reduced dynamics (MODEL-NOTES §2). At engagement the state is
+  projected onto the constraint by an inelastic impact. Every step checks F_i >= 0 and Eqs. 12-13.
+
+Torques are held over the control period (zero-order hold) and integrated with ``substeps`` fixed
+RK4 steps. Time is t_k = k dt from the step counter. Sign conventions (MODEL-NOTES): the load
+exerts phi_1 = (F1, -Fs1y) on tip 1 and phi_2 = (-F2, -Fs2y) on tip 2; F1, F2 > 0 squeeze.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dualarm_msgs_util.robot import RobotParams, TaskParams
+from dualarm_msgs_util.timing import step_time
+from dualarm_trajectory.kinematics import fk, jacobian
+from dualarm_trajectory.load_reference import LoadReference, min_grip_forces
+
+from .dynamics import ArmModel, mass_matrix
+from .params import PlantParams
+
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """Plant state at t_k = k dt. q, dq (4,) rad, rad/s in joint order; load_pos, load_vel (2,) m, m/s.
+
+    ``grasped``: the load is held (forces act); ``released``: it was let go after a slip (it has left
+    the plane; its position is frozen where it was released).
+    """
+
+    t: float
+    k: int
+    q: np.ndarray
+    dq: np.ndarray
+    load_pos: np.ndarray
+    load_vel: np.ndarray
+    grasped: bool
+    released: bool
+
+
+@dataclass(frozen=True)
+class Interaction:
+    """Contact forces at one state and torque (N): F1, F2 squeeze (>= 0 when pushing), Fs1y, Fs2y in-plane
+    friction on the load; friction_margin = min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) (N, +inf when not
+    grasped); mismatch (2,) m = (tip1.x - tip2.x - d1, tip1.y - tip2.y), geometric, at every state."""
+
+    F1: float
+    F2: float
+    Fs1y: float
+    Fs2y: float
+    friction_margin: float
+    mismatch: np.ndarray
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something the plant did at sim time t (s): kind "grasp_engaged" | "slip" | "slip_end" | "release"."""
+
+    t: float
+    kind: str
+    detail: dict = field(default_factory=dict)
+
+
+def _tau4(tau_c, tau_d) -> tuple[float, float, float, float]:
+    c, d = tau_c, tau_d
+    return (float(c[0]) + float(d[0]), float(c[1]) + float(d[1]),
+            float(c[2]) + float(d[2]), float(c[3]) + float(d[3]))
+
+
+def _rk4_step(f, x, h, t):
+    """One classical RK4 step of dx/dt = f(t, x) for a tuple of floats."""
+    h2 = 0.5 * h
+    k1 = f(t, x)
+    k2 = f(t + h2, tuple(a + h2 * b for a, b in zip(x, k1)))
+    k3 = f(t + h2, tuple(a + h2 * b for a, b in zip(x, k2)))
+    k4 = f(t + h, tuple(a + h * b for a, b in zip(x, k3)))
+    h6 = h / 6.0
+    return tuple(a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
+
+
+class Plant:
+    """Common part: state, free-arm integration, grasp timing, friction check and slip policy.
+
+    Subclasses implement the grasped phase: ``_forces_now(tau)`` (contact forces at the current
+    state), ``_integrate_grasped(tau)`` and ``_engage()``.
+    """
+
+    model = "free"
+
+    def __init__(self, robot: RobotParams, task: TaskParams, params: PlantParams):
+        if params.substeps < 1:
+            raise ValueError(f"substeps = {params.substeps!r}: must be >= 1")
+        self.robot, self.task, self.params = robot, task, params
+        self.arms = (ArmModel(robot, 0), ArmModel(robot, 1))
+        self.dt = float(task.dt)
+        self.h = self.dt / params.substeps
+        # first step index whose state is grasped: the end of the step that arrives at t >= t_grasp
+        self.k_grasp = int(math.ceil(task.t_grasp / task.dt - 1e-9))
+        self._half_mg = 0.5 * robot.load_mass * robot.g
+        self.reset()
+
+    # --- state -------------------------------------------------------------------------------
+    def reset(self) -> PlantState:
+        """Initial state: q0 from the task, at rest, load at rest at load_initial, not grasped."""
+        q0 = self.task.q0
+        self._k = 0
+        self._x = (float(q0[0]), float(q0[1]), float(q0[2]), float(q0[3]), 0.0, 0.0, 0.0, 0.0)
+        self._load = (float(self.task.load_initial[0]), float(self.task.load_initial[1]), 0.0, 0.0)
+        self._grasped = False
+        self._released = False
+        self._engaged = False      # the grasp has engaged once (no re-grasp after a release)
+        self._holding = True       # friction condition currently met (slip onset detection)
+        self._cache_key = None
+        self._cache_val = None
+        return self.state
+
+    @property
+    def t(self) -> float:
+        return step_time(self._k, self.dt)
+
+    @property
+    def state(self) -> PlantState:
+        x = self._x
+        lp = self._load_now()
+        return PlantState(t=self.t, k=self._k, q=np.array(x[0:4]), dq=np.array(x[4:8]),
+                          load_pos=np.array(lp[0:2]), load_vel=np.array(lp[2:4]),
+                          grasped=self._grasped, released=self._released)
+
+    def set_state(self, state: PlantState) -> None:
+        """Put the plant in ``state`` (tests, restarts). A grasped state counts as already engaged."""
+        self._k = int(state.k)
+        q, dq = np.asarray(state.q, dtype=float), np.asarray(state.dq, dtype=float)
+        self._x = tuple(float(v) for v in q) + tuple(float(v) for v in dq)
+        self._load = tuple(float(v) for v in state.load_pos) + tuple(float(v) for v in state.load_vel)
+        self._grasped, self._released = bool(state.grasped), bool(state.released)
+        self._engaged = self._grasped or self._released
+        self._holding = True
+        self._cache_key = None
+
+    def _load_now(self):
+        """(x, y, vx, vy) of the load at the current state."""
+        return self._load
+
+    def tips(self) -> np.ndarray:
+        """Tip positions (2, 2) m of arm 1 and arm 2 at the current state."""
+        x = self._x
+        return np.array([fk(self.robot, 0, x[0:2]), fk(self.robot, 1, x[2:4])])
+
+    def mismatch(self) -> np.ndarray:
+        """(tip1.x - tip2.x - d1, tip1.y - tip2.y) m at the current state."""
+        t = self.tips()
+        return np.array([t[0, 0] - t[1, 0] - self.robot.d1, t[0, 1] - t[1, 1]])
+
+    # --- interaction ---------------------------------------------------------------------------
+    def interaction(self, tau_c, tau_d) -> Interaction:
+        """Contact forces at the current state under control torque ``tau_c`` and disturbance ``tau_d``
+        (4,) N m. Does not change the state."""
+        tau = _tau4(tau_c, tau_d)
+        return self._interaction(tau)
+
+    def _interaction(self, tau) -> Interaction:
+        key = (self._k, tau, self._grasped)
+        if key == self._cache_key:
+            return self._cache_val
+        if self._grasped:
+            F1, F2, Fs1y, Fs2y = self._forces_now(tau)
+            margin = self.friction_margin(F1, F2, Fs1y, Fs2y)
+        else:
+            F1 = F2 = Fs1y = Fs2y = 0.0
+            margin = INF
+        out = Interaction(F1=F1, F2=F2, Fs1y=Fs1y, Fs2y=Fs2y, friction_margin=margin, mismatch=self.mismatch())
+        self._cache_key, self._cache_val = key, out
+        return out
+
+    def friction_margin(self, F1, F2, Fs1y, Fs2y) -> float:
+        """min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) in N (Eqs. 12-13; negative: the grasp cannot hold)."""
+        mu, hz = self.robot.mu, self._half_mg
+        return min(mu * F1 - math.hypot(Fs1y, hz), mu * F2 - math.hypot(Fs2y, hz))
+
+    # --- stepping ------------------------------------------------------------------------------
+    def step(self, tau_c, tau_d) -> list[Event]:
+        """Advance one control period dt with ``tau_c + tau_d`` (4,) N m held (ZOH).
+
+        Checks the grasp at the current state first (the forces that :meth:`interaction` reports for
+        these torques), applies the slip policy, integrates, and engages the grasp at the end of the
+        step that reaches t_grasp. Returns the events of this step.
+        """
+        tau = _tau4(tau_c, tau_d)
+        events: list[Event] = []
+        if self._grasped:
+            self._check_grasp(tau, events)
+        if self._grasped:
+            self._integrate_grasped(tau)
+        else:
+            self._integrate_free(tau)
+        self._k += 1
+        self._cache_key = None
+        if not self._engaged and self._k >= self.k_grasp:
+            self._engaged = True
+            self._grasped = True
+            self._holding = True
+            events.append(self._engage())
+        return events
+
+    def _check_grasp(self, tau, events) -> None:
+        it = self._interaction(tau)
+        tol = self.params.slip_tolerance
+        slipping = it.friction_margin < -tol
+        if slipping and self._holding:
+            self._holding = False
+            detail = {"F1_N": it.F1, "F2_N": it.F2, "Fs1y_N": it.Fs1y, "Fs2y_N": it.Fs2y,
+                      "friction_margin_N": it.friction_margin,
+                      "separation": bool(it.F1 < 0.0 or it.F2 < 0.0), "policy": self.params.slip_policy}
+            events.append(Event(self.t, "slip", detail))
+            if self.params.slip_policy == "release":
+                lp = self._load_now()
+                self._load = (lp[0], lp[1], 0.0, 0.0)
+                self._grasped = False
+                self._released = True
+                self._cache_key = None
+                events.append(Event(self.t, "release", {"load_pos_m": [lp[0], lp[1]],
+                                                        "load_vel_m_s": [lp[2], lp[3]],
+                                                        "friction_margin_N": it.friction_margin}))
+        elif not slipping and not self._holding:
+            self._holding = True
+            events.append(Event(self.t, "slip_end", {"friction_margin_N": it.friction_margin}))
+
+    def _integrate_free(self, tau) -> None:
+        a0, a1 = self.arms
+        t1, t2, t3, t4 = tau
+        acc0, acc1 = a0.accel, a1.accel
+
+        def f(_t, x):
+            dd1, dd2 = acc0(x[0], x[1], x[4], x[5], t1, t2, 0.0, 0.0)
+            dd3, dd4 = acc1(x[2], x[3], x[6], x[7], t3, t4, 0.0, 0.0)
+            return (x[4], x[5], x[6], x[7], dd1, dd2, dd3, dd4)
+
+        x, h, t0 = self._x, self.h, self.t
+        for s in range(self.params.substeps):
+            x = _rk4_step(f, x, h, t0 + s * h)
+        self._x = x
+
+    # subclass hooks
+    def _forces_now(self, tau):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _integrate_grasped(self, tau):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _engage(self) -> Event:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class PaperPlant(Plant):
+    """Paper model: minimum-grip tip forces from the load's reference acceleration, arms separate."""
+
+    model = "paper"
+
+    def __init__(self, robot: RobotParams, task: TaskParams, params: PlantParams):
+        self.reference = LoadReference(task)
+        self._phi_t = None
+        self._phi = None
+        super().__init__(robot, task, params)
+
+    def _grip(self, t: float):
+        """(F1, F2, Fs1y, Fs2y) N of the minimum-grip law at the reference acceleration at time t."""
+        g = min_grip_forces(self.robot, self.reference.acceleration(t))
+        return g.F1, g.F2, g.Fs1y, g.Fs2y
+
+    def _phi_at(self, t: float):
+        """Load forces on the tips (phi_1x, phi_1y, phi_2x, phi_2y) N at time t (cached for the last t)."""
+        if t != self._phi_t:
+            F1, F2, Fs1y, Fs2y = self._grip(t)
+            self._phi_t, self._phi = t, (F1, -Fs1y, -F2, -Fs2y)
+        return self._phi
+
+    def _load_now(self):
+        if self._grasped:
+            p, v = self.reference.position(self.t), self.reference.velocity(self.t)
+            return (float(p[0]), float(p[1]), float(v[0]), float(v[1]))
+        return self._load
+
+    def _forces_now(self, tau):
+        return self._grip(self.t)
+
+    def _integrate_grasped(self, tau) -> None:
+        a0, a1 = self.arms
+        t1, t2, t3, t4 = tau
+        acc0, acc1, phi_at = a0.accel, a1.accel, self._phi_at
+
+        def f(t, x):
+            p1x, p1y, p2x, p2y = phi_at(t)
+            dd1, dd2 = acc0(x[0], x[1], x[4], x[5], t1, t2, p1x, p1y)
+            dd3, dd4 = acc1(x[2], x[3], x[6], x[7], t3, t4, p2x, p2y)
+            return (x[4], x[5], x[6], x[7], dd1, dd2, dd3, dd4)
+
+        x, h, t0 = self._x, self.h, self.t
+        ax = self.reference.acceleration
+        for s in range(self.params.substeps):
+            ta = t0 + s * h
+            tb = ta + h
+            # The law has a kink where the reference x-acceleration changes sign (the squeezing arm
+            # switches); split that substep at the root so that RK4 keeps its order.
+            if ax(ta)[0] * ax(tb)[0] < 0.0:
+                tk = self._root_ax(ta, tb)
+                x = _rk4_step(f, x, tk - ta, ta)
+                x = _rk4_step(f, x, tb - tk, tk)
+            else:
+                x = _rk4_step(f, x, h, ta)
+        self._x = x
+
+    def _root_ax(self, ta: float, tb: float) -> float:
+        """Time in (ta, tb) s where the reference x-acceleration is zero (bisection to rounding)."""
+        ax = lambda t: self.reference.acceleration(t)[0]  # noqa: E731
+        fa = ax(ta)
+        for _ in range(200):
+            tm = 0.5 * (ta + tb)
+            if tm <= ta or tm >= tb:
+                break
+            fm = ax(tm)
+            if fm == 0.0:
+                return tm
+            if (fm < 0.0) == (fa < 0.0):
+                ta, fa = tm, fm
+            else:
+                tb = tm
+        return 0.5 * (ta + tb)
+
+    def _engage(self) -> Event:
+        mm = self.mismatch()
+        return Event(self.t, "grasp_engaged", {"model": self.model, "impulse_N_s": [[0.0, 0.0], [0.0, 0.0]],
+                                                "impulse_norm_N_s": 0.0, "position_correction_m": 0.0,
+                                                "mismatch_m": [float(mm[0]), float(mm[1])]})
+
+
+class ClosedChainPlant(Plant):
+    """Closed-chain model: tips rigidly on the load faces while grasped; state (p, dp), q from IK."""
+
+    model = "closed_chain"
+
+    def reset(self) -> PlantState:
+        self._p = None     # (px, py, vx, vy) while grasped
+        return super().reset()
+
+    def set_state(self, state: PlantState) -> None:
+        """As :meth:`Plant.set_state`; a grasped state is defined by load_pos and load_vel: q and dq are
+        recomputed from them (IK of the faces, dq = J^-1 dp), the given q, dq are ignored."""
+        super().set_state(state)
+        self._p = None
+        if self._grasped:
+            self._p = tuple(float(v) for v in state.load_pos) + tuple(float(v) for v in state.load_vel)
+            self._sync_joints()
+
+    def _load_now(self):
+        return self._p if self._grasped else self._load
+
+    def _solve(self, px, py, vx, vy, tau):
+        """Reduced closed-chain dynamics at load state (p, dp) m, m/s with torques tau (4,) N m.
+
+        Returns (ax, ay, q(4), dq(4), forces (F1, F2, Fs1y, Fs2y) N).
+        (M I + Lambda_1 + Lambda_2) p'' = h_1 + h_2, phi_i = Lambda_i p'' - h_i.
+        """
+        a0, a1 = self.arms
+        half = 0.5 * self.robot.d1
+        q1, q2 = a0.ik(px + half, py)
+        q3, q4 = a1.ik(px - half, py)
+        w1, w2, la11, la12, la22, ha1, ha2 = a0.constrained_terms(q1, q2, vx, vy, tau[0], tau[1])
+        w3, w4, lb11, lb12, lb22, hb1, hb2 = a1.constrained_terms(q3, q4, vx, vy, tau[2], tau[3])
+        M = self.robot.load_mass
+        m11, m12, m22 = M + la11 + lb11, la12 + lb12, M + la22 + lb22
+        r1, r2 = ha1 + hb1, ha2 + hb2
+        det = m11 * m22 - m12 * m12
+        ax = (m22 * r1 - m12 * r2) / det
+        ay = (m11 * r2 - m12 * r1) / det
+        p1x, p1y = la11 * ax + la12 * ay - ha1, la12 * ax + la22 * ay - ha2
+        p2x, p2y = lb11 * ax + lb12 * ay - hb1, lb12 * ax + lb22 * ay - hb2
+        return ax, ay, (q1, q2, q3, q4), (w1, w2, w3, w4), (p1x, -p2x, -p1y, -p2y)
+
+    def _sync_joints(self) -> None:
+        """q, dq of the arms from the load state (constraint exact to IK precision)."""
+        px, py, vx, vy = self._p
+        _, _, q, dq, _ = self._solve(px, py, vx, vy, (0.0, 0.0, 0.0, 0.0))
+        self._x = q + dq
+
+    def _forces_now(self, tau):
+        px, py, vx, vy = self._p
+        return self._solve(px, py, vx, vy, tau)[4]
+
+    def _integrate_grasped(self, tau) -> None:
+        solve = self._solve
+
+        def f(_t, s):
+            ax, ay, _, _, _ = solve(s[0], s[1], s[2], s[3], tau)
+            return (s[2], s[3], ax, ay)
+
+        p, h, t0 = self._p, self.h, self.t
+        for k in range(self.params.substeps):
+            p = _rk4_step(f, p, h, t0 + k * h)
+        self._p = p
+        self._sync_joints()
+
+    def _engage(self) -> Event:
+        """Project onto the constraint: the load stays where it rests, q_i = IK of its faces, and an
+        inelastic impact (generalized momentum conserved) gives dp+ = (M I + sum Lambda_i)^-1 (M dp- +
+        sum J_i^-T M_i dq_i-)."""
+        robot = self.robot
+        px, py, lvx, lvy = self._load
+        half = 0.5 * robot.d1
+        tips_before = self.tips()
+        x = self._x
+        dq_minus = (np.array(x[4:6]), np.array(x[6:8]))
+        q_new = (np.array(self.arms[0].ik(px + half, py)), np.array(self.arms[1].ik(px - half, py)))
+        M = robot.load_mass
+        A = M * np.eye(2)
+        b = M * np.array([lvx, lvy])
+        Jinv, Ms = [], []
+        for i in range(2):
+            Ji = jacobian(robot, i, q_new[i])
+            Ki = np.linalg.inv(Ji)
+            Mi = mass_matrix(robot, i, q_new[i])
+            A += Ki.T @ Mi @ Ki
+            b += Ki.T @ Mi @ dq_minus[i]
+            Jinv.append(Ki)
+            Ms.append(Mi)
+        dp = np.linalg.solve(A, b)
+        ke_before = 0.5 * M * (lvx * lvx + lvy * lvy) + sum(0.5 * dq_minus[i] @ mass_matrix(robot, i, q_new[i]) @ dq_minus[i]
+                                                          for i in range(2))
+        impulses = []
+        for i in range(2):
+            dq_plus = Jinv[i] @ dp
+            impulses.append(Jinv[i].T @ Ms[i] @ (dq_plus - dq_minus[i]))   # impulse of the load on tip i
+        self._p = (px, py, float(dp[0]), float(dp[1]))
+        self._sync_joints()
+        ke_after = 0.5 * float(dp @ A @ dp)
+        faces = np.array([[px + half, py], [px - half, py]])
+        corr = faces - tips_before
+        return Event(self.t, "grasp_engaged", {
+            "model": self.model,
+            "impulse_N_s": [[float(v) for v in impulses[0]], [float(v) for v in impulses[1]]],
+            "impulse_norm_N_s": float(max(np.linalg.norm(impulses[0]), np.linalg.norm(impulses[1]))),
+            "load_impulse_N_s": [float(M * dp[0] - M * lvx), float(M * dp[1] - M * lvy)],
+            "position_correction_m": float(max(np.linalg.norm(corr[0]), np.linalg.norm(corr[1]))),
+            "tip_correction_m": [[float(v) for v in corr[0]], [float(v) for v in corr[1]]],
+            "joint_correction_rad": [float(v) for v in np.concatenate(q_new) - np.array(x[0:4])],
+            "load_vel_m_s": [float(dp[0]), float(dp[1])],
+            "energy_loss_J": float(ke_before - ke_after),
+        })
+
+
+def make_plant(robot: RobotParams, task: TaskParams, params: PlantParams) -> Plant:
+    """The plant of ``params.model``: "paper" -> PaperPlant, "closed_chain" -> ClosedChainPlant."""
+    if params.model == "paper":
+        return PaperPlant(robot, task, params)
+    if params.model == "closed_chain":
+        return ClosedChainPlant(robot, task, params)
+    raise ValueError(f"plant model {params.model!r}: must be one of paper, closed_chain")

@@ -1,0 +1,39 @@
+# PI+PD fuzzy joint controllers (paper Sect. 2, Fig. 4, Table 1; values from the Appendix).
+# Shared by the four controller nodes arm1_joint1_controller ... arm2_joint2_controller; each one
+# overrides what differs in its own section below (at least `joint`). Other nodes ignore these keys.
+# Documented in docs/controller.md. Doubles must be written with a decimal point (ROS 2 typing).
+#
+# The sample time is the task's dt_s (params/scenarios/paper.yaml, 0.001 s), not repeated here:
+# the PI part adds SFdu * Delta u_N once per sample, so its integral gain is SFdu/dt.
+/**:
+  ros__parameters:
+    controller_type: pi_pd      # pi_pd: PI+PD (Eq. 16) | pd: the paper's conventional controller (PD part alone)
+    # PD part (Eqs. 17-19): e_N = SF1 e, de_N = SF2 de, u_PD = SFu u_N
+    pd_sf_e: 10.0               # SF1 (1/rad)
+    pd_sf_de: 1.0               # SF2 (s/rad)
+    pd_sf_u_N_m: 1500.0         # SFu (N m)
+    # PI part (Eqs. 20-22, 15): e_N = SF3 e, de_N = SF4 de, u_PI(k) = u_PI(k-1) + SFdu Delta u_N
+    pi_sf_e: 10.0               # SF3 (1/rad)
+    pi_sf_de: 1.0               # SF4 (s/rad)
+    pi_sf_du_N_m: 20.0          # SFdu (N m per sample)
+    # Gaussian terms on [-1, 1] (Fig. 5; the paper gives no widths): equally spaced centres,
+    # neighbours crossing at membership 0.5, sigma = spacing / (2 sqrt(2 ln 2)).
+    input_term_centers: [-1.0, -0.5, 0.0, 0.5, 1.0]                      # NB NS Z PS PB (e_N and de_N)
+    input_term_sigmas: [0.2123, 0.2123, 0.2123, 0.2123, 0.2123]
+    output_term_centers: [-1.0, -0.6666666666666666, -0.3333333333333333, 0.0,
+                          0.3333333333333333, 0.6666666666666666, 1.0]    # NB NM NS Z PS PM PB
+    output_term_sigmas: [0.1415, 0.1415, 0.1415, 0.1415, 0.1415, 0.1415, 0.1415]
+    universe_points: 201        # output universe resolution for the centroid (max error ~1e-4)
+
+arm1_joint1_controller:
+  ros__parameters:
+    joint: arm1_joint1
+arm1_joint2_controller:
+  ros__parameters:
+    joint: arm1_joint2
+arm2_joint1_controller:
+  ros__parameters:
+    joint: arm2_joint1
+arm2_joint2_controller:
+  ros__parameters:
+    joint: arm2_joint2
