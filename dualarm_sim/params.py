@@ -31,18 +31,23 @@ PLANT_SCHEMA = (
 
 @dataclass(frozen=True)
 class PlantParams:
-    """Plant settings. ``slip_tolerance`` in N."""
+    """Plant settings (field names as the parameters; ``slip_tolerance_N`` in N)."""
 
     model: str = "paper"
     substeps: int = 8
     slip_policy: str = "warn"
-    slip_tolerance: float = 1e-6
+    slip_tolerance_N: float = 1e-6
+
+    @property
+    def slip_tolerance(self) -> float:
+        """Alias of ``slip_tolerance_N`` (N)."""
+        return self.slip_tolerance_N
 
     @classmethod
     def from_values(cls, v: Mapping[str, Any]) -> "PlantParams":
         """From a mapping of parameter names (as in PLANT_SCHEMA) to validated values."""
         return cls(model=str(v["model"]), substeps=int(v["substeps"]), slip_policy=str(v["slip_policy"]),
-                   slip_tolerance=float(v["slip_tolerance_N"]))
+                   slip_tolerance_N=float(v["slip_tolerance_N"]))
 
     @classmethod
     def from_files(cls, files: Sequence[str | Path], node: str = "plant",

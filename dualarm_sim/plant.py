@@ -220,7 +220,7 @@ class Plant:
 
     def _check_grasp(self, tau, events) -> None:
         it = self._interaction(tau)
-        tol = self.params.slip_tolerance
+        tol = self.params.slip_tolerance_N
         slipping = it.friction_margin < -tol
         if slipping and self._holding:
             self._holding = False

@@ -14,6 +14,7 @@ import ast
 import importlib.metadata
 import importlib.util
 import os
+import random
 import shutil
 import signal
 import subprocess
@@ -155,7 +156,7 @@ def test_ros2_run_resolves_to_the_venv_console_script(pkg, exe, node, ament_env)
 
 
 def test_only_our_packages_have_executables_and_markers():
-    lib_files = {(p.parent.name, p.name) for pkg in PACKAGES for p in (ROOT / "ament" / pkg / "lib").glob("*")}
+    lib_files = {(pkg, p.name) for pkg in PACKAGES for p in (ROOT / "ament" / pkg / "lib").glob("*")}
     assert lib_files == {(p, e) for p, e, _ in EXECUTABLES}
     markers = {p.name for p in (ROOT / "ament/resource_index/packages").iterdir()}
     assert markers == set(PACKAGES)
@@ -182,21 +183,22 @@ def _param_files() -> list[str]:
 
 
 @pytest.mark.ros
-def test_resolved_executables_start_their_nodes(ament_env, ros_domain):
+def test_resolved_executables_start_their_nodes(ament_env):
     """Every executable found the ros2run way starts and its node shows up on the graph; SIGINT stops it."""
     import rclpy
 
-    env = dict(ament_env)
-    env.update(ros_domain)
+    domain = random.randint(101, 230)
+    env = dict(ament_env, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     args = ["--ros-args"] + [a for f in _param_files() for a in ("--params-file", f)]
     procs = {}
     try:
         for pkg, exe, node in EXECUTABLES:
-            extra = ["-p", "joint:=arm1_joint1"] if exe == "fuzzy_controller_node" else []
+            extra = ["-r", f"__node:={node}"] if exe == "fuzzy_controller_node" else []
             procs[node] = subprocess.Popen([str(ros2run_executable(pkg, exe))] + args + extra, env=env,
-                                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                           stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                           stderr=subprocess.STDOUT, text=True)
         ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=int(ros_domain["ROS_DOMAIN_ID"]))
+        rclpy.init(context=ctx, domain_id=domain)
         try:
             probe = rclpy.create_node("layout_probe", context=ctx)
             seen: set[str] = set()

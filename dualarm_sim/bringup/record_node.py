@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
+from dualarm_msgs_util import names
 from dualarm_msgs_util.names import JOINT_NAMES
 
 NODE_NAME = "recorder"
@@ -57,19 +58,22 @@ class TopicSpec:
 
 
 def graph_topics() -> tuple[TopicSpec, ...]:
-    """Every topic of the dualarm graph (docs/architecture.md, "ROS graph"), in table order."""
+    """Every topic of the dualarm graph (docs/architecture.md "ROS graph", names from
+    :mod:`dualarm_msgs_util.names`), in table order, plus the plant's start trigger and /diagnostics."""
     js, fma = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"
-    topics = [TopicSpec("/clock", "rosgraph_msgs/msg/Clock", QOS_CLOCK),
-              TopicSpec("/joint_states", js),
-              TopicSpec("/reference/joint_states", js)]
+    topics = [TopicSpec(names.CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", QOS_CLOCK),
+              TopicSpec(names.JOINT_STATES_TOPIC, js),
+              TopicSpec(names.REFERENCE_TOPIC, js)]
     for j in JOINT_NAMES:
-        topics.append(TopicSpec(f"/fuzzy/{j}/command", js))
-        topics.append(TopicSpec(f"/fuzzy/{j}/terms", fma))
-    topics += [TopicSpec("/disturbance/torques", js),
-               TopicSpec("/disturbance/components", fma),
-               TopicSpec("/plant/interaction", fma),
-               TopicSpec("/plant/events", "std_msgs/msg/String", QOS_EVENTS),
-               TopicSpec("/effort_controller/commands", fma)]
+        topics.append(TopicSpec(names.command_topic(j), js))
+        topics.append(TopicSpec(names.terms_topic(j), fma))
+    topics += [TopicSpec(names.DISTURBANCE_TORQUES_TOPIC, js),
+               TopicSpec(names.DISTURBANCE_COMPONENTS_TOPIC, fma),
+               TopicSpec(names.INTERACTION_TOPIC, fma),
+               TopicSpec(names.EVENTS_TOPIC, "std_msgs/msg/String", QOS_EVENTS),
+               TopicSpec(names.EFFORT_COMMANDS_TOPIC, fma),
+               TopicSpec(names.START_TOPIC, "std_msgs/msg/Empty", QOS_EVENTS),
+               TopicSpec(names.DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray")]
     return tuple(topics)
 
 
@@ -254,15 +258,16 @@ class BagWriter:
 # ---- the node --------------------------------------------------------------------------------------
 
 def subscription_qos(kind: str):
-    """rclpy QoS of the recorder's subscription for a topic of QoS ``kind`` (matches the publishers)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    """rclpy QoS of the recorder's subscription for a topic of QoS ``kind``: the reliability and
+    durability of the publishers' profile (:mod:`dualarm_msgs_util.qos`), a history of
+    :data:`SUBSCRIPTION_DEPTH` so that bursts wait in the reader's queue while the writer checkpoints."""
+    from rclpy.qos import HistoryPolicy, QoSProfile
 
-    if kind == QOS_CLOCK:
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
-                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-    dur = DurabilityPolicy.TRANSIENT_LOCAL if kind == QOS_EVENTS else DurabilityPolicy.VOLATILE
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=dur)
+    from dualarm_msgs_util import qos
+
+    ref = {QOS_CLOCK: qos.CLOCK_QOS, QOS_EVENTS: qos.EVENTS_QOS}.get(kind, qos.DATA_QOS)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(SUBSCRIPTION_DEPTH, ref.depth),
+                      reliability=ref.reliability, durability=ref.durability)
 
 
 def _msg_class(msgtype: str):

@@ -42,4 +42,7 @@ def graph_schemas() -> dict:
     }
     for j in JOINT_NAMES:
         out[f"{j}_controller"] = _merge(shared, CONTROLLER_SCHEMA, extra(ctrl_params, "CONTROLLER_NODE_SCHEMA"))
+    # The hardware swap's bridge (docs/hardware.md); it needs no robot or task values.
+    from dualarm_fuzzy_control.effort_bridge import BRIDGE_NODE, EFFORT_BRIDGE_SCHEMA
+    out[BRIDGE_NODE] = _merge(EFFORT_BRIDGE_SCHEMA)
     return out

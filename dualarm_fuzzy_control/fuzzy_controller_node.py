@@ -1,0 +1,141 @@
+"""``fuzzy_controller_node``: one joint's PI+PD (or PD-only) fuzzy controller as a ROS 2 node.
+
+    fuzzy_controller_node --ros-args -r __node:=arm1_joint1_controller \
+        --params-file params/controllers.yaml --params-file params/scenarios/paper.yaml -p joint:=arm1_joint1
+
+One process per joint (parameter ``joint``). Subscribes to ``/joint_states`` (s_k) and
+``/reference/joint_states`` (r_k), matches them by stamp, and for each step k runs
+:meth:`FuzzyJointController.step` once with e = q_ref - q, de = dq_ref - dq, u_ff = the reference's
+effort. Publishes ``/fuzzy/<joint>/command`` (name [joint], effort [u] N m, stamped with the state it
+answers) and ``/fuzzy/<joint>/terms`` (u_pd, u_pi, u_ff, e, de). A state seen again (the plant
+resends it) is answered again from the cache, never stepped twice; older states are counted as stale.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from dualarm_msgs_util.conversions import JointStateWriter, MessageError, labelled_msg, read_joint_state, step_of
+from dualarm_msgs_util.layouts import TERMS_FIELDS
+from dualarm_msgs_util.params import ParamError
+from dualarm_msgs_util.names import (
+    CONTROLLER_NODES, JOINT_NAMES, JOINT_STATES_TOPIC, REFERENCE_TOPIC, command_topic, joint_index, terms_topic)
+from dualarm_msgs_util.qos import DATA_QOS
+from dualarm_msgs_util.robot import TaskParams
+from dualarm_msgs_util.runtime import GraphNode, main_for
+from dualarm_msgs_util.timing import stamp_ns, step_time
+
+from .controller import FuzzyJointController
+from .params import ControllerParams
+
+
+class FuzzyControllerNode(GraphNode):
+    ROLE = "controller"
+    DEFAULT_NAME = CONTROLLER_NODES[0]
+
+    def __init__(self, ros_args=(), *, context=None):
+        super().__init__(ros_args, context=context)
+        v = self.values
+        self.task = TaskParams.from_values(v)
+        self.dt, self.n = self.task.dt, self.task.n_steps
+        params = ControllerParams.from_values(v)
+        self.joint = params.joint
+        self.j = joint_index(self.joint)
+        name = self.get_name()
+        if name in CONTROLLER_NODES and CONTROLLER_NODES.index(name) != self.j:
+            raise ParamError(f"{name}.joint = {self.joint!r}: node {name!r} drives "
+                             f"{JOINT_NAMES[CONTROLLER_NODES.index(name)]!r}")
+        self.ctrl = FuzzyJointController(params)
+        self.ctrl.reset()
+        self.max_pending = v["max_pending_steps"]
+        self._w = JointStateWriter([self.joint])
+        self._terms_msg = None
+        self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint), DATA_QOS)
+        self.pub_terms = self.create_publisher(Float64MultiArray, terms_topic(self.joint), DATA_QOS)
+        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS)
+        self.create_subscription(JointState, REFERENCE_TOPIC, self._on_reference, DATA_QOS)
+        self.states: dict[int, tuple[float, float]] = {}
+        self.refs: dict[int, tuple[float, float, float]] = {}
+        self.last_k = -1
+        self._last_out = None          # (k, u, terms values) of the last answer
+        self.counts = {"answered": 0, "stale": 0, "skipped": 0, "reanswered": 0}
+        self.get_logger().info(f"{params.controller_type} controller of {self.joint}, dt {self.dt:g} s")
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            k = step_of(msg.header.stamp, self.dt)
+            q, dq = read_joint_state(msg, JOINT_NAMES, ("position", "velocity"))
+        except MessageError as exc:
+            self.reject(JOINT_STATES_TOPIC, exc)
+            return
+        if k <= self.last_k:
+            if self._last_out is not None and k == self._last_out[0]:
+                self.counts["reanswered"] += 1
+                self._publish(*self._last_out)
+            else:
+                self.counts["stale"] += 1
+            return
+        self.states[k] = (q[self.j], dq[self.j])
+        self._try(k)
+
+    def _on_reference(self, msg: JointState) -> None:
+        try:
+            k = step_of(msg.header.stamp, self.dt)
+            qr, dqr, ff = read_joint_state(msg, JOINT_NAMES)
+        except MessageError as exc:
+            self.reject(REFERENCE_TOPIC, exc)
+            return
+        if k <= self.last_k or k in self.refs:
+            return                      # already used, or sent again after a resend
+        self.refs[k] = (qr[self.j], dqr[self.j], ff[self.j])
+        if len(self.refs) > self.max_pending:
+            del self.refs[min(self.refs)]
+            self.counts["skipped"] += 1
+        if k in self.states:
+            self._try(k)
+
+    def _try(self, k: int) -> None:
+        if k not in self.states or k not in self.refs:
+            if len(self.states) > self.max_pending:
+                del self.states[min(self.states)]
+                self.counts["skipped"] += 1
+            return
+        q, dq = self.states.pop(k)
+        q_ref, dq_ref, ff = self.refs.pop(k)
+        # states older than k that never got their reference are given up (realtime only)
+        for old in [kk for kk in self.states if kk < k]:
+            del self.states[old]
+            self.counts["skipped"] += 1
+        for old in [kk for kk in self.refs if kk < k]:
+            del self.refs[old]
+        e = q_ref - q
+        de = dq_ref - dq
+        out = self.ctrl.step(e, de, ff)
+        self.last_k = k
+        self.counts["answered"] += 1
+        self._last_out = (k, out.u, [step_time(k, self.dt), out.u_pd, out.u_pi, out.u_ff, e, de])
+        self._publish(*self._last_out)
+        if k == self.n:
+            self.publish_diagnostics(stamp_ns(k, self.dt), message="run complete", final=True)
+
+    def _publish(self, k: int, u: float, terms) -> None:
+        ns = stamp_ns(k, self.dt)
+        self.pub_cmd.publish(self._w.make(ns, effort=[u]))
+        self._terms_msg = labelled_msg(TERMS_FIELDS, terms, self._terms_msg)
+        self.pub_terms.publish(self._terms_msg)
+
+    def diagnostics(self) -> dict:
+        d = super().diagnostics()
+        d.update({"joint": self.joint, "last_step": self.last_k, **self.counts})
+        return d
+
+
+def main(argv=None) -> int:
+    return main_for(FuzzyControllerNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

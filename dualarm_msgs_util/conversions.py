@@ -1,0 +1,227 @@
+"""Messages <-> numbers, with the validation every node applies to what it receives.
+
+Readers raise :class:`MessageError` (with a short ``reason`` used as a counter key) for a message
+that must not be integrated: wrong joint names, wrong lengths, a wrong layout label, non-finite
+values, a stamp that is not on the control grid. Nodes count those and never use the message.
+
+Writers reuse one message object per publisher (``JointStateWriter``): publishing serializes the
+message at once, so refilling the same object is safe and saves rebuilding the name list at 1 kHz.
+"""
+
+from __future__ import annotations
+
+import array
+import json
+import math
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+
+from .layouts import label
+from .timing import stamp_ns, step_index
+
+_NS = 1_000_000_000
+
+
+class MessageError(ValueError):
+    """A received message is malformed. ``reason`` is a short counter key (e.g. ``"names"``)."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+# --- time -----------------------------------------------------------------------------------------
+
+def time_msg(ns: int) -> Time:
+    """builtin_interfaces/Time of ``ns`` nanoseconds (ns >= 0)."""
+    return Time(sec=int(ns // _NS), nanosec=int(ns % _NS))
+
+
+def ns_of(stamp: Time) -> int:
+    """Nanoseconds of a builtin_interfaces/Time."""
+    return stamp.sec * _NS + stamp.nanosec
+
+
+def step_of(stamp: Time, dt: float) -> int:
+    """Control step k of a stamp (s = k dt). MessageError("stamp") if it is not on the grid.
+
+    Tolerance: 1 us, far below any dt the schema allows and far above the rounding of
+    :func:`dualarm_msgs_util.timing.stamp_ns`.
+    """
+    ns = ns_of(stamp)
+    k = step_index(ns, dt)
+    if k < 0 or abs(ns - stamp_ns(k, dt)) > 1000:
+        raise MessageError("stamp", f"stamp {ns} ns is not on the control grid of dt = {dt!r} s")
+    return k
+
+
+def clock_msg(ns: int) -> Clock:
+    return Clock(clock=time_msg(ns))
+
+
+def _darray(values) -> array.array:
+    """A float sequence as array('d') (what rclpy stores; assigning it skips per-element checks)."""
+    if isinstance(values, np.ndarray):
+        a = array.array("d")
+        a.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+        return a
+    return array.array("d", [float(v) for v in values])
+
+
+# --- sensor_msgs/JointState ----------------------------------------------------------------------
+
+class JointStateWriter:
+    """Builds JointState messages for a fixed list of joint names."""
+
+    def __init__(self, names: Sequence[str]):
+        self.names = list(names)
+        self.msg = JointState()
+        self.msg.name = list(self.names)
+
+    def make(self, ns: int, position=None, velocity=None, effort=None) -> JointState:
+        """The message stamped ``ns``; omitted fields are empty (as a command's position is)."""
+        m = self.msg
+        m.header.stamp = time_msg(ns)
+        m.position = _darray(position) if position is not None else array.array("d")
+        m.velocity = _darray(velocity) if velocity is not None else array.array("d")
+        m.effort = _darray(effort) if effort is not None else array.array("d")
+        return m
+
+
+def joint_state_msg(ns: int, names: Sequence[str], position=None, velocity=None, effort=None) -> JointState:
+    """One JointState (a fresh object)."""
+    w = JointStateWriter(names)
+    return w.make(ns, position, velocity, effort)
+
+
+def _finite_array(values, what: str, n: int) -> np.ndarray:
+    if len(values) != n:
+        raise MessageError("length", f"{what} has {len(values)} values, expected {n}")
+    a = np.frombuffer(values, dtype=np.float64) if isinstance(values, array.array) else np.asarray(values, dtype=float)
+    if not np.isfinite(a).all():
+        raise MessageError("non_finite", f"{what} holds a non-finite value: {a.tolist()}")
+    return a.copy()
+
+
+def read_joint_state(msg: JointState, names: Sequence[str],
+                     fields: Iterable[str] = ("position", "velocity", "effort")) -> tuple[np.ndarray, ...]:
+    """The requested ``fields`` of ``msg`` as (len(names),) float arrays, in ``names`` order.
+
+    The message must name exactly ``names`` in that order (JointState from our graph always does).
+    """
+    if list(msg.name) != list(names):
+        raise MessageError("names", f"joint names {list(msg.name)} != expected {list(names)}")
+    n = len(names)
+    return tuple(_finite_array(getattr(msg, f), f, n) for f in fields)
+
+
+def read_joint_state_any_order(msg: JointState, names: Sequence[str],
+                               fields: Iterable[str] = ("position", "velocity", "effort")) -> tuple[np.ndarray, ...]:
+    """Like :func:`read_joint_state` but accepts the joints in any order (and extra joints), as a
+    ``joint_state_broadcaster`` may publish them; the result is in ``names`` order."""
+    got = list(msg.name)
+    try:
+        idx = [got.index(j) for j in names]
+    except ValueError:
+        raise MessageError("names", f"joint names {got} do not contain all of {list(names)}") from None
+    out = []
+    for f in fields:
+        vals = getattr(msg, f)
+        a = _finite_array(vals, f, len(got)) if len(vals) == len(got) else None
+        if a is None:
+            raise MessageError("length", f"{f} has {len(vals)} values for {len(got)} joint names")
+        out.append(a[idx])
+    return tuple(out)
+
+
+# --- std_msgs/Float64MultiArray with a labelled layout ---------------------------------------------
+
+def labelled_msg(fields: Sequence[str], values, msg: Float64MultiArray | None = None) -> Float64MultiArray:
+    """A labelled vector (layouts.py): dim[0].label = the field list, size = stride = len(fields)."""
+    if len(values) != len(fields):
+        raise ValueError(f"{len(values)} values for {len(fields)} fields {list(fields)}")
+    if msg is None:
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=label(fields), size=len(fields), stride=len(fields))]
+        msg.layout.data_offset = 0
+    msg.data = _darray(values)
+    return msg
+
+
+def read_labelled(msg: Float64MultiArray, fields: Sequence[str], allow_inf: Sequence[str] = ()) -> np.ndarray:
+    """The values of a labelled vector, checked against ``fields``. ``allow_inf`` names fields that
+    may be +-inf (e.g. ``friction_margin_N`` when not grasped); NaN is never accepted."""
+    dims = msg.layout.dim
+    if len(dims) != 1 or dims[0].label != label(fields) or dims[0].size != len(fields):
+        got = dims[0].label if len(dims) == 1 else f"{len(dims)} dimensions"
+        raise MessageError("layout", f"layout {got!r} != expected {label(fields)!r}")
+    if len(msg.data) != len(fields):
+        raise MessageError("length", f"data has {len(msg.data)} values, expected {len(fields)}")
+    a = np.frombuffer(msg.data, dtype=np.float64).copy() if isinstance(msg.data, array.array) \
+        else np.asarray(msg.data, dtype=float)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        for i in np.flatnonzero(bad):
+            if fields[i] not in allow_inf or math.isnan(a[i]):
+                raise MessageError("non_finite", f"{fields[i]} = {a[i]!r} is not finite")
+    return a
+
+
+def float_array_msg(values) -> Float64MultiArray:
+    """An unlabelled Float64MultiArray (the ros2_control JointGroupEffortController convention)."""
+    msg = Float64MultiArray()
+    msg.data = _darray(values)
+    return msg
+
+
+# --- events and diagnostics ----------------------------------------------------------------------
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    return str(o)
+
+
+def event_msg(t_s: float, kind: str, detail: Mapping | None = None) -> String:
+    """One event ``{"t_s", "kind", "detail"}`` as JSON in a std_msgs/String."""
+    return String(data=json.dumps({"t_s": float(t_s), "kind": str(kind), "detail": dict(detail or {})},
+                                  default=_json_default))
+
+
+def parse_event(msg: String) -> dict:
+    """The event dict of an event message; MessageError("event") if it is not one."""
+    try:
+        ev = json.loads(msg.data)
+    except ValueError as exc:
+        raise MessageError("event", f"event is not JSON: {exc}") from None
+    if not isinstance(ev, dict) or not {"t_s", "kind", "detail"} <= set(ev):
+        raise MessageError("event", f"event lacks t_s/kind/detail: {msg.data[:200]}")
+    return ev
+
+
+def diagnostic_msg(node: str, values: Mapping, *, ns: int = 0, level: int = 0, message: str = "") -> DiagnosticArray:
+    """A DiagnosticArray with one status named ``node``; ``values`` become key/value strings."""
+    st = DiagnosticStatus(level=bytes([level]), name=node, message=message, hardware_id="dualarm")
+    st.values = [KeyValue(key=str(k), value=json.dumps(v, default=_json_default)) for k, v in values.items()]
+    arr = DiagnosticArray(status=[st])
+    arr.header.stamp = time_msg(ns)
+    return arr
+
+
+def parse_diagnostic(status: DiagnosticStatus) -> dict:
+    """The key/values of one DiagnosticStatus made by :func:`diagnostic_msg`."""
+    out = {}
+    for kv in status.values:
+        try:
+            out[kv.key] = json.loads(kv.value)
+        except ValueError:
+            out[kv.key] = kv.value
+    return out

@@ -1,0 +1,247 @@
+"""What every dualarm node process shares: the node base class, the spin loop, signals, exit codes.
+
+* :class:`GraphNode` declares the node's full schema (core + node-only parameters) from its own ROS
+  arguments, validates it (``ros_params``), keeps the counters of rejected messages and publishes
+  them on ``/diagnostics``. Nodes are purely callback driven (no blocking waits), so several of them
+  can share one executor (``dualarm_sim.bringup.composed``).
+* :func:`run_nodes` spins nodes on one ``EventsExecutor`` with ``spin_once`` and a short timeout:
+  a process blocked in ``EventsExecutor.spin()`` ignores SIGINT/SIGTERM (measured, ROS-NOTES), so
+  the loop checks a flag set by our own handlers. On a signal, or when a node asks to stop, every
+  publisher waits (bounded) until its reliable subscribers have acknowledged everything, then the
+  nodes are destroyed and the context shut down.
+
+Exit codes: 0 normal (also after SIGINT/SIGTERM), 2 bad parameters, 3 run-time failure of the run
+(e.g. a lockstep timeout), 1 an unexpected exception (with its traceback).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from collections import Counter
+from typing import Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from .conversions import MessageError, diagnostic_msg
+from .names import DIAGNOSTICS_TOPIC
+from .params import ParamError, ParamSpec, overrides_from_args, params_files_from_args, resolve_node_params
+from .qos import DIAGNOSTICS_QOS
+from .ros_params import EXIT_BAD_PARAMS, declare_from_schema, fail, ros_args_of
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_RUN_FAILED = 3
+
+
+def node_name_from_args(ros_args: Sequence[str], default: str) -> str:
+    """The node name a ``-r __node:=NAME`` (or ``--remap``) in ``ros_args`` gives, else ``default``."""
+    args = list(ros_args)
+    name = default
+    for i, a in enumerate(args[:-1]):
+        if a in ("-r", "--remap") and args[i + 1].startswith("__node:="):
+            name = args[i + 1].split(":=", 1)[1]
+    return name
+
+
+def precheck(ros_args: Sequence[str], node_name: str, schema: Sequence[ParamSpec]) -> None:
+    """Resolve the node's params files and ``-p`` overrides before rclpy reads them (ParamError
+    naming file, key and value)."""
+    known = {s.name for s in schema}
+    own = {k: v for k, v in overrides_from_args(ros_args).items() if k in known}
+    resolve_node_params(params_files_from_args(ros_args), node_name, schema, own)
+
+
+def node_schema(role: str) -> tuple[ParamSpec, ...]:
+    """Full schema of a node role: ``plant``, ``trajectory``, ``disturbance`` or ``controller``."""
+    from dualarm_sim.bringup.schemas import graph_schemas
+    from .names import CONTROLLER_NODES
+    return graph_schemas()[CONTROLLER_NODES[0] if role == "controller" else role]
+
+
+class GraphNode(Node):
+    """Base of the graph's nodes. Subclasses set ``ROLE`` and ``DEFAULT_NAME``.
+
+    ``ros_args`` are this node's ROS arguments (``['--ros-args', '-r', '__node:=plant',
+    '--params-file', F, ...]``); they are passed as the node's own ``cli_args``, so several nodes in
+    one process can have different files and overrides.
+    """
+
+    ROLE = ""
+    DEFAULT_NAME = ""
+
+    def __init__(self, ros_args: Sequence[str] = (), *, context: Context | None = None):
+        ros_args = list(ros_args)
+        if ros_args and ros_args[0] != "--ros-args":
+            ros_args = ["--ros-args"] + ros_args
+        name = node_name_from_args(ros_args, self.DEFAULT_NAME)
+        self.schema = node_schema(self.ROLE)
+        precheck(ros_args, name, self.schema)
+        super().__init__(name, context=context, cli_args=ros_args or None, use_global_arguments=False)
+        self.values = declare_from_schema(self, self.schema, ros_args)
+        #: Set by the node when its process should stop: (exit code, message).
+        self.exit_request: tuple[int, str] | None = None
+        #: Rejected messages by "topic: reason".
+        self.rejected: Counter = Counter()
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
+        self._last_reject_log = 0.0
+
+    # -- rejected messages ---------------------------------------------------------------------------
+    def reject(self, topic: str, exc: Exception) -> None:
+        """Count a message that is not used, and log it (the first of each kind, then at most 1/s)."""
+        reason = exc.reason if isinstance(exc, MessageError) else type(exc).__name__
+        key = f"{topic}: {reason}"
+        self.rejected[key] += 1
+        now = time.monotonic()
+        if self.rejected[key] == 1 or now - self._last_reject_log > 1.0:
+            self._last_reject_log = now
+            self.get_logger().warning(f"rejected a message on {topic} ({reason}, {self.rejected[key]} so far): {exc}")
+
+    def diagnostics(self) -> dict:
+        """Key values of this node's status (subclasses add theirs)."""
+        return {"rejected": dict(self.rejected), "rejected_total": int(sum(self.rejected.values()))}
+
+    def publish_diagnostics(self, ns: int = 0, message: str = "", final: bool = False) -> None:
+        values = self.diagnostics()
+        values["final"] = bool(final)
+        level = 1 if values.get("rejected_total") else 0
+        self._diag_pub.publish(diagnostic_msg(self.get_name(), values, ns=ns, level=level, message=message))
+
+    def request_exit(self, code: int, message: str = "") -> None:
+        """Ask the spin loop to stop this process with ``code``; an error message is logged."""
+        if self.exit_request is None:
+            if code != EXIT_OK and message:
+                self.get_logger().error(message)
+            self.exit_request = (code, message)
+
+    def drain(self, timeout_s: float = 1.0) -> None:
+        """Wait (bounded) until every reliable subscriber acknowledged what this node published."""
+        deadline = time.monotonic() + timeout_s
+        for pub in list(self.publishers):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            try:
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+
+
+class _Stop:
+    """SIGINT/SIGTERM set a flag the spin loop checks (instead of rclpy's handler that shuts the
+    context down before the publishers could drain)."""
+
+    def __init__(self):
+        self.signal: int | None = None
+
+    def install(self):
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, self._handler)
+
+    def _handler(self, signum, _frame):
+        if self.signal is not None:      # second signal: leave at once
+            raise KeyboardInterrupt
+        self.signal = signum
+
+
+def make_executor(context: Context | None = None):
+    """The fastest executor available (EventsExecutor, ROS-NOTES), else SingleThreadedExecutor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
+
+
+def run_nodes(nodes: Sequence[GraphNode], executor, stop: _Stop | None = None,
+              done: Callable[[], bool] | None = None, poll_s: float = 0.1) -> int:
+    """Spin ``nodes`` until a signal, a node's exit request or ``done()``; returns the exit code
+    (the first non-zero request wins). Drains and destroys the nodes."""
+    code = EXIT_OK
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=poll_s)
+            if stop is not None and stop.signal is not None:
+                break
+            reqs = [n.exit_request for n in nodes if n.exit_request is not None]
+            if reqs:
+                bad = [r for r in reqs if r[0] != EXIT_OK]
+                code = bad[0][0] if bad else EXIT_OK
+                break
+            if done is not None and done():
+                break
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return code
+
+
+def shutdown_nodes(nodes: Sequence[Node], executor, drain_s: float = 1.0) -> None:
+    """Drain publishers (bounded, in total), destroy nodes, shut the executor down."""
+    deadline = time.monotonic() + drain_s
+    for n in nodes:
+        if isinstance(n, GraphNode):
+            try:
+                n.drain(max(0.0, deadline - time.monotonic()))
+            except Exception:  # noqa: BLE001
+                pass
+    for n in nodes:
+        try:
+            executor.remove_node(n)
+        except Exception:  # noqa: BLE001
+            pass
+        try:
+            n.destroy_node()
+        except Exception:  # noqa: BLE001
+            pass
+    try:
+        executor.shutdown()
+    except Exception:  # noqa: BLE001
+        pass
+
+
+def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> int:
+    """``main()`` of a node module: parse ROS args, check params, spin, exit cleanly on signals.
+
+    A bad parameter prints one line ``<node>: error: <file>: <node>.<key> = <value>: <why>`` on
+    stderr and returns 2 (no traceback).
+    """
+    argv = list(sys.argv if argv is None else argv)
+    ros_args = ros_args_of(argv[1:])
+    name = node_name_from_args(ros_args, node_cls.DEFAULT_NAME)
+    try:
+        precheck(ros_args, name, node_schema(node_cls.ROLE))
+    except ParamError as exc:
+        return fail(name, exc)
+    stop = _Stop()
+    stop.install()
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = None
+    code = EXIT_OK
+    try:
+        try:
+            node = node_cls(ros_args)
+        except ParamError as exc:
+            return fail(name, exc)
+        except (ValueError, RuntimeError) as exc:     # e.g. a task the trajectory refuses
+            return fail(name, exc, code=EXIT_BAD_PARAMS)
+        executor = make_executor()
+        executor.add_node(node)
+        code = run_nodes([node], executor, stop)
+    except KeyboardInterrupt:
+        code = EXIT_OK
+    finally:
+        if node is not None and executor is not None:
+            shutdown_nodes([node], executor)
+        elif node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,355 @@
+"""``plant_node``: both arms and the load (``dualarm_sim.plant``) as a ROS 2 node.
+
+    plant_node --ros-args --params-file params/robot.yaml --params-file params/plant.yaml \
+               --params-file params/scenarios/paper.yaml [-p timing_mode:=realtime]
+
+Publishes ``/clock`` and ``/joint_states`` (s_k, stamp t_k), ``/plant/interaction`` (row k's
+contact forces) and ``/plant/events``; subscribes to the four ``/fuzzy/<joint>/command`` and
+``/disturbance/torques``. All numerics are the core :class:`~dualarm_sim.plant.Plant`'s.
+
+Timing (parameter ``timing_mode``, docs/interfaces.md):
+
+* ``lockstep``: the plant owns sim time. For k = 0..N it publishes s_k, waits for the four commands
+  and the disturbance *stamped t_k*, computes the interaction, and (k < N) integrates one period.
+  Exactly "One control step" of docs/architecture.md, so the result equals the in-process engine
+  bit for bit. Missing answers: the state is published again after ``resend_after_s`` (answers are
+  idempotent by stamp), and after ``lockstep_timeout_s`` the run ends with an error naming them.
+* ``realtime``: a wall-clock timer at dt integrates the last period with the latest command of each
+  joint (zero-order hold), then publishes the new state. A command (or disturbance) answering a state
+  more than ``watchdog_periods`` old is replaced by zero torque, with an event. The achieved period
+  (mean/max), missed deadlines and late commands are reported in the ``run_complete`` event.
+
+``/joint_states`` effort is the control torque applied over the period that ended at t_k (zero at
+k = 0), what a ``joint_state_broadcaster`` reports as measured effort.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty, Float64MultiArray, String
+
+from dualarm_msgs_util.conversions import (
+    JointStateWriter, MessageError, clock_msg, event_msg, labelled_msg, read_joint_state, step_of)
+from dualarm_msgs_util.layouts import INTERACTION_FIELDS
+from dualarm_msgs_util.names import (
+    CLOCK_TOPIC, DISTURBANCE_TORQUES_TOPIC, EVENTS_TOPIC, INTERACTION_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC,
+    PLANT_NODE, START_TOPIC, command_topic)
+from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, EVENTS_QOS, START_QOS
+from dualarm_msgs_util.robot import RobotParams, TaskParams
+from dualarm_msgs_util.runtime import EXIT_RUN_FAILED, GraphNode, main_for
+from dualarm_msgs_util.timing import stamp_ns, step_time
+
+from .params import PlantParams
+from .plant import make_plant
+
+#: Names of the sources the plant waits for in lockstep: the four joints and the disturbance.
+SOURCES = tuple(JOINT_NAMES) + ("disturbance",)
+
+
+class PlantNode(GraphNode):
+    ROLE = "plant"
+    DEFAULT_NAME = PLANT_NODE
+
+    def __init__(self, ros_args=(), *, context=None):
+        super().__init__(ros_args, context=context)
+        v = self.values
+        self.robot = RobotParams.from_values(v)
+        self.task = TaskParams.from_values(v)
+        self.plant = make_plant(self.robot, self.task, PlantParams.from_values(v))
+        self.dt = self.task.dt
+        self.n = self.task.n_steps
+        self.mode = v["timing_mode"]
+        self.timeout_s = v["lockstep_timeout_s"]
+        self.resend_s = v["resend_after_s"]
+        self.watchdog_periods = v["watchdog_periods"]
+        self.match_timeout_s = v["match_timeout_s"]
+
+        self._js = JointStateWriter(JOINT_NAMES)
+        self.pub_clock = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
+        self.pub_js = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
+        self.pub_inter = self.create_publisher(Float64MultiArray, INTERACTION_TOPIC, DATA_QOS)
+        self.pub_events = self.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
+        self._inter_msg = None
+        self.subs = []
+        for j, joint in enumerate(JOINT_NAMES):
+            self.subs.append(self.create_subscription(
+                JointState, command_topic(joint), lambda m, j=j: self._on_command(j, m), DATA_QOS))
+        self.subs.append(self.create_subscription(JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS))
+        self.create_subscription(Empty, START_TOPIC, self._on_start, START_QOS)
+
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.k: int | None = None          # step whose state is published and being answered
+        self.finished = False
+        self.applied = np.zeros(4)         # control torque over the period that ended at t_k
+        self.stats = {"resends": 0, "stale": 0, "duplicates": 0, "events": 0}
+        self._match_timer = None
+        self._match_t0 = 0.0
+        # lockstep
+        self._u = [None] * 4
+        self._d = None
+        self._step_t0 = 0.0
+        self._resent = False
+        self._loop_t0 = 0.0
+        self._loop_wall = None
+        # realtime
+        self._latest_u = [(-1, 0.0)] * 4           # (k answered, torque)
+        self._latest_d = (-1, np.zeros(4))
+        self._tripped = [False] * 5
+        self._late = [0] * 5
+        self._trips = [0] * 5
+        self._periods: list[float] = []
+        self._last_tick = None
+        self._rt_timer = None
+
+        self.get_logger().info(
+            f"plant model {self.plant.model}, {self.mode}, dt {self.dt:g} s, {self.n} steps; "
+            + ("waiting for the start trigger on " + START_TOPIC if v["start_on_trigger"] else "starting"))
+        if v["start_on_trigger"]:
+            self._started = False
+        else:
+            self._started = True
+            self._begin()
+        if self.mode == "lockstep":
+            self.create_timer(min(0.05, self.resend_s / 4, self.timeout_s / 4), self._lockstep_watch, clock=self.steady)
+
+    # -- start ---------------------------------------------------------------------------------------
+    def _on_start(self, _msg) -> None:
+        if self._started:
+            return
+        self._started = True
+        self._match_t0 = time.monotonic()
+        self._match_timer = self.create_timer(0.005, self._wait_matched, clock=self.steady)
+
+    def _unmatched(self) -> list[str]:
+        """Endpoints this node sees in the graph that its own publishers/subscriptions have not matched."""
+        out = []
+        for pub in (self.pub_js, self.pub_inter, self.pub_events):
+            seen = self.count_subscribers(pub.topic_name)
+            if pub.get_subscription_count() < seen:
+                out.append(f"{pub.topic_name}: {pub.get_subscription_count()}/{seen} subscribers matched")
+        for sub in self.subs:
+            seen = self.count_publishers(sub.topic_name)
+            if sub.get_publisher_count() < seen:
+                out.append(f"{sub.topic_name}: {sub.get_publisher_count()}/{seen} publishers matched")
+        return out
+
+    def _wait_matched(self) -> None:
+        missing = self._unmatched()
+        if missing and time.monotonic() - self._match_t0 < self.match_timeout_s:
+            return
+        if missing:
+            self.get_logger().warning("starting with unmatched endpoints: " + "; ".join(missing))
+        self._match_timer.cancel()
+        self.destroy_timer(self._match_timer)
+        self._begin()
+
+    def _begin(self) -> None:
+        self.plant.reset()
+        self.k = 0
+        self._loop_t0 = time.monotonic()
+        self._publish_state()
+        if self.mode == "realtime":
+            self._last_tick = time.monotonic()
+            self._rt_timer = self.create_timer(self.dt, self._tick, clock=self.steady)
+
+    # -- publishing ----------------------------------------------------------------------------------
+    def _publish_state(self) -> None:
+        s = self.plant.state
+        ns = stamp_ns(self.k, self.dt)
+        self.pub_clock.publish(clock_msg(ns))
+        self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
+        self._step_t0 = time.monotonic()
+        self._resent = False
+
+    def _publish_interaction(self, k: int, inter, s) -> None:
+        vals = [step_time(k, self.dt), inter.F1, inter.F2, inter.Fs1y, inter.Fs2y, inter.friction_margin,
+                inter.mismatch[0], inter.mismatch[1], 1.0 if s.grasped else 0.0, s.load_pos[0], s.load_pos[1]]
+        self._inter_msg = labelled_msg(INTERACTION_FIELDS, vals, self._inter_msg)
+        self.pub_inter.publish(self._inter_msg)
+
+    def _event(self, t: float, kind: str, detail: dict) -> None:
+        self.stats["events"] += 1
+        self.pub_events.publish(event_msg(t, kind, detail))
+
+    def _publish_step_events(self, events) -> None:
+        for ev in events:
+            self._event(ev.t, ev.kind, ev.detail)
+
+    # -- receiving -----------------------------------------------------------------------------------
+    def _check(self, topic: str, msg: JointState, names) -> tuple[int, np.ndarray] | None:
+        try:
+            k = step_of(msg.header.stamp, self.dt)
+            (effort,) = read_joint_state(msg, names, ("effort",))
+        except MessageError as exc:
+            self.reject(topic, exc)
+            return None
+        return k, effort
+
+    def _on_command(self, j: int, msg: JointState) -> None:
+        got = self._check(command_topic(JOINT_NAMES[j]), msg, [JOINT_NAMES[j]])
+        if got is None:
+            return
+        k, effort = got
+        if self.mode == "realtime":
+            if k > self._latest_u[j][0] and (self.k is None or k <= self.k):
+                self._latest_u[j] = (k, float(effort[0]))
+            elif self.k is not None and k > self.k:
+                self.reject(command_topic(JOINT_NAMES[j]), MessageError("future", f"stamp of step {k} > {self.k}"))
+            return
+        if not self._accept(command_topic(JOINT_NAMES[j]), k, self._u[j]):
+            return
+        self._u[j] = float(effort[0])
+        self._try_step()
+
+    def _on_disturbance(self, msg: JointState) -> None:
+        got = self._check(DISTURBANCE_TORQUES_TOPIC, msg, JOINT_NAMES)
+        if got is None:
+            return
+        k, effort = got
+        if self.mode == "realtime":
+            if k > self._latest_d[0] and (self.k is None or k <= self.k):
+                self._latest_d = (k, effort)
+            elif self.k is not None and k > self.k:
+                self.reject(DISTURBANCE_TORQUES_TOPIC, MessageError("future", f"stamp of step {k} > {self.k}"))
+            return
+        if not self._accept(DISTURBANCE_TORQUES_TOPIC, k, self._d):
+            return
+        self._d = effort
+        self._try_step()
+
+    def _accept(self, topic: str, k: int, current) -> bool:
+        """Lockstep: is an answer stamped step k the one the plant waits for?"""
+        if self.k is None or self.finished or k < self.k:
+            self.stats["stale"] += 1          # an answer to an old state (e.g. after a resend)
+            return False
+        if k > self.k:
+            self.reject(topic, MessageError("future", f"answer for step {k} while the plant is at step {self.k}"))
+            return False
+        if current is not None:
+            self.stats["duplicates"] += 1     # the same answer twice (a resend crossed it)
+            return False
+        return True
+
+    # -- lockstep ------------------------------------------------------------------------------------
+    def _try_step(self) -> None:
+        if self._d is None or any(u is None for u in self._u):
+            return
+        u = np.array(self._u)
+        d = self._d
+        self._u = [None] * 4
+        self._d = None
+        self._advance(u, d)
+
+    def _advance(self, u: np.ndarray, d: np.ndarray) -> None:
+        """Row k: interaction at s_k with (u, d); then integrate unless k = N."""
+        k = self.k
+        s = self.plant.state
+        inter = self.plant.interaction(u, d)
+        self._publish_interaction(k, inter, s)
+        if k < self.n:
+            self._publish_step_events(self.plant.step(u, d))
+            self.applied = u
+            self.k = k + 1
+            self._publish_state()
+        else:
+            self._finish()
+
+    def _missing(self) -> list[str]:
+        out = [f"{command_topic(j)} ({j}_controller)" for j, u in zip(JOINT_NAMES, self._u) if u is None]
+        if self._d is None:
+            out.append(f"{DISTURBANCE_TORQUES_TOPIC} (disturbance)")
+        return out
+
+    def _lockstep_watch(self) -> None:
+        if self.k is None or self.finished or self.exit_request is not None:
+            return
+        waited = time.monotonic() - self._step_t0
+        if waited > self.timeout_s:
+            missing = ", ".join(self._missing())
+            msg = (f"lockstep timeout: step {self.k} (t = {step_time(self.k, self.dt):.6g} s) waited "
+                   f"{waited:.1f} s for {missing}")
+            self._event(step_time(self.k, self.dt), "lockstep_timeout", {"step": self.k, "missing": self._missing()})
+            self.publish_diagnostics(stamp_ns(self.k, self.dt), message=msg, final=True)
+            self.request_exit(EXIT_RUN_FAILED, msg)
+        elif waited > self.resend_s and not self._resent:
+            # Publish s_k again: answers are idempotent by stamp, so this only recovers a lost message.
+            self.stats["resends"] += 1
+            self.get_logger().warning(f"step {self.k}: no answer yet from {', '.join(self._missing())}; "
+                                      "publishing the state again")
+            s = self.plant.state
+            ns = stamp_ns(self.k, self.dt)
+            self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
+            self._resent = True
+
+    # -- realtime ------------------------------------------------------------------------------------
+    def _held(self, idx: int, k_ans: int, value):
+        """Zero-order hold with the watchdog: value, or zero when it answers a state too old."""
+        age = self.k - k_ans
+        if age >= 1:
+            self._late[idx] += 1          # the answer to s_k was not there at the deadline
+        name = JOINT_NAMES[idx] if idx < 4 else "disturbance"
+        if age > self.watchdog_periods:
+            if not self._tripped[idx]:
+                self._tripped[idx] = True
+                self._trips[idx] += 1
+                self._event(step_time(self.k, self.dt), "watchdog",
+                            {"source": name, "age_periods": age if k_ans >= 0 else None,
+                             "limit_periods": self.watchdog_periods})
+            return 0.0 if idx < 4 else np.zeros(4)
+        if self._tripped[idx]:
+            self._tripped[idx] = False
+            self._event(step_time(self.k, self.dt), "watchdog_recovered", {"source": name, "age_periods": age})
+        return value
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        self._periods.append(now - self._last_tick)
+        self._last_tick = now
+        u = np.array([self._held(j, *self._latest_u[j]) for j in range(4)])
+        d = np.asarray(self._held(4, *self._latest_d), dtype=float)
+        self._advance(u, d)
+
+    # -- end -----------------------------------------------------------------------------------------
+    def _finish(self) -> None:
+        self.finished = True
+        self._loop_wall = time.monotonic() - self._loop_t0
+        if self._rt_timer is not None:
+            self._rt_timer.cancel()
+        detail = {"steps": self.n, "timing_mode": self.mode, "loop_wall_s": self._loop_wall,
+                  **self.stats, "rejected": dict(self.rejected)}
+        if self.mode == "realtime":
+            p = np.array(self._periods) if self._periods else np.zeros(1)
+            detail.update({
+                "period_target_s": self.dt, "period_mean_s": float(p.mean()), "period_max_s": float(p.max()),
+                # a tick that came more than half a period late lost (at least) one deadline
+                "missed_deadlines": int(np.count_nonzero(p > 1.5 * self.dt)),
+                "late_answers": dict(zip(SOURCES, self._late)),
+                "watchdog_trips": dict(zip(SOURCES, self._trips)),
+                "sim_over_wall": float(self.n * self.dt / self._loop_wall) if self._loop_wall else None,
+            })
+        self._event(step_time(self.n, self.dt), "run_complete", detail)
+        self.publish_diagnostics(stamp_ns(self.n, self.dt), message="run complete", final=True)
+        self.get_logger().info(f"run complete: {self.n} steps in {self._loop_wall:.3f} s wall"
+                               + (f", period mean {detail['period_mean_s'] * 1e3:.3f} ms max "
+                                  f"{detail['period_max_s'] * 1e3:.3f} ms, {detail['missed_deadlines']} missed deadlines"
+                                  if self.mode == "realtime" else ""))
+
+    def diagnostics(self) -> dict:
+        d = super().diagnostics()
+        d.update({"step": self.k, **self.stats, "timing_mode": self.mode})
+        return d
+
+
+def main(argv=None) -> int:
+    return main_for(PlantNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
