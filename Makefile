@@ -5,9 +5,10 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results/latest
 
-.PHONY: run test bench surfaces clean venv
+.PHONY: run test bench surfaces figures clean venv
 
-$(STAMP): pyproject.toml
+# Editable installs copy the ament layout and params/ into the venv (setup.py), so a change there reinstalls.
+$(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* params/*.yaml params/scenarios/*.yaml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
@@ -15,14 +16,27 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# The main job: control surfaces, then the paper scenario through the ROS graph (separate processes,
+# lockstep) for both controllers on both plant models, recorded (MCAP bags) and reported.
 run: $(STAMP)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
+	$(BIN)/dualarm-run --engine ros --controller both --plant both --out $(OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 surfaces: $(STAMP)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
+
+# The PNGs embedded in the README (docs/figures/): from a default in-process run (bit-identical to
+# the lockstep ROS run, tests/test_ros_graph.py), so they can be regenerated in seconds.
+figures: $(STAMP)
+	$(BIN)/dualarm-run --engine inprocess --controller both --plant both --out results/figures --no-progress
+	$(BIN)/python -m dualarm_sim.bringup.readme_figures results/figures docs/figures
+
+# Wall time of the 4 s paper scenario per engine (not a test; writes results/bench/bench.json).
+bench: $(STAMP)
+	$(BIN)/python -m dualarm_sim.bringup.bench --out results/bench
 
 clean:
 	rm -rf $(VENV) build *.egg-info

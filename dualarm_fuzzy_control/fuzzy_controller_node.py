@@ -123,9 +123,9 @@ class FuzzyControllerNode(GraphNode):
 
     def _publish(self, k: int, u: float, terms) -> None:
         ns = stamp_ns(k, self.dt)
-        self.pub_cmd.publish(self._w.make(ns, effort=[u]))
+        self.send(self.pub_cmd, self._w.make(ns, effort=[u]))
         self._terms_msg = labelled_msg(TERMS_FIELDS, terms, self._terms_msg)
-        self.pub_terms.publish(self._terms_msg)
+        self.send(self.pub_terms, self._terms_msg)
 
     def diagnostics(self) -> dict:
         d = super().diagnostics()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import array
 import json
 import math
+import struct
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -225,3 +226,104 @@ def parse_diagnostic(status: DiagnosticStatus) -> dict:
         except ValueError:
             out[kv.key] = kv.value
     return out
+
+
+# --- raw CDR (XCDR1, what rmw_fastrtps sends) for the collector's bulk path ------------------------
+# The collector takes ~13 messages per control step; decoding the serialized bytes directly is several
+# times cheaper than building Python message objects. Only the two message shapes it reads are handled.
+
+def _align(off: int, a: int) -> int:
+    # CDR alignment counts from the end of the 4-byte encapsulation header
+    r = (off - 4) % a
+    return off if r == 0 else off + a - r
+
+
+def _endian(buf) -> str:
+    if len(buf) < 4 or buf[0] != 0 or buf[1] not in (0, 1):
+        raise MessageError("cdr", "not a CDR message (bad encapsulation header)")
+    return "<" if buf[1] == 1 else ">"
+
+
+def _u32(buf, off: int, e: str) -> tuple[int, int]:
+    off = _align(off, 4)
+    return struct.unpack_from(e + "I", buf, off)[0], off + 4
+
+
+def _string(buf, off: int, e: str) -> tuple[str, int]:
+    n, off = _u32(buf, off, e)
+    if n == 0 or off + n > len(buf):
+        raise MessageError("cdr", "truncated string")
+    return bytes(buf[off:off + n - 1]).decode("utf-8", "replace"), off + n
+
+
+def _doubles(buf, off: int, e: str) -> tuple[np.ndarray, int]:
+    n, off = _u32(buf, off, e)
+    if n == 0:
+        return np.empty(0), off
+    off = _align(off, 8)
+    if off + 8 * n > len(buf):
+        raise MessageError("cdr", "truncated double sequence")
+    return np.frombuffer(buf, dtype=e + "f8", count=n, offset=off).astype(np.float64), off + 8 * n
+
+
+def parse_joint_state_raw(buf) -> tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """(stamp ns, names, position, velocity, effort) of a serialized sensor_msgs/JointState."""
+    e = _endian(buf)
+    try:
+        sec, nsec = struct.unpack_from(e + "iI", buf, 4)
+        _, off = _string(buf, 12, e)                  # frame_id
+        n, off = _u32(buf, off, e)
+        names = []
+        for _ in range(n):
+            s, off = _string(buf, off, e)
+            names.append(s)
+        pos, off = _doubles(buf, off, e)
+        vel, off = _doubles(buf, off, e)
+        eff, off = _doubles(buf, off, e)
+    except struct.error:
+        raise MessageError("cdr", "truncated JointState") from None
+    return sec * _NS + nsec, names, pos, vel, eff
+
+
+def parse_labelled_raw(buf) -> tuple[str, np.ndarray]:
+    """(dim[0].label or '', data) of a serialized std_msgs/Float64MultiArray."""
+    e = _endian(buf)
+    try:
+        ndim, off = _u32(buf, 4, e)
+        lab = ""
+        for i in range(ndim):
+            s, off = _string(buf, off, e)
+            _, off = _u32(buf, off, e)                # size
+            _, off = _u32(buf, off, e)                # stride
+            if i == 0:
+                lab = s
+        _, off = _u32(buf, off, e)                    # data_offset
+        data, off = _doubles(buf, off, e)
+    except struct.error:
+        raise MessageError("cdr", "truncated Float64MultiArray") from None
+    return lab, data
+
+
+def check_labelled(lab: str, data: np.ndarray, fields: Sequence[str], allow_inf: Sequence[str] = ()) -> np.ndarray:
+    """The checks of :func:`read_labelled` on already decoded label and data."""
+    if lab != label(fields):
+        raise MessageError("layout", f"layout {lab!r} != expected {label(fields)!r}")
+    if len(data) != len(fields):
+        raise MessageError("length", f"data has {len(data)} values, expected {len(fields)}")
+    bad = ~np.isfinite(data)
+    if bad.any():
+        for i in np.flatnonzero(bad):
+            if fields[i] not in allow_inf or math.isnan(data[i]):
+                raise MessageError("non_finite", f"{fields[i]} = {data[i]!r} is not finite")
+    return data
+
+
+def check_joint_arrays(got_names: Sequence[str], names: Sequence[str], *arrays) -> None:
+    """Names equal to ``names`` and every array of that length, finite (MessageError otherwise)."""
+    if list(got_names) != list(names):
+        raise MessageError("names", f"joint names {list(got_names)} != expected {list(names)}")
+    for a in arrays:
+        if len(a) != len(names):
+            raise MessageError("length", f"{len(a)} values for {len(names)} joints")
+        if not np.isfinite(a).all():
+            raise MessageError("non_finite", f"non-finite value in {a.tolist()}")

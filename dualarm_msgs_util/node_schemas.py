@@ -29,19 +29,29 @@ PLANT_NODE_SCHEMA = (
               "realtime: a joint's torque is zeroed (and an event reported) while its latest command answers a "
               "state more than this many control periods old; the same holds for the disturbance torques",
               min=1),
+    ParamSpec("real_time_factor", "double", 1.0,
+              "realtime: sim seconds per wall second; the step timer period is dt / real_time_factor (Gazebo's "
+              "real_time_factor). Below 1 gives a graph slower than the control rate time to answer",
+              min=0.0, max=10.0, exclusive_min=True),
     ParamSpec("start_on_trigger", "bool", True,
               "wait for a message on /plant/start (std_msgs/Empty) before sim time starts; false: start as soon "
               "as the node is up (e.g. run alone)"),
+    ParamSpec("clock_period_s", "double", 0.01,
+              "sim-time period of /clock (s): published at step 0, at every step whose time is a multiple of it, "
+              "and at t_end; a value <= dt publishes every step. Nothing in the graph runs on the node clock "
+              "(everything is matched by stamp), so a coarser /clock only spares every use_sim_time node a "
+              "wake-up per step (gazebo_ros' pub_clock_frequency, 100 Hz by default, did the same)", min=0.0),
     ParamSpec("match_timeout_s", "double", 5.0,
               "after the start trigger, wall time the plant waits until every subscriber it sees in the graph is "
               "matched to its publishers before it publishes step 0 (s)", min=0.0),
 )
 
 TRAJECTORY_NODE_SCHEMA = (
-    ParamSpec("lookahead_steps", "int", 1,
-              "the reference depends only on time: on the state of step k the node publishes the reference of "
-              "steps k+1 .. k+lookahead_steps (and of step k itself when it was not sent yet), so it is no hop "
-              "in the control loop", min=1, max=1000),
+    ParamSpec("lookahead_steps", "int", 50,
+              "the reference depends only on time, so it is no hop in the control loop: the node keeps the "
+              "references of up to lookahead_steps steps ahead of the latest state published, sending them in "
+              "batches (at least every lookahead_steps/2 steps); the controllers match them by stamp",
+              min=1, max=500),
 )
 
 CONTROLLER_NODE_SCHEMA = (

@@ -20,7 +20,7 @@ import signal
 import sys
 import time
 from collections import Counter
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,6 +28,7 @@ from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from .conversions import MessageError, diagnostic_msg
@@ -35,6 +36,13 @@ from .names import DIAGNOSTICS_TOPIC
 from .params import ParamError, ParamSpec, overrides_from_args, params_files_from_args, resolve_node_params
 from .qos import DIAGNOSTICS_QOS
 from .ros_params import EXIT_BAD_PARAMS, declare_from_schema, fail, ros_args_of
+
+_PARAM_TYPES = {
+    "double": Parameter.Type.DOUBLE, "int": Parameter.Type.INTEGER, "bool": Parameter.Type.BOOL,
+    "string": Parameter.Type.STRING, "double_array": Parameter.Type.DOUBLE_ARRAY,
+    "int_array": Parameter.Type.INTEGER_ARRAY, "bool_array": Parameter.Type.BOOL_ARRAY,
+    "string_array": Parameter.Type.STRING_ARRAY,
+}
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -51,12 +59,12 @@ def node_name_from_args(ros_args: Sequence[str], default: str) -> str:
     return name
 
 
-def precheck(ros_args: Sequence[str], node_name: str, schema: Sequence[ParamSpec]) -> None:
+def precheck(ros_args: Sequence[str], node_name: str, schema: Sequence[ParamSpec]) -> dict[str, Any]:
     """Resolve the node's params files and ``-p`` overrides before rclpy reads them (ParamError
-    naming file, key and value)."""
+    naming file, key and value); returns ``{name: value}`` for every parameter of ``schema``."""
     known = {s.name for s in schema}
     own = {k: v for k, v in overrides_from_args(ros_args).items() if k in known}
-    resolve_node_params(params_files_from_args(ros_args), node_name, schema, own)
+    return resolve_node_params(params_files_from_args(ros_args), node_name, schema, own).values
 
 
 def node_schema(role: str) -> tuple[ParamSpec, ...]:
@@ -64,6 +72,11 @@ def node_schema(role: str) -> tuple[ParamSpec, ...]:
     from dualarm_sim.bringup.schemas import graph_schemas
     from .names import CONTROLLER_NODES
     return graph_schemas()[CONTROLLER_NODES[0] if role == "controller" else role]
+
+
+def typed_parameters(schema: Sequence[ParamSpec], values: dict[str, Any]) -> list[Parameter]:
+    """``values`` as rclpy Parameters of the schema's declared types (an empty list stays typed)."""
+    return [Parameter(s.name, _PARAM_TYPES[s.kind], values[s.name]) for s in schema if s.name in values]
 
 
 class GraphNode(Node):
@@ -83,8 +96,13 @@ class GraphNode(Node):
             ros_args = ["--ros-args"] + ros_args
         name = node_name_from_args(ros_args, self.DEFAULT_NAME)
         self.schema = node_schema(self.ROLE)
-        precheck(ros_args, name, self.schema)
-        super().__init__(name, context=context, cli_args=ros_args or None, use_global_arguments=False)
+        resolved = precheck(ros_args, name, self.schema)
+        # Our resolution (files in order, ``/**`` then the node's section, then ``-p``) is the one
+        # the in-process engine uses; rcl orders sections by first appearance across files, so a
+        # ``-p`` override loses against a node section that follows an earlier ``/**`` section.
+        # Passing the resolved values as overrides makes the node see exactly what was checked.
+        super().__init__(name, context=context, cli_args=ros_args or None, use_global_arguments=False,
+                         parameter_overrides=typed_parameters(self.schema, resolved))
         self.values = declare_from_schema(self, self.schema, ros_args)
         #: Set by the node when its process should stop: (exit code, message).
         self.exit_request: tuple[int, str] | None = None
@@ -92,6 +110,52 @@ class GraphNode(Node):
         self.rejected: Counter = Counter()
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
         self._last_reject_log = 0.0
+        self._ready_pubs: set = set()
+        self._pending: list = []            # (publisher, message copy) waiting for their subscribers to match
+        self._pending_t0 = 0.0
+        self._pending_timer = None
+
+    # -- publishing before everything is matched ------------------------------------------------------
+    #: Wall time a first message waits for its subscribers to match before it is sent anyway (s).
+    MATCH_WAIT_S = 2.0
+
+    def _matched(self, pub) -> bool:
+        # Discovery of a remote reader updates the graph and the writer's matching separately; a
+        # volatile sample written in between is lost for that reader. So: every subscriber this
+        # node sees must be matched (and at least one).
+        return pub.get_subscription_count() >= max(1, self.count_subscribers(pub.topic_name))
+
+    def send(self, pub, msg) -> None:
+        """Publish ``msg`` once ``pub``'s subscribers are matched (checked until the first time they
+        are, then never again); until then messages are queued in order, copied."""
+        if pub in self._ready_pubs:
+            pub.publish(msg)
+            return
+        if not self._pending and self._matched(pub):
+            self._ready_pubs.add(pub)
+            pub.publish(msg)
+            return
+        import copy
+        if not self._pending:
+            self._pending_t0 = time.monotonic()
+        self._pending.append((pub, copy.deepcopy(msg)))
+        if self._pending_timer is None:
+            from rclpy.clock import Clock, ClockType
+            self._pending_timer = self.create_timer(0.001, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _flush_pending(self) -> None:
+        give_up = time.monotonic() - self._pending_t0 > self.MATCH_WAIT_S
+        while self._pending:
+            pub, msg = self._pending[0]
+            if pub not in self._ready_pubs:
+                if not (give_up or self._matched(pub)):
+                    return
+                self._ready_pubs.add(pub)
+            pub.publish(msg)
+            self._pending.pop(0)
+        self._pending_timer.cancel()
+        self.destroy_timer(self._pending_timer)
+        self._pending_timer = None
 
     # -- rejected messages ---------------------------------------------------------------------------
     def reject(self, topic: str, exc: Exception) -> None:
@@ -120,6 +184,9 @@ class GraphNode(Node):
             if code != EXIT_OK and message:
                 self.get_logger().error(message)
             self.exit_request = (code, message)
+            fut = getattr(self, "_exit_future", None)
+            if fut is not None and not fut.done():
+                fut.set_result(code)
 
     def drain(self, timeout_s: float = 1.0) -> None:
         """Wait (bounded) until every reliable subscriber acknowledged what this node published."""
@@ -161,17 +228,28 @@ def make_executor(context: Context | None = None):
         return SingleThreadedExecutor(context=context)
 
 
-def run_nodes(nodes: Sequence[GraphNode], executor, stop: _Stop | None = None,
+def run_nodes(nodes: Sequence[Node], executor, stop: _Stop | None = None,
               done: Callable[[], bool] | None = None, poll_s: float = 0.1) -> int:
     """Spin ``nodes`` until a signal, a node's exit request or ``done()``; returns the exit code
-    (the first non-zero request wins). Drains and destroys the nodes."""
+    (the first non-zero request wins).
+
+    The executor runs its own loop (``spin_until_future_complete``) and comes back to Python every
+    ``poll_s`` or at once when a node calls :meth:`GraphNode.request_exit`: ``spin()`` would never
+    come back (it holds the GIL, so no signal handler could run), and ``spin_once`` per event costs
+    Python overhead on every message.
+    """
+    from rclpy.task import Future
+
+    wake = Future()
+    for n in nodes:
+        n._exit_future = wake
     code = EXIT_OK
     try:
         while rclpy.ok():
-            executor.spin_once(timeout_sec=poll_s)
+            executor.spin_until_future_complete(wake, timeout_sec=poll_s)
             if stop is not None and stop.signal is not None:
                 break
-            reqs = [n.exit_request for n in nodes if n.exit_request is not None]
+            reqs = [n.exit_request for n in nodes if getattr(n, "exit_request", None) is not None]
             if reqs:
                 bad = [r for r in reqs if r[0] != EXIT_OK]
                 code = bad[0][0] if bad else EXIT_OK

@@ -72,9 +72,9 @@ class DisturbanceNode(GraphNode):
             self.publish_diagnostics(stamp_ns(k, self.dt), message="run complete", final=True)
 
     def _publish(self, k: int, total, components) -> None:
-        self.pub_torques.publish(self._w.make(stamp_ns(k, self.dt), effort=total))
+        self.send(self.pub_torques, self._w.make(stamp_ns(k, self.dt), effort=total))
         self._comp_msg = labelled_msg(DISTURBANCE_FIELDS, components, self._comp_msg)
-        self.pub_components.publish(self._comp_msg)
+        self.send(self.pub_components, self._comp_msg)
 
     def diagnostics(self) -> dict:
         d = super().diagnostics()

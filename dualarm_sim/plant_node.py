@@ -25,7 +25,6 @@ k = 0), what a ``joint_state_broadcaster`` reports as measured effort.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 
@@ -69,7 +68,9 @@ class PlantNode(GraphNode):
         self.timeout_s = v["lockstep_timeout_s"]
         self.resend_s = v["resend_after_s"]
         self.watchdog_periods = v["watchdog_periods"]
+        self.period_s = self.dt / v["real_time_factor"]     # realtime: wall period of a step
         self.match_timeout_s = v["match_timeout_s"]
+        self.clock_every = max(1, int(round(v["clock_period_s"] / self.dt)))
 
         self._js = JointStateWriter(JOINT_NAMES)
         self.pub_clock = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
@@ -157,13 +158,14 @@ class PlantNode(GraphNode):
         self._publish_state()
         if self.mode == "realtime":
             self._last_tick = time.monotonic()
-            self._rt_timer = self.create_timer(self.dt, self._tick, clock=self.steady)
+            self._rt_timer = self.create_timer(self.period_s, self._tick, clock=self.steady)
 
     # -- publishing ----------------------------------------------------------------------------------
     def _publish_state(self) -> None:
         s = self.plant.state
         ns = stamp_ns(self.k, self.dt)
-        self.pub_clock.publish(clock_msg(ns))
+        if self.k % self.clock_every == 0 or self.k == self.n:
+            self.pub_clock.publish(clock_msg(ns))
         self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
         self._step_t0 = time.monotonic()
         self._resent = False
@@ -327,9 +329,9 @@ class PlantNode(GraphNode):
         if self.mode == "realtime":
             p = np.array(self._periods) if self._periods else np.zeros(1)
             detail.update({
-                "period_target_s": self.dt, "period_mean_s": float(p.mean()), "period_max_s": float(p.max()),
+                "period_target_s": self.period_s, "period_mean_s": float(p.mean()), "period_max_s": float(p.max()),
                 # a tick that came more than half a period late lost (at least) one deadline
-                "missed_deadlines": int(np.count_nonzero(p > 1.5 * self.dt)),
+                "missed_deadlines": int(np.count_nonzero(p > 1.5 * self.period_s)),
                 "late_answers": dict(zip(SOURCES, self._late)),
                 "watchdog_trips": dict(zip(SOURCES, self._trips)),
                 "sim_over_wall": float(self.n * self.dt / self._loop_wall) if self._loop_wall else None,

@@ -6,9 +6,9 @@
 Publishes ``/reference/joint_states`` (position q_ref rad, velocity dq_ref rad/s, effort = grip
 feed-forward N m, stamped with the time t_k it is the reference for). The reference depends only on
 time, so it is not a hop of the control loop: on the state of step k (``/joint_states``) the node
-publishes the references of steps k+1 .. k+lookahead_steps ahead (and of step k itself when it has
-not sent it yet, i.e. at step 0). A state seen again (the plant resends after a lost message)
-makes it send k .. k+lookahead again; the controllers keep one reference per stamp.
+makes sure the references of steps k .. k+lookahead_steps are out, sending them in batches (when
+fewer than lookahead_steps/2 steps are left ahead). A state seen again (the plant resends after a
+lost message) makes it send k .. k+lookahead again; the controllers keep one reference per stamp.
 
 The task is checked (``TrajectoryGenerator.check``) at start-up: a task out of reach stops the node
 with the error.
@@ -52,7 +52,7 @@ class TrajectoryNode(GraphNode):
 
     def publish_reference(self, k: int) -> None:
         r = self.gen.sample(step_time(k, self.dt))
-        self.pub.publish(self._w.make(stamp_ns(k, self.dt), r.q, r.dq, r.tau_ff))
+        self.send(self.pub, self._w.make(stamp_ns(k, self.dt), r.q, r.dq, r.tau_ff))
         self.published += 1
 
     def _on_state(self, msg: JointState) -> None:
@@ -66,11 +66,17 @@ class TrajectoryNode(GraphNode):
         if k > self.n:
             self.reject(JOINT_STATES_TOPIC, MessageError("stamp", f"step {k} is beyond t_end (step {self.n})"))
             return
-        first = k if k <= self.last_state else max(k, self.sent_upto + 1)   # again from k after a resend
-        last = min(k + self.lookahead, self.n)
-        for kk in range(first, last + 1):
-            self.publish_reference(kk)
-        self.sent_upto = max(self.sent_upto, last)
+        if k <= self.last_state:
+            first = k                                  # a resend: send k .. again
+        elif self.sent_upto - k > self.lookahead // 2:
+            first = None                               # enough references are out
+        else:
+            first = max(k, self.sent_upto + 1)
+        if first is not None:
+            last = min(k + self.lookahead, self.n)
+            for kk in range(first, last + 1):
+                self.publish_reference(kk)
+            self.sent_upto = max(self.sent_upto, last)
         if k == self.n and self.last_state < self.n:
             self.publish_diagnostics(stamp_ns(k, self.dt), message="reference complete", final=True)
         self.last_state = max(self.last_state, k)

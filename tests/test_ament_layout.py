@@ -92,16 +92,33 @@ def _manifest(pkg: str) -> ET.Element:
     return ET.parse(path).getroot()
 
 
-def _imports(pkg: str) -> set[str]:
-    """Top-level modules imported anywhere in the Python package ``pkg``."""
-    names: set[str] = set()
+def _imports(pkg: str) -> tuple[set[str], set[str]]:
+    """Top-level modules imported in the Python package ``pkg``: (at module level, anywhere).
+
+    An import inside a function body is lazy; that is how a dependency cycle between two of our
+    packages is kept out of import time (dualarm_msgs_util.runtime -> dualarm_sim.bringup.schemas).
+    """
+    eager: set[str] = set()
+    every: set[str] = set()
+
+    def names(node):
+        if isinstance(node, ast.Import):
+            return {a.name.split(".")[0] for a in node.names}
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            return {node.module.split(".")[0]}
+        return set()
+
     for f in (ROOT / pkg).rglob("*.py"):
-        for node in ast.walk(ast.parse(f.read_text(), filename=str(f))):
-            if isinstance(node, ast.Import):
-                names.update(a.name.split(".")[0] for a in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names.add(node.module.split(".")[0])
-    return names
+        tree = ast.parse(f.read_text(), filename=str(f))
+        for node in ast.walk(tree):
+            every |= names(node)
+        stack = list(tree.body)
+        while stack:  # module level, including if/try blocks and class bodies, but not functions
+            node = stack.pop()
+            eager |= names(node)
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                stack.extend(c for c in ast.iter_child_nodes(node) if isinstance(c, ast.stmt))
+    return eager, every
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)
@@ -119,10 +136,11 @@ def test_package_xml_format3_with_real_dependencies(pkg, ament_env):
     ours = set(PACKAGES)
     for d in deps:  # every declared dependency is a real installed ROS package, one of ours, or a known key
         assert d in ros_index or d in PY_KEYS, f"{pkg}/package.xml: exec_depend {d!r} is not installed"
-    used = _imports(pkg)
-    ros_used = {m for m in used if m in ros_index and m != pkg}
-    for m in sorted(ros_used):  # every ROS package (ours included) the code imports is declared
+    eager, used = _imports(pkg)
+    for m in sorted(m for m in used if m in ros_index and m not in ours):  # every ROS package imported
         assert m in deps, f"{pkg} imports {m} but its package.xml does not exec_depend on it"
+    for m in sorted(m for m in eager if m in ours and m != pkg):  # ours, when imported at import time
+        assert m in deps, f"{pkg} imports {m} at module level but does not exec_depend on it"
     for d in deps & (ros_index - ours - {"rclpy"}):  # no message package declared that is never used
         assert d in used, f"{pkg}/package.xml declares {d} which no module of {pkg} imports"
     for key, mod in PY_KEYS.items():
@@ -265,3 +283,15 @@ def test_wheel_carries_the_layout(tmp_path):
         assert (i.external_attr >> 16) & 0o111, f"lib/{pkg}/{exe} not executable in the wheel"
     assert "share/dualarm_sim/params/robot.yaml" in info
     assert "share/dualarm_sim/params/scenarios/paper.yaml" in info
+
+
+def test_our_dependency_graph_is_acyclic():
+    """colcon/rosdep refuse a dependency cycle between packages."""
+    deps = {pkg: {e.text for e in ET.parse(ROOT / "ament" / pkg / "package.xml").getroot().findall("exec_depend")}
+            & set(PACKAGES) for pkg in PACKAGES}
+    done: list[str] = []
+    while len(done) < len(PACKAGES):
+        ready = [p for p in PACKAGES if p not in done and deps[p] <= set(done)]
+        assert ready, f"dependency cycle among {set(PACKAGES) - set(done)}: {deps}"
+        done += ready
+    assert done[0] == "dualarm_msgs_util"

@@ -27,13 +27,13 @@ from typing import Any, Mapping
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
 
 from dualarm_msgs_util.conversions import (
-    MessageError, parse_diagnostic, parse_event, read_joint_state, read_labelled, step_of)
+    MessageError, check_joint_arrays, check_labelled, parse_diagnostic, parse_event, parse_joint_state_raw,
+    parse_labelled_raw)
 from dualarm_msgs_util.layouts import DISTURBANCE_FIELDS, INTERACTION_FIELDS, TERMS_FIELDS
 from dualarm_msgs_util.names import (
     COLLECTOR_NODE, DIAGNOSTICS_TOPIC, DISTURBANCE_COMPONENTS_TOPIC, EVENTS_TOPIC, INTERACTION_TOPIC, JOINT_NAMES,
@@ -42,6 +42,7 @@ from dualarm_msgs_util.params import WILDCARD, resolve_node_params
 from dualarm_msgs_util.qos import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
+from dualarm_msgs_util.timing import stamp_ns, step_index, step_time
 
 from .schemas import graph_schemas
 from .timeseries import TimeSeriesBuilder
@@ -65,9 +66,17 @@ def emit(line: str) -> None:
     sys.stdout.flush()
 
 
-class Collector(Node):
-    def __init__(self, cfg: Mapping[str, Any], *, context=None):
-        super().__init__(COLLECTOR_NODE, context=context, use_global_arguments=False)
+class Collector:
+    """The orchestrator's node. Not on an executor: :meth:`poll` takes every queued message of its
+    subscriptions in one go (raw CDR, decoded directly), so the collector wakes ~100 times a second
+    instead of once per message -- on a 2-core machine its CPU competes with the control loop's."""
+
+    def __init__(self, cfg: Mapping[str, Any], *, context=None, callbacks: bool = False):
+        #: callbacks: messages are handled by subscription callbacks of an executor the node is
+        #: added to (the composed process, where a polling reader would be starved by the busy
+        #: executor and lose samples); else taken in :meth:`poll`.
+        self.callbacks = callbacks
+        self.node = Node(COLLECTOR_NODE, context=context, use_global_arguments=False)
         self.cfg = dict(cfg)
         self.robot, self.task = robot_task(cfg["files"], cfg.get("overrides"))
         self.dt, self.n = self.task.dt, self.task.n_steps
@@ -86,39 +95,89 @@ class Collector(Node):
         self.plant_report: dict | None = None
         self.diagnostics: dict[str, dict] = {}
         self.next_row = 0
-        self.subs = [
-            self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS),
-            self.create_subscription(JointState, REFERENCE_TOPIC, self._on_reference, DATA_QOS),
-            self.create_subscription(Float64MultiArray, DISTURBANCE_COMPONENTS_TOPIC, self._on_disturbance, DATA_QOS),
-            self.create_subscription(Float64MultiArray, INTERACTION_TOPIC, self._on_interaction, DATA_QOS),
-            self.create_subscription(String, EVENTS_TOPIC, self._on_event, EVENTS_QOS),
+        #: realtime: the plant does not wait, so a controller may skip states; a row's torque is
+        #: then the one the plant applied over [t_k, t_k+1) (the effort of state k+1), and the
+        #: parts nobody answered are NaN.
+        self.realtime = cfg.get("timing_mode", "lockstep") == "realtime"
+        self.applied: dict[int, np.ndarray] = {}
+        self.filled_rows = 0
+        node = self.node
+        noop = lambda _m: None  # noqa: E731 - never called: messages are taken in poll()
+        cb = (lambda fn: fn) if callbacks else (lambda fn: noop)  # noqa: E731
+        raw = lambda typ, topic, fn: (node.create_subscription(typ, topic, cb(fn), DATA_QOS, raw=True), fn)  # noqa: E731
+        self.data_subs = [
+            raw(JointState, JOINT_STATES_TOPIC, self._on_state),
+            raw(JointState, REFERENCE_TOPIC, self._on_reference),
+            raw(Float64MultiArray, DISTURBANCE_COMPONENTS_TOPIC, self._on_disturbance),
+            raw(Float64MultiArray, INTERACTION_TOPIC, self._on_interaction),
         ]
         for j, joint in enumerate(JOINT_NAMES):
-            self.subs.append(self.create_subscription(
-                JointState, command_topic(joint), lambda m, j=j: self._on_command(j, m), DATA_QOS))
-            self.subs.append(self.create_subscription(
-                Float64MultiArray, terms_topic(joint), lambda m, j=j: self._on_terms(j, m), DATA_QOS))
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS)
-        self.pub_start = self.create_publisher(Empty, START_TOPIC, START_QOS)
-        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.data_subs.append(raw(JointState, command_topic(joint), lambda b, j=j: self._on_command(j, b)))
+            self.data_subs.append(raw(Float64MultiArray, terms_topic(joint), lambda b, j=j: self._on_terms(j, b)))
+        self.msg_subs = [
+            (node.create_subscription(String, EVENTS_TOPIC, cb(self._on_event), EVENTS_QOS), self._on_event),
+            (node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, cb(self._on_diagnostics), DIAGNOSTICS_QOS),
+             self._on_diagnostics),
+        ]
+        self.pub_start = node.create_publisher(Empty, START_TOPIC, START_QOS)
         self.t0 = time.monotonic()
         self.t_start: float | None = None
         self.t_rows_done: float | None = None
+        self._end_t0: float | None = None
+        self._next_graph_check = 0.0
         self.progress_every = max(1, self.n // 200)
-        self._graph_timer = self.create_timer(0.02, self._check_graph, clock=self.steady)
-        self._end_timer = None
+
+    def get_name(self) -> str:
+        return COLLECTOR_NODE
+
+    # -- the loop ----------------------------------------------------------------------------------
+    def poll(self) -> None:
+        """Take and handle every queued message; check the graph (before start) and the end."""
+        if not self.callbacks:
+            self._take_all()
+        self._rows()
+        now = time.monotonic()
+        if self.t_start is None and self.exit_request is None and now >= self._next_graph_check:
+            self._next_graph_check = now + 0.02
+            self._check_graph()
+        if (self.t_rows_done is not None or self.realtime) and self.plant_report is not None and not self.done:
+            self._end_check()
+
+    def _take_all(self) -> None:
+        for sub, fn in self.data_subs:
+            with sub.handle:
+                while True:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    fn(got[0])
+        for sub, fn in self.msg_subs:
+            with sub.handle:
+                while True:
+                    got = sub.handle.take_message(sub.msg_type, False)
+                    if got is None:
+                        break
+                    fn(got[0])
+
+    def run(self, stop=None, period_s: float = 0.005) -> int:
+        """Poll until done or failed (or a signal); the exit code."""
+        while self.exit_request is None and (stop is None or stop.signal is None) and rclpy.ok():
+            self.poll()
+            time.sleep(period_s)
+        return self.exit_request[0] if self.exit_request is not None else EXIT_OK
 
     # -- graph connection and start ----------------------------------------------------------------
     def missing_endpoints(self) -> list[str]:
         """What the graph still lacks: '<topic>: no publisher <node>' / 'no subscriber <node>' lines."""
         out = []
+        node = self.node
         for topic, spec in self.cfg["expect"].items():
-            pubs = {i.node_name for i in self.get_publishers_info_by_topic(topic)}
-            subs = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            pubs = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
+            subs = {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}
             out += [f"{topic}: no publisher {n}" for n in spec.get("pub", ()) if n not in pubs]
             out += [f"{topic}: no subscriber {n}" for n in spec.get("sub", ()) if n not in subs]
-        for sub in self.subs:
-            if sub.get_publisher_count() < 1:
+        for sub, _ in self.data_subs + self.msg_subs:
+            if sub.topic_name != DIAGNOSTICS_TOPIC and sub.get_publisher_count() < 1:
                 out.append(f"{sub.topic_name}: collector subscription not matched yet")
         if self.pub_start.get_subscription_count() < 1:
             out.append(f"{START_TOPIC}: start trigger not matched to the plant yet")
@@ -127,16 +186,14 @@ class Collector(Node):
     def _check_graph(self) -> None:
         missing = self.missing_endpoints()
         if not missing:
-            self._graph_timer.cancel()
             self.t_start = time.monotonic()
             self.pub_start.publish(Empty())
             emit(f"@@started {self.t_start - self.t0:.3f}")
             return
         if time.monotonic() - self.t0 > self.cfg.get("connect_timeout_s", 60.0):
-            self._graph_timer.cancel()
             msg = ("graph not connected after %.0f s: " % (time.monotonic() - self.t0)) + "; ".join(missing)
             emit("@@failed collector: " + msg)
-            self.get_logger().error(msg)
+            self.node.get_logger().error(msg)
             self.exit_request = (EXIT_RUN_FAILED, msg)
 
     # -- messages ----------------------------------------------------------------------------------
@@ -144,66 +201,68 @@ class Collector(Node):
         key = f"{topic}: {exc.reason}"
         self.rejected[key] = self.rejected.get(key, 0) + 1
         if self.rejected[key] == 1:
-            self.get_logger().warning(f"rejected a message on {topic}: {exc}")
+            self.node.get_logger().warning(f"rejected a message on {topic}: {exc}")
 
-    def _on_state(self, msg: JointState) -> None:
+    def _step(self, ns: int) -> int:
+        k = step_index(ns, self.dt)
+        if k < 0 or abs(ns - stamp_ns(k, self.dt)) > 1000:
+            raise MessageError("stamp", f"stamp {ns} ns is not on the control grid")
+        return k
+
+    def _joint_state(self, topic: str, raw, names, fields):
         try:
-            k = step_of(msg.header.stamp, self.dt)
-            q, dq = read_joint_state(msg, JOINT_NAMES, ("position", "velocity"))
+            ns, got, pos, vel, eff = parse_joint_state_raw(raw)
+            arrays = {"position": pos, "velocity": vel, "effort": eff}
+            sel = [arrays[f] for f in fields]
+            check_joint_arrays(got, names, *sel)
+            return self._step(ns), sel
         except MessageError as exc:
-            return self._reject(JOINT_STATES_TOPIC, exc)
-        if k >= self.next_row:
-            self.js.setdefault(k, (q, dq))
-            self._rows()
+            self._reject(topic, exc)
+            return None, None
 
-    def _on_reference(self, msg: JointState) -> None:
-        try:
-            k = step_of(msg.header.stamp, self.dt)
-            q, dq = read_joint_state(msg, JOINT_NAMES, ("position", "velocity"))
-        except MessageError as exc:
-            return self._reject(REFERENCE_TOPIC, exc)
-        if k >= self.next_row:
-            self.ref.setdefault(k, (q, dq))
-            self._rows()
+    def _on_state(self, raw) -> None:
+        k, a = self._joint_state(JOINT_STATES_TOPIC, raw, JOINT_NAMES, ("position", "velocity", "effort"))
+        if k is not None and k >= self.next_row:
+            self.js.setdefault(k, (a[0], a[1]))
+            if self.realtime and k >= 1:
+                self.applied.setdefault(k - 1, np.asarray(a[2], dtype=float))
 
-    def _on_command(self, j: int, msg: JointState) -> None:
-        try:
-            k = step_of(msg.header.stamp, self.dt)
-            (u,) = read_joint_state(msg, [JOINT_NAMES[j]], ("effort",))
-        except MessageError as exc:
-            return self._reject(command_topic(JOINT_NAMES[j]), exc)
-        if k >= self.next_row:
-            self.cmd[j].setdefault(k, u[0])
-            self._rows()
+    def _on_reference(self, raw) -> None:
+        k, a = self._joint_state(REFERENCE_TOPIC, raw, JOINT_NAMES, ("position", "velocity"))
+        if k is not None and k >= self.next_row:
+            self.ref.setdefault(k, (a[0], a[1]))
 
-    def _labelled(self, topic, msg, fields, allow_inf=()):
+    def _on_command(self, j: int, raw) -> None:
+        k, arrays = self._joint_state(command_topic(JOINT_NAMES[j]), raw, [JOINT_NAMES[j]], ("effort",))
+        if k is not None and k >= self.next_row:
+            self.cmd[j].setdefault(k, arrays[0][0])
+
+    def _labelled(self, topic, raw, fields, allow_inf=()):
         try:
-            v = read_labelled(msg, fields, allow_inf)
+            lab, data = parse_labelled_raw(raw)
+            v = check_labelled(lab, data, fields, allow_inf)
             k = int(round(v[0] / self.dt))
-            if abs(v[0] - k * self.dt) > 1e-9 or k < 0:
+            if k < 0 or abs(v[0] - step_time(k, self.dt)) > 1e-9:
                 raise MessageError("stamp", f"stamp_s = {v[0]!r} is not on the control grid")
         except MessageError as exc:
             self._reject(topic, exc)
             return None, None
         return k, v
 
-    def _on_terms(self, j: int, msg: Float64MultiArray) -> None:
-        k, v = self._labelled(terms_topic(JOINT_NAMES[j]), msg, TERMS_FIELDS)
+    def _on_terms(self, j: int, raw) -> None:
+        k, v = self._labelled(terms_topic(JOINT_NAMES[j]), raw, TERMS_FIELDS)
         if k is not None and k >= self.next_row:
             self.terms[j].setdefault(k, v)
-            self._rows()
 
-    def _on_disturbance(self, msg: Float64MultiArray) -> None:
-        k, v = self._labelled(DISTURBANCE_COMPONENTS_TOPIC, msg, DISTURBANCE_FIELDS)
+    def _on_disturbance(self, raw) -> None:
+        k, v = self._labelled(DISTURBANCE_COMPONENTS_TOPIC, raw, DISTURBANCE_FIELDS)
         if k is not None and k >= self.next_row:
             self.dist.setdefault(k, v)
-            self._rows()
 
-    def _on_interaction(self, msg: Float64MultiArray) -> None:
-        k, v = self._labelled(INTERACTION_TOPIC, msg, INTERACTION_FIELDS, allow_inf=("friction_margin_N",))
+    def _on_interaction(self, raw) -> None:
+        k, v = self._labelled(INTERACTION_TOPIC, raw, INTERACTION_FIELDS, allow_inf=("friction_margin_N",))
         if k is not None and k >= self.next_row:
             self.inter.setdefault(k, v)
-            self._rows()
 
     def _on_event(self, msg: String) -> None:
         try:
@@ -212,7 +271,6 @@ class Collector(Node):
             return self._reject(EVENTS_TOPIC, exc)
         if ev["kind"] == "run_complete":
             self.plant_report = ev["detail"]
-            self._maybe_end()
         elif ev["kind"] in NODE_REPORT_KINDS:
             self.node_events.append(ev)
         else:
@@ -225,50 +283,59 @@ class Collector(Node):
     # -- rows --------------------------------------------------------------------------------------
     def _complete(self, k: int) -> bool:
         return (k in self.js and k in self.ref and k in self.dist and k in self.inter
-                and all(k in c for c in self.cmd) and all(k in t for t in self.terms))
+                and all(k in c for c in self.cmd) and all(k in t for t in self.terms)
+                and (not self.realtime or k == self.n or k in self.applied))
 
-    def _rows(self) -> None:
-        while self.next_row <= self.n and self._complete(self.next_row):
+    def _rows(self, fill: bool = False) -> None:
+        """Assemble rows in order while complete; ``fill`` (realtime, at the end): also the rest,
+        with NaN for what never arrived."""
+        last = self.next_row
+        nan4 = np.full(4, np.nan)
+        while self.next_row <= self.n and (fill or self._complete(self.next_row)):
             k = self.next_row
-            q, dq = self.js.pop(k)
-            q_ref, dq_ref = self.ref.pop(k)
-            u = np.array([c.pop(k) for c in self.cmd])
-            terms = [t.pop(k) for t in self.terms]
-            d = self.dist.pop(k)
-            i = self.inter.pop(k)
+            if not self._complete(k):
+                self.filled_rows += 1
+            q, dq = self.js.pop(k, (nan4, nan4))
+            q_ref, dq_ref = self.ref.pop(k, (nan4, nan4))
+            cmd = np.array([c.pop(k, np.nan) for c in self.cmd])
+            u = self.applied.pop(k, cmd) if self.realtime else cmd
+            nan_terms = np.full(len(TERMS_FIELDS), np.nan)
+            terms = [t.pop(k, nan_terms) for t in self.terms]
+            d = self.dist.pop(k, np.full(len(DISTURBANCE_FIELDS), np.nan))
+            i = self.inter.pop(k, np.full(len(INTERACTION_FIELDS), np.nan))
             self.builder.add_row(
                 k, q=q, dq=dq, q_ref=q_ref, dq_ref=dq_ref, u=u,
                 u_pd=[t[1] for t in terms], u_pi=[t[2] for t in terms], u_ff=[t[3] for t in terms],
                 noise=d[1:5], elastic=d[5:9], F1=i[1], F2=i[2], Fs1y=i[3], Fs2y=i[4], friction_margin=i[5],
                 mismatch=(i[6], i[7]), grasped=bool(i[8] > 0.5), load_pos=(i[9], i[10]))
             self.next_row = k + 1
-            if k % self.progress_every == 0 or k == self.n:
-                if self.cfg.get("progress", True):
-                    emit(f"@@progress {k * self.dt:.6f}")
+        if self.next_row != last and self.cfg.get("progress", True):
+            emit(f"@@progress {(self.next_row - 1) * self.dt:.6f}")
         if self.next_row > self.n and self.t_rows_done is None:
             self.t_rows_done = time.monotonic()
-            self._maybe_end()
 
     # -- end ---------------------------------------------------------------------------------------
-    def _maybe_end(self) -> None:
-        if self.t_rows_done is None or self.plant_report is None or self._end_timer is not None:
-            return
-        # Give the responders a moment for their final diagnostics (their counters), then finish.
-        self._end_t0 = time.monotonic()
-        self._end_timer = self.create_timer(0.01, self._end_check, clock=self.steady)
-
     def _end_check(self) -> None:
+        # Give the responders a moment for their final diagnostics (their counters), then finish.
+        if self._end_t0 is None:
+            self._end_t0 = time.monotonic()
         want = set(self.cfg.get("diagnostics_from", ()))
         final = {n for n, d in self.diagnostics.items() if d.get("final")}
-        if not want <= final and time.monotonic() - self._end_t0 < self.cfg.get("final_wait_s", 2.0):
+        waited = time.monotonic() - self._end_t0 >= self.cfg.get("final_wait_s", 2.0)
+        if self.t_rows_done is None:           # realtime: rows some node never answered
+            if not waited:
+                return
+            self._rows(fill=True)
+        elif not want <= final and not waited:
             return
-        self._end_timer.cancel()
         self.write_result()
         self.done = True
         self.exit_request = (EXIT_OK, "")
 
     def result(self) -> dict:
         loop = (self.t_rows_done - self.t_start) if self.t_start is not None else None
+        if self.realtime and self.plant_report:
+            loop = self.plant_report.get("loop_wall_s", loop)
         diag_rejected = {n: d.get("rejected", {}) for n, d in self.diagnostics.items()}
         info = {
             "startup_wall_s": (self.t_start - self.t0) if self.t_start is not None else None,
@@ -277,6 +344,7 @@ class Collector(Node):
             "node_events": self.node_events,
             "diagnostics": self.diagnostics,
             "rejected_messages": {"collector": dict(self.rejected), **diag_rejected},
+            "incomplete_rows": self.filled_rows,
         }
         return {"series": self.builder.finish(), "events": self.events, "info": info}
 
@@ -289,9 +357,12 @@ class Collector(Node):
         tmp.replace(path)
         emit(f"@@done {path}")
 
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
 
 def main(argv=None) -> int:
-    from dualarm_msgs_util.runtime import _Stop, make_executor, run_nodes, shutdown_nodes
+    from dualarm_msgs_util.runtime import _Stop
     from rclpy.signals import SignalHandlerOptions
 
     argv = list(sys.argv if argv is None else argv)
@@ -302,13 +373,13 @@ def main(argv=None) -> int:
     stop = _Stop()
     stop.install()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = Collector(cfg)
-    ex = make_executor()
-    ex.add_node(node)
+    col = Collector(cfg)
     try:
-        code = run_nodes([node], ex, stop)
+        code = col.run(stop)
+    except KeyboardInterrupt:
+        code = EXIT_OK
     finally:
-        shutdown_nodes([node], ex, drain_s=0.2)
+        col.destroy()
         rclpy.try_shutdown()
     return code
 

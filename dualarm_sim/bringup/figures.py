@@ -52,8 +52,9 @@ def _first(runs: Mapping) -> str:
 
 
 def _mark_grasp(ax, t_grasp: float | None) -> None:
+    """A thin vertical line at the grasp time (end of the approach, start of the transport)."""
     if t_grasp is not None:
-        ax.axvline(t_grasp, color="0.5", lw=0.8, ls="-.", zorder=0)
+        ax.axvline(t_grasp, color="0.5", lw=0.8, ls="-.", zorder=0, label=f"grasp, t = {t_grasp:g} s")
 
 
 def _joint_grid(title: str, ylabel: str):
@@ -100,19 +101,19 @@ def _load_box(ax, centre, width, **kw):
     ax.add_patch(Rectangle((centre[0] - width / 2, centre[1] - h / 2), width, h, **kw))
 
 
-def fig8_tip_paths(runs: Mapping, robot: RobotParams, instants: Sequence[float] = (0.0, 1.0, 2.0, 2.2, 4.0)):
+def fig8_tip_paths(runs: Mapping, robot: RobotParams, instants: Sequence[float] = (0.0, 1.0, 2.0, 4.0)):
     """Tip paths of both arms (m) in the plane, the load at start and end, the load reference path,
     the arm bases, and both arms drawn at ``instants`` (s) (first controller of ``runs``)."""
     c0 = _first(runs)
     s = runs[c0]
     t = s["t_s"]
-    fig, ax = plt.subplots(figsize=(8.5, 8), constrained_layout=True)
-    ax.set_title(f"Fig. 8  Tip paths and load ({LABEL.get(c0, c0)}; arms drawn at "
-                 f"t = {', '.join(f'{x:g}' for x in instants)} s)")
+    fig, ax = plt.subplots(figsize=(11, 5.0), constrained_layout=True)
+    ax.set_title(f"Fig. 8  Tip paths of both arms and the load ({LABEL.get(c0, c0)} run)")
     instants = [x for x in instants if t[0] - 1e-9 <= x <= t[-1] + 1e-9]
+    cmap = plt.get_cmap("viridis")
     for n, ti in enumerate(instants):
         k = int(np.argmin(np.abs(t - ti)))
-        alpha = 0.25 + 0.6 * (n + 1) / max(len(instants), 1)
+        col = cmap(0.15 + 0.7 * n / max(len(instants) - 1, 1))
         for arm in (0, 1):
             j1, j2 = JOINT_NAMES[2 * arm], JOINT_NAMES[2 * arm + 1]
             q1, q2 = s[f"q_{j1}"][k], s[f"q_{j2}"][k]
@@ -120,17 +121,16 @@ def fig8_tip_paths(runs: Mapping, robot: RobotParams, instants: Sequence[float] 
             L1, L2 = robot.L[2 * arm], robot.L[2 * arm + 1]
             el = b + L1 * np.array([math.cos(q1), math.sin(q1)])
             tip = el + L2 * np.array([math.cos(q1 + q2), math.sin(q1 + q2)])
-            ax.plot([b[0], el[0], tip[0]], [b[1], el[1], tip[1]], "-o", color="0.35", alpha=alpha, lw=2.2,
-                    ms=4, label="arms at the marked instants" if (n == 0 and arm == 0) else None)
-            ax.annotate(f"{t[k]:g} s", tip, textcoords="offset points", xytext=(4, -10 if arm else 4),
-                        fontsize=7, color="0.3")
+            ax.plot([b[0], el[0], tip[0]], [b[1], el[1], tip[1]], "-o", color=col, alpha=0.55, lw=2.5,
+                    ms=4, label=f"arms at t = {t[k]:g} s" if arm == 0 else None, zorder=1)
     ax.plot(s["tip1_x_m"], s["tip1_y_m"], color="tab:orange", lw=1.8, label="tip of arm 1 (right)")
     ax.plot(s["tip2_x_m"], s["tip2_y_m"], color="tab:green", lw=1.8, label="tip of arm 2 (left)")
     for c in _order(runs)[1:]:
         ax.plot(runs[c]["tip1_x_m"], runs[c]["tip1_y_m"], ":", color="tab:orange", lw=1.2,
                 label=f"tips, {LABEL.get(c, c)}")
         ax.plot(runs[c]["tip2_x_m"], runs[c]["tip2_y_m"], ":", color="tab:green", lw=1.2)
-    ax.plot(s["load_ref_x_m"], s["load_ref_y_m"], **REF, label="load reference path (Eqs. 29-30)")
+    ax.plot(s["load_ref_x_m"], s["load_ref_y_m"], color="black", ls=":", lw=2.2, zorder=4,
+            label="load reference path (Eqs. 29-30)")
     ax.plot(s["load_x_m"], s["load_y_m"], color="tab:purple", lw=1.0, label="load centre")
     _load_box(ax, (s["load_x_m"][0], s["load_y_m"][0]), robot.d1, fill=False, ec="tab:purple", lw=1.5,
               label="load at start")
@@ -139,10 +139,10 @@ def fig8_tip_paths(runs: Mapping, robot: RobotParams, instants: Sequence[float] 
     for arm, mk in ((0, "s"), (1, "D")):
         b = robot.base(arm)
         ax.plot(b[0], b[1], mk, color="black", ms=9, label=f"base of arm {arm + 1}")
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(loc="lower left", fontsize=7, ncol=2)
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
     return fig
 
 
@@ -224,20 +224,40 @@ def fig11_forces(runs: Mapping, mg_over_2mu: float, events: Mapping | None = Non
     return fig
 
 
-def fig12_torques(runs: Mapping, t_grasp: float | None = None):
-    """Control torque u (N m) per joint of every run; for PI+PD also its PD, PI and feed-forward parts."""
-    fig, axes = _joint_grid("Fig. 12  Control torques", "torque (N m)")
+def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving mean of ``x`` over ``n`` samples, same length; NaN where the window is incomplete."""
+    x = np.asarray(x, dtype=float)
+    if n <= 1:
+        return x.copy()
+    out = np.full(len(x), np.nan)
+    if len(x) < n:
+        return out
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    lo = n // 2
+    out[lo:lo + len(x) - n + 1] = (c[n:] - c[:-n]) / n
+    return out
+
+
+def fig12_torques(runs: Mapping, t_grasp: float | None = None, mean_window_s: float = 0.01):
+    """Control torque u (N m) per joint of every run; for PI+PD also its PD, PI and feed-forward
+    parts. Torques are drawn sample by sample (light) and as a ``mean_window_s`` moving mean (bold):
+    a sample-to-sample oscillation would otherwise hide the mean course."""
+    fig, axes = _joint_grid(f"Fig. 12  Control torques (light: every sample; bold: {mean_window_s * 1e3:g} ms "
+                            "moving mean)", "torque (N m)")
     for ax, j in zip(axes, JOINT_NAMES):
         for c in _order(runs):
             s = runs[c]
-            ax.plot(s["t_s"], s[f"u_{j}"], STYLE.get(c, "-"), color=COLOR.get(c), lw=1.3,
-                    label=f"u, {LABEL.get(c, c)}")
-        if "pi_pd" in runs:
-            s = runs["pi_pd"]
-            ax.plot(s["t_s"], s[f"u_pd_{j}"], color="tab:olive", lw=0.8, alpha=0.9, label="PI+PD: PD part")
-            ax.plot(s["t_s"], s[f"u_pi_{j}"], color="tab:purple", lw=0.8, alpha=0.9, label="PI+PD: PI part")
-            if np.any(s[f"u_ff_{j}"] != 0.0):
-                ax.plot(s["t_s"], s[f"u_ff_{j}"], color="tab:brown", lw=0.8, ls=":", label="PI+PD: grip feed-forward")
+            t = s["t_s"]
+            n = max(1, int(round(mean_window_s / (t[1] - t[0])))) if len(t) > 1 else 1
+            ax.plot(t, s[f"u_{j}"], "-", color=COLOR.get(c), lw=0.5, alpha=0.25, zorder=1)
+            ax.plot(t, moving_mean(s[f"u_{j}"], n), STYLE.get(c, "-"), color=COLOR.get(c), lw=1.5, zorder=3,
+                    label=f"u (total), {LABEL.get(c, c)}")
+            if c == "pi_pd":
+                ax.plot(t, moving_mean(s[f"u_pd_{j}"], n), color="tab:olive", lw=1.0, zorder=4, label="PI+PD: PD part")
+                ax.plot(t, moving_mean(s[f"u_pi_{j}"], n), color="tab:purple", lw=1.0, zorder=4, label="PI+PD: PI part")
+                if np.any(s[f"u_ff_{j}"] != 0.0):
+                    ax.plot(t, moving_mean(s[f"u_ff_{j}"], n), color="tab:brown", lw=1.0, ls=":", zorder=4,
+                            label="PI+PD: grip feed-forward")
         _mark_grasp(ax, t_grasp)
         ax.set_title(JOINT_LABEL[j])
         ax.legend(loc="best", fontsize=7)

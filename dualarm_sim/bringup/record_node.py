@@ -255,6 +255,32 @@ class BagWriter:
         return self.path / f"{self.path.name}.mcap"
 
 
+def bag_counts(bag: str | Path) -> dict[str, int]:
+    """Messages per topic that the bag on disk holds now (from its ``metadata.yaml``, rewritten at
+    every checkpoint); {} while the bag does not exist yet."""
+    import yaml
+
+    meta = Path(bag) / "metadata.yaml"
+    try:
+        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+    except (FileNotFoundError, TypeError, KeyError):
+        return {}
+    return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
+
+
+def wait_for_counts(bag: str | Path, want: dict[str, int], timeout_s: float = 10.0, poll_s: float = 0.1) -> dict[str, int]:
+    """Wait until the bag on disk holds at least ``want[topic]`` messages of every topic, or
+    ``timeout_s`` passed; returns the last counts. For a supervisor: call it after the run finished
+    and before stopping the publishers, so that samples the recorder gets late (reliable DDS
+    repairs lost samples after a heartbeat period) are not lost with their writers."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        counts = bag_counts(bag)
+        if all(counts.get(t, 0) >= n for t, n in want.items()) or time.monotonic() >= deadline:
+            return counts
+        time.sleep(poll_s)
+
+
 # ---- the node --------------------------------------------------------------------------------------
 
 def subscription_qos(kind: str):
@@ -301,6 +327,24 @@ def make_recorder(bag: BagWriter, node_name: str = NODE_NAME, **node_kwargs):
     return node
 
 
+def drain(executor, bag: BagWriter, stop: dict, idle_s: float = 0.2, max_s: float = 5.0) -> int:
+    """After a stop signal, take what already waits in the subscriptions' queues: spin until no
+    message came for ``idle_s`` or ``max_s`` passed or a second signal arrives; returns the number
+    of messages taken. (A graph stopped together with the recorder leaves samples the DDS layer has
+    delivered but the executor has not taken yet.)"""
+    t0 = last = time.monotonic()
+    n0 = n = bag.message_count
+    while stop.get("count", 1) < 2:
+        executor.spin_once(timeout_sec=0.02)
+        now = time.monotonic()
+        if bag.message_count != n:
+            n, last = bag.message_count, now
+        elif now - last >= idle_s or now - t0 >= max_s:
+            break
+        bag.maybe_checkpoint()
+    return n - n0
+
+
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="dualarm-record", description=__doc__.split("\n\n")[0],
                                 epilog="ROS arguments go after --ros-args (e.g. -p use_sim_time:=true, "
@@ -310,6 +354,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="topics to record (default: every topic of the graph); other topics as NAME:pkg/msg/Type")
     p.add_argument("--checkpoint-period-s", type=float, default=0.5,
                    help="wall-clock period of crash-safe checkpoints (s); a SIGKILL loses at most this much")
+    p.add_argument("--drain-idle-s", type=float, default=0.2,
+                   help="after SIGINT/SIGTERM keep taking queued messages until none came for this long (s)")
+    p.add_argument("--drain-max-s", type=float, default=5.0,
+                   help="longest drain after a stop signal (s); a second signal stops at once")
     p.add_argument("--duration-s", type=float, default=None,
                    help="stop by itself after this wall-clock time (s)")
     return p.parse_args(argv)
@@ -331,10 +379,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"dualarm-record: {args.out} exists already; not overwriting", file=sys.stderr)
         return 2
 
-    stop = {"signal": None}
+    stop = {"signal": None, "count": 0}
 
     def on_signal(signum, _frame):
         stop["signal"] = signum
+        stop["count"] += 1
 
     # Our own handlers: the loop below notices the flag within one spin timeout and closes the bag.
     rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
@@ -358,6 +407,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         while stop["signal"] is None and rclpy.ok() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
             bag.maybe_checkpoint()
+        if stop["signal"] is not None:
+            n_drained = drain(executor, bag, stop, idle_s=args.drain_idle_s, max_s=args.drain_max_s)
+            if n_drained:
+                print(f"dualarm-record: took {n_drained} queued messages after the stop signal", flush=True)
     except KeyboardInterrupt:
         pass
     finally:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -47,6 +48,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--composed", action="store_true", help="ros engine: all nodes in one process on one executor")
     p.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep",
                    help="ros engine: plant timing mode (default lockstep)")
+    p.add_argument("--real-time-factor", type=float, default=None,
+                   help="ros engine, realtime: sim seconds per wall second (plant parameter real_time_factor)")
     p.add_argument("--domain-id", type=int, default=None, help="ros engine: ROS_DOMAIN_ID (default: chosen per run)")
     p.add_argument("--no-record", action="store_true", help="ros engine: do not record a bag")
     p.add_argument("--no-report", action="store_true", help="do not build report.md and the figures")
@@ -58,17 +61,18 @@ def _progress_bar(desc: str, t_end: float, enabled: bool):
     if not enabled:
         return None, None
     from tqdm import tqdm
-    bar = tqdm(total=round(t_end, 6), desc=desc, unit="s(sim)", leave=False,
+    bar = tqdm(total=round(t_end, 6), desc=desc, unit="s(sim)", leave=False, mininterval=0.5,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim [{elapsed}<{remaining}]")
 
     def update(t: float):
-        bar.n = round(min(t, t_end), 6)
-        bar.refresh()
+        bar.update(round(min(t, t_end), 6) - bar.n)
     return bar, update
 
 
 def run_one(engine: str, files, plant: str, controller: str, out_dir: Path, args) -> EngineResult:
     overrides = node_overrides(plant, controller, args.t_end)
+    if args.real_time_factor is not None:
+        overrides.setdefault("plant", {})["real_time_factor"] = float(args.real_time_factor)
     if engine == "inprocess":
         comp = Components.from_files(files, overrides)
         bar, update = _progress_bar(f"{plant}/{controller}", comp.task.t_end, not args.no_progress)
@@ -96,8 +100,15 @@ def summary_lines(doc: dict) -> list[str]:
     return lines
 
 
+def _interrupt(signum, _frame):
+    # SIGTERM / SIGHUP end the run like Ctrl-C: every started process is stopped and reaped.
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     files = default_param_files(args.scenario) + list(args.params)
     try:
         check_files(files, graph_schemas())
