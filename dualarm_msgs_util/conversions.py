@@ -162,16 +162,9 @@ def read_labelled(msg: Float64MultiArray, fields: Sequence[str], allow_inf: Sequ
     if len(dims) != 1 or dims[0].label != label(fields) or dims[0].size != len(fields):
         got = dims[0].label if len(dims) == 1 else f"{len(dims)} dimensions"
         raise MessageError("layout", f"layout {got!r} != expected {label(fields)!r}")
-    if len(msg.data) != len(fields):
-        raise MessageError("length", f"data has {len(msg.data)} values, expected {len(fields)}")
     a = np.frombuffer(msg.data, dtype=np.float64).copy() if isinstance(msg.data, array.array) \
         else np.asarray(msg.data, dtype=float)
-    bad = ~np.isfinite(a)
-    if bad.any():
-        for i in np.flatnonzero(bad):
-            if fields[i] not in allow_inf or math.isnan(a[i]):
-                raise MessageError("non_finite", f"{fields[i]} = {a[i]!r} is not finite")
-    return a
+    return check_labelled(dims[0].label, a, fields, allow_inf)
 
 
 def float_array_msg(values) -> Float64MultiArray:

@@ -22,8 +22,8 @@ PLANT_NODE_SCHEMA = (
               "lockstep: wall time the plant waits for the commands and the disturbance of one step before it "
               "ends the run with an error naming what is missing (s)", min=0.0, exclusive_min=True),
     ParamSpec("resend_after_s", "double", 1.0,
-              "lockstep: wall time after which the plant publishes the state of a step again when answers are "
-              "missing (answers are idempotent by stamp, so a lost message costs time, never a result) (s)",
+              "lockstep: wall time after which (and then every such interval) the plant publishes the state of a "
+              "step again when answers are missing (answers are idempotent by stamp, so a lost message costs time, never a result) (s)",
               min=0.0, exclusive_min=True),
     ParamSpec("watchdog_periods", "int", 10,
               "realtime: a joint's torque is zeroed (and an event reported) while its latest command answers a "

@@ -19,7 +19,9 @@ Errors are :class:`ParamError` and name the file, the key and the value.
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -285,3 +287,27 @@ def overrides_from_args(args: Iterable[str]) -> dict[str, Any]:
             name, text = args[i + 1].split(":=", 1)
             out[name] = yaml.safe_load(text)
     return out
+
+
+_YAML_WORDS = {"y", "n", "yes", "no", "true", "false", "on", "off", "null"}
+
+
+def yaml_text(value) -> str:
+    """``value`` as it is written in a params file (YAML flow style that PyYAML reads back as the
+    same typed value: ``1.0e-06`` for a float, ``true`` for a bool, ``[a, b]`` for a list)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        s = repr(value)
+        mant, _, exp = s.partition("e")
+        if exp and "." not in mant:
+            s = f"{mant}.0e{exp}"         # PyYAML reads 1e-06 as a string, 1.0e-06 as a float
+        return s
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(yaml_text(v) for v in value) + "]"
+    s = str(value)
+    # plain only when YAML surely reads it back as this string; otherwise double-quoted (JSON is YAML)
+    plain = re.fullmatch(r"[A-Za-z_][A-Za-z0-9_./-]*", s) and s.lower() not in _YAML_WORDS
+    return s if plain else json.dumps(s)

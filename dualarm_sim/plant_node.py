@@ -96,7 +96,7 @@ class PlantNode(GraphNode):
         self._u = [None] * 4
         self._d = None
         self._step_t0 = 0.0
-        self._resent = False
+        self._last_send = 0.0
         self._loop_t0 = 0.0
         self._loop_wall = None
         # realtime
@@ -167,8 +167,7 @@ class PlantNode(GraphNode):
         if self.k % self.clock_every == 0 or self.k == self.n:
             self.pub_clock.publish(clock_msg(ns))
         self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
-        self._step_t0 = time.monotonic()
-        self._resent = False
+        self._step_t0 = self._last_send = time.monotonic()
 
     def _publish_interaction(self, k: int, inter, s) -> None:
         vals = [step_time(k, self.dt), inter.F1, inter.F2, inter.Fs1y, inter.Fs2y, inter.friction_margin,
@@ -280,15 +279,16 @@ class PlantNode(GraphNode):
             self._event(step_time(self.k, self.dt), "lockstep_timeout", {"step": self.k, "missing": self._missing()})
             self.publish_diagnostics(stamp_ns(self.k, self.dt), message=msg, final=True)
             self.request_exit(EXIT_RUN_FAILED, msg)
-        elif waited > self.resend_s and not self._resent:
-            # Publish s_k again: answers are idempotent by stamp, so this only recovers a lost message.
+        elif time.monotonic() - self._last_send > self.resend_s:
+            # Publish s_k again (every resend_after_s until the timeout): answers are idempotent by
+            # stamp, so this only recovers a lost message.
             self.stats["resends"] += 1
             self.get_logger().warning(f"step {self.k}: no answer yet from {', '.join(self._missing())}; "
                                       "publishing the state again")
             s = self.plant.state
             ns = stamp_ns(self.k, self.dt)
             self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
-            self._resent = True
+            self._last_send = time.monotonic()
 
     # -- realtime ------------------------------------------------------------------------------------
     def _held(self, idx: int, k_ans: int, value):

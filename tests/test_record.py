@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -64,7 +63,11 @@ def publisher_main(argv) -> int:
     ap.add_argument("--depth", type=int, default=1000)
     ap.add_argument("--hang", action="store_true")
     a = ap.parse_args(argv)
-    rclpy.init()
+    from rclpy.signals import SignalHandlerOptions
+
+    # No rclpy signal handlers: SIGINT must raise KeyboardInterrupt here (the branch below), not
+    # shut the context down under the publishing loop.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node("test_publisher")
     topics = graph_topics()
     classes = {"rosgraph_msgs/msg/Clock": Clock, "sensor_msgs/msg/JointState": JointState,
@@ -116,14 +119,16 @@ def publisher_main(argv) -> int:
         a.hang = False
     wall = time.monotonic() - t0
     print(json.dumps({"sent": sent, "wall_s": wall}), flush=True)
-    if a.hang:
-        try:
+    try:
+        if a.hang:
             while True:
                 time.sleep(0.1)
-        except KeyboardInterrupt:
-            pass
-    else:
-        time.sleep(0.5)  # reliable delivery of the tail before the writers go away
+        else:
+            time.sleep(0.5)  # reliable delivery of the tail before the writers go away
+    except KeyboardInterrupt:  # stopped by the test after the stream (e.g. the recorder drained it all)
+        pass
+    # From here on the process only exits: a (late) SIGINT must not turn exit code 0 into -2.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
@@ -136,35 +141,6 @@ if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] == "publish":
 # ---- helpers ---------------------------------------------------------------------------------------------
 
 PY = sys.executable
-
-
-@pytest.fixture
-def ros_env(tmp_path):
-    """Environment of an isolated DDS graph: a domain id of its own, localhost discovery only."""
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 7919 + time.time_ns()).randint(1, 100))
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_STATIC_PEERS", None)
-    return env
-
-
-@pytest.fixture
-def procs():
-    """Processes started by a test; all are gone (killed if need be) after it, and the test fails
-    if one had to be SIGKILLed at teardown without the test asking for it."""
-    started: list[subprocess.Popen] = []
-    yield started
-    leftovers = []
-    for p in started:
-        if p.poll() is None:
-            leftovers.append(p.args)
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
-    assert not leftovers, f"processes left running: {leftovers}"
 
 
 def start_recorder(procs, env, bag: Path, *extra: str) -> subprocess.Popen:
@@ -339,7 +315,7 @@ def test_wall_time_and_sigterm_mid_stream(tmp_path, ros_env, procs):
     and log times are wall times."""
     bag = tmp_path / "bag"
     t_before = time.time_ns()
-    rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1")
+    rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1", "--drain-max-s", "0.5")
     pub = start_publisher(procs, ros_env, "--steps", "5000", "--rate", "1000")
     _wait_metadata_count(bag, 1500)
     assert stop(rec, signal.SIGTERM) == 0
@@ -360,7 +336,7 @@ def test_wall_time_and_sigterm_mid_stream(tmp_path, ros_env, procs):
 @pytest.mark.ros
 def test_sigint_mid_stream_keeps_everything_received(tmp_path, ros_env, procs):
     bag = tmp_path / "bag"
-    rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1")
+    rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1", "--drain-max-s", "0.5")
     pub = start_publisher(procs, ros_env, "--steps", "5000", "--rate", "1000")
     seen = _wait_metadata_count(bag, 1500)
     assert stop(rec, signal.SIGINT) == 0

@@ -144,20 +144,11 @@ class Collector:
             self._end_check()
 
     def _take_all(self) -> None:
-        for sub, fn in self.data_subs:
-            with sub.handle:
-                while True:
-                    got = sub.handle.take_message(sub.msg_type, True)
-                    if got is None:
-                        break
-                    fn(got[0])
-        for sub, fn in self.msg_subs:
-            with sub.handle:
-                while True:
-                    got = sub.handle.take_message(sub.msg_type, False)
-                    if got is None:
-                        break
-                    fn(got[0])
+        for subs, raw in ((self.data_subs, True), (self.msg_subs, False)):
+            for sub, fn in subs:
+                with sub.handle:
+                    while (got := sub.handle.take_message(sub.msg_type, raw)) is not None:
+                        fn(got[0])
 
     def run(self, stop=None, period_s: float = 0.005) -> int:
         """Poll until done or failed (or a signal); the exit code."""

@@ -38,7 +38,7 @@ from dualarm_msgs_util.names import (
     EVENTS_TOPIC, INTERACTION_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC, PLANT_NODE, REFERENCE_TOPIC, START_TOPIC,
     TRAJECTORY_NODE, command_topic, terms_topic)
 from dualarm_msgs_util.node_schemas import TIMING_MODES
-from dualarm_msgs_util.params import WILDCARD, ParamError, check_files, resolve_node_params
+from dualarm_msgs_util.params import WILDCARD, ParamError, check_files, resolve_node_params, yaml_text
 
 from . import supervisor
 from .engine import EngineResult
@@ -83,23 +83,6 @@ def _executable(script: str, module: str) -> list[str]:
     return [sys.executable, "-m", module]
 
 
-def yaml_value(v: Any) -> str:
-    """A ``-p name:=value`` value that rcl and PyYAML both read back as the same typed value."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        s = repr(v)
-        if "e" in s and "." not in s.split("e")[0]:
-            mant, exp = s.split("e")
-            s = f"{mant}.0e{exp}"          # PyYAML reads 1e-06 as a string, 1.0e-06 as a float
-        return s
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(yaml_value(x) for x in v) + "]"
-    return str(v)
-
-
 def expected_graph(record: bool, recorded_topics: Sequence[str] = ()) -> dict[str, dict[str, list[str]]]:
     """{topic: {"pub": [nodes], "sub": [nodes]}} that must be present before sim time starts."""
     ctrl = list(CONTROLLER_NODES)
@@ -135,7 +118,7 @@ def ros_args(node: str, files: Sequence[Path], params: Mapping[str, Any]) -> lis
     for f in files:
         args += ["--params-file", str(f)]
     for k, v in params.items():
-        args += ["-p", f"{k}:={yaml_value(v)}"]
+        args += ["-p", f"{k}:={yaml_text(v)}"]
     return args
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 
+from dualarm_msgs_util.params import yaml_text  # noqa: F401 - re-exported
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.robot import ROBOT_SCHEMA, TASK_SCHEMA
 
@@ -66,31 +67,6 @@ TABLE_HEADER = ("| parameter | type | default | range | description |\n"
 
 
 #: Plain scalars YAML 1.1 (PyYAML, rcl) reads as bool or null.
-_YAML_WORDS = {"y", "n", "yes", "no", "true", "false", "on", "off", "null"}
-
-
-def yaml_text(value) -> str:
-    """``value`` as it is written in a params file (YAML flow style that PyYAML reads back as the
-    same typed value: ``1.0e-06`` for a float, ``true`` for a bool, ``[a, b]`` for a list)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        s = repr(value)
-        mant, _, exp = s.partition("e")
-        if exp and "." not in mant:
-            s = f"{mant}.0e{exp}"         # PyYAML reads 1e-06 as a string, 1.0e-06 as a float
-        return s
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(yaml_text(v) for v in value) + "]"
-    import json
-    import re
-
-    s = str(value)
-    # plain only when YAML surely reads it back as this string; otherwise double-quoted (JSON is YAML)
-    plain = re.fullmatch(r"[A-Za-z_][A-Za-z0-9_./-]*", s) and s.lower() not in _YAML_WORDS
-    return s if plain else json.dumps(s)
 
 
 def _cell(text: str) -> str:

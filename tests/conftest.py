@@ -1,0 +1,182 @@
+"""Shared fixtures of the tests that start real rclpy processes over DDS.
+
+* ``ros_env``: the environment of an isolated DDS graph -- a ``ROS_DOMAIN_ID`` of the test's own
+  (unique within the session, offset by the pid so parallel sessions rarely collide),
+  localhost-only discovery, no static peers. ``ros_domain`` is the same id as an int (for
+  ``run_ros_graph(domain_id=...)`` and ``dualarm-run --domain-id``).
+* ``procs``: processes a test started; at teardown any still running is stopped (SIGINT, wait,
+  SIGKILL) and the test fails -- a test must stop what it starts.
+* A session-wide check that no process of ours (a dualarm node, the recorder, the collector, the
+  composed process, ``dualarm-run``) outlived the session. "Ours" = started by this session: every
+  process started from here inherits ``DUALARM_TEST_SESSION=<pytest pid>`` (set below, before any
+  test runs), so processes of other runs from the same venv (someone else's ``dualarm-run``) are
+  never mistaken for leftovers.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+VENV_BIN = Path(sys.executable).parent
+SESSION_VAR = "DUALARM_TEST_SESSION"
+SESSION_ID = str(os.getpid())
+os.environ[SESSION_VAR] = SESSION_ID     # inherited by every process a test starts
+
+#: What identifies a process of the project in its command line (console scripts and modules).
+OUR_PROGRAMS = ("plant_node", "trajectory_node", "fuzzy_controller_node", "disturbance_node", "effort_bridge_node",
+                "dualarm-record", "dualarm-run", "dualarm_sim.bringup.collector", "dualarm_sim.bringup.composed",
+                "dualarm_sim.bringup.record_node", "dualarm_sim.plant_node", "dualarm_sim.disturbance_node",
+                "dualarm_trajectory.trajectory_node", "dualarm_fuzzy_control.fuzzy_controller_node",
+                "dualarm_fuzzy_control.effort_bridge_node", "ros_probe.py")
+
+# ---- domain ids --------------------------------------------------------------------------------------
+#: Domains 1..99 (the orchestrator's default range is 100..199, other test files use 150..200).
+_DOMAIN_LO, _DOMAIN_N = 1, 99
+_domains = itertools.count()
+
+
+def next_domain_id() -> int:
+    """A domain id not used before in this session (for up to 99 tests), offset by the pid."""
+    i = next(_domains)
+    if i >= _DOMAIN_N:
+        raise RuntimeError("more than 99 DDS domains requested in one session")
+    return _DOMAIN_LO + (os.getpid() * 7 + i) % _DOMAIN_N
+
+
+@pytest.fixture
+def ros_domain() -> int:
+    return next_domain_id()
+
+
+@pytest.fixture
+def ros_env(ros_domain) -> dict:
+    """Environment of an isolated DDS graph: a domain id of its own, localhost discovery only."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(ros_domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
+    return env
+
+
+def stop_process(p: subprocess.Popen, int_timeout: float = 5.0) -> str:
+    """SIGINT (to the process group when it leads one), wait, then SIGKILL. Returns how it ended."""
+    if p.poll() is not None:
+        return f"exited {p.returncode}"
+    own_group = False
+    try:
+        own_group = os.getpgid(p.pid) == p.pid
+    except ProcessLookupError:
+        pass
+    def sig(s):
+        try:
+            if own_group:
+                os.killpg(p.pid, s)
+            else:
+                p.send_signal(s)
+        except ProcessLookupError:
+            pass
+    sig(signal.SIGINT)
+    try:
+        p.wait(int_timeout)
+        return "SIGINT"
+    except subprocess.TimeoutExpired:
+        sig(signal.SIGKILL)
+        p.wait(5)
+        return "SIGKILL"
+
+
+@pytest.fixture
+def procs():
+    """Processes started by a test; all are gone (killed if need be) after it, and the test fails
+    if one was still running at teardown."""
+    started: list[subprocess.Popen] = []
+    yield started
+    leftovers = []
+    for p in started:
+        if p.poll() is None:
+            leftovers.append((p.pid, p.args, stop_process(p)))
+        for fh in (p.stdin, p.stdout, p.stderr):
+            if fh is not None:
+                try:
+                    fh.close()
+                except OSError:
+                    pass
+    assert not leftovers, f"processes left running at teardown: {leftovers}"
+
+
+# ---- processes of ours, from /proc ------------------------------------------------------------------
+
+def _read(path: str) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read()
+    except OSError:
+        return b""
+
+
+def _state(pid: int) -> str:
+    stat = _read(f"/proc/{pid}/stat").decode(errors="replace")
+    try:
+        return stat.rsplit(")", 1)[1].split()[0]
+    except IndexError:
+        return ""
+
+
+def pid_alive(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    st = _state(pid)
+    return bool(st) and st not in ("Z", "X")
+
+
+def our_processes(session: str | None = SESSION_ID) -> dict[int, str]:
+    """{pid: command line} of live (non-zombie) processes of this project started from the venv's
+    python, excluding this process; with ``session``, only those carrying this session's marker."""
+    me = os.getpid()
+    venv_python = str(VENV_BIN / "python")
+    out = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == me:
+            continue
+        pid = int(entry)
+        cmd = _read(f"/proc/{pid}/cmdline").replace(b"\0", b" ").decode(errors="replace").strip()
+        if not cmd or not any(prog in cmd for prog in OUR_PROGRAMS):
+            continue
+        if venv_python not in cmd and str(VENV_BIN) not in cmd and ".venv/bin/" not in cmd:
+            continue
+        if session is not None:
+            env = _read(f"/proc/{pid}/environ").split(b"\0")
+            if f"{SESSION_VAR}={session}".encode() not in env:
+                continue
+        if pid_alive(pid):
+            out[pid] = cmd
+    return out
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_process_left_behind():
+    """After the session, no process this session started is alive (they are killed, and the
+    session errors)."""
+    yield
+    deadline = time.monotonic() + 5.0
+    left = our_processes()
+    while left and time.monotonic() < deadline:      # a process in its bounded shutdown
+        time.sleep(0.1)
+        left = our_processes()
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not left, "processes of this test session still alive after it: " + "; ".join(
+        f"{pid}: {cmd}" for pid, cmd in left.items())
