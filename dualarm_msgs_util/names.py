@@ -29,6 +29,9 @@ CONTROLLER_NODES = tuple(f"{j}_controller" for j in JOINT_NAMES)
 
 CLOCK_TOPIC = "/clock"
 JOINT_STATES_TOPIC = "/joint_states"
+#: A real robot's joint_state_broadcaster, remapped here (``-r /joint_states:=/hardware/joint_states``);
+#: the stamp relay republishes its states on /joint_states on the control grid (docs/hardware.md).
+HARDWARE_JOINT_STATES_TOPIC = "/hardware/joint_states"
 REFERENCE_TOPIC = "/reference/joint_states"
 DISTURBANCE_TORQUES_TOPIC = "/disturbance/torques"
 DISTURBANCE_COMPONENTS_TOPIC = "/disturbance/components"

@@ -1,13 +1,17 @@
 # The hardware swap (docs/hardware.md): a ros2_control stack replaces plant_node, and the
-# disturbance node is not started. The robot's joint_state_broadcaster publishes /joint_states;
+# disturbance node is not started. The robot's joint_state_broadcaster is remapped to
+# /hardware/joint_states; stamp_relay republishes its states on /joint_states stamped k dt (the
+# control grid the controllers and the trajectory expect) and publishes that as /clock.
 # effort_bridge gathers the four controllers' commands into /effort_controller/commands for
 # effort_controllers/JointGroupEffortController (named effort_controller).
 # Apply after the scenario file, e.g.
 #   --params-file params/robot.yaml ... --params-file params/scenarios/paper.yaml --params-file params/hardware.yaml
 /**:
   ros__parameters:
-    # Real hardware runs on the wall clock: nobody publishes /clock. (A simulated ros2_control
-    # stack that publishes /clock, e.g. Gazebo, wants true here.)
+    # Real hardware runs on the wall clock. Only stamp_relay publishes /clock (step time), and
+    # nothing in the graph uses the node clock for matching (everything goes by stamp), so every
+    # node stays on wall time; the relay must (see its section). (A simulated ros2_control stack
+    # that publishes /clock itself, e.g. Gazebo, without the relay, wants true here.)
     use_sim_time: false
 
 effort_bridge:
@@ -22,3 +26,19 @@ effort_bridge:
     #   zero      - send it, the missing joints at 0 N m
     missing_command_policy: wait
     command_timeout_s: 0.005   # wall time (s); 5 control periods at dt = 1 ms
+
+stamp_relay:
+  ros__parameters:
+    # The relay is the source of /clock (step time t_k): it runs on the wall clock, whatever the
+    # other nodes use. (Set use_sim_time: true for the other nodes if their ROS time, e.g. a bag's
+    # log time, should be step time; nothing in the graph matches by the node clock.)
+    use_sim_time: false
+    # The robot's (joint_state_broadcaster's) names of arm1_joint1, arm1_joint2, arm2_joint1,
+    # arm2_joint2, in this order. Incoming states may list them in any order, among other joints.
+    joints: [arm1_joint1, arm1_joint2, arm2_joint1, arm2_joint2]
+    # Nothing is forwarded after the state of t_end (k = round(t_end_s / dt_s)): the trajectory ends there.
+    stop_at_t_end: true
+    # |incoming period - dt_s| above this counts as off-rate (s); 20 % of dt = 1 ms.
+    period_tolerance_s: 0.0002
+    # k = 0 is the first state once 4 controllers + trajectory are matched; earlier ones are dropped.
+    min_subscribers: 5

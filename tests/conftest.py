@@ -33,6 +33,7 @@ os.environ[SESSION_VAR] = SESSION_ID     # inherited by every process a test sta
 
 #: What identifies a process of the project in its command line (console scripts and modules).
 OUR_PROGRAMS = ("plant_node", "trajectory_node", "fuzzy_controller_node", "disturbance_node", "effort_bridge_node",
+                "stamp_relay_node", "dualarm_fuzzy_control.stamp_relay_node",
                 "dualarm-record", "dualarm-run", "dualarm_sim.bringup.collector", "dualarm_sim.bringup.composed",
                 "dualarm_sim.bringup.record_node", "dualarm_sim.plant_node", "dualarm_sim.disturbance_node",
                 "dualarm_trajectory.trajectory_node", "dualarm_fuzzy_control.fuzzy_controller_node",

@@ -36,6 +36,7 @@ EXECUTABLES = (
     ("dualarm_trajectory", "trajectory_node", "trajectory"),
     ("dualarm_fuzzy_control", "fuzzy_controller_node", "arm1_joint1_controller"),
     ("dualarm_fuzzy_control", "effort_bridge_node", "effort_bridge"),
+    ("dualarm_fuzzy_control", "stamp_relay_node", "stamp_relay"),
 )
 #: rosdep keys of Python libraries -> import name
 PY_KEYS = {"python3-numpy": "numpy", "python3-scipy": "scipy", "python3-yaml": "yaml",

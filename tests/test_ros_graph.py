@@ -124,6 +124,7 @@ def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plan
 
 @pytest.mark.ros
 def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path, ros_domain):
+    """Recording on: the bag of the failed run still opens (independent reader) with what came in."""
     from dualarm_sim.bringup.orchestrator import GraphError, run_ros_graph
 
     victim = "arm1_joint2_controller"
@@ -141,7 +142,7 @@ def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path
     t0 = time.monotonic()
     with pytest.raises(GraphError) as err:
         run_ros_graph(FILES, "paper", "pi_pd", tmp_path, overrides=node_overrides("paper", "pi_pd", None),
-                      domain_id=ros_domain, record=False, progress=False, on_started=on_started)
+                      domain_id=ros_domain, record=True, progress=False, on_started=on_started)
     assert killed.is_set()
     assert err.value.node == victim, str(err.value)
     assert "-9" in str(err.value) or "SIGKILL" in str(err.value), str(err.value)
@@ -149,6 +150,21 @@ def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path
     assert graph_processes(ros_domain) == {}
     # it ended on the death, not on the plant's lockstep timeout (10 s) or the end of the run
     assert time.monotonic() - t0 < 60.0
+    # the bag: closed by the orchestrator's stop, readable by the mcap package, a run cut short
+    from mcap.reader import make_reader
+    import yaml
+    bag = tmp_path / "bag" / "pi_pd"
+    (mcap_file,) = bag.glob("*.mcap")
+    with mcap_file.open("rb") as fh:
+        counts: dict[str, int] = {}
+        for _schema, channel, _msg in make_reader(fh).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == sum(counts.values())
+    n_states = counts.get("/joint_states", 0)
+    assert 100 < n_states < 4001, counts                 # sim time ran, and the run did not finish
+    # the victim's commands stop where it died; the others went on until the plant waited for it
+    assert counts["/fuzzy/arm1_joint2/command"] <= counts["/fuzzy/arm1_joint1/command"] <= n_states
 
 
 @pytest.mark.ros

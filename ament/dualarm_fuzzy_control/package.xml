@@ -3,13 +3,14 @@
 <package format="3">
   <name>dualarm_fuzzy_control</name>
   <version>0.1.0</version>
-  <description>PI+PD fuzzy logic joint controller (one node per joint) and the ros2_control effort bridge of the dualarm stack.</description>
+  <description>PI+PD fuzzy logic joint controller (one node per joint) the ros2_control effort bridge and the hardware stamp relay of the dualarm stack.</description>
   <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- executables in lib/dualarm_fuzzy_control/: fuzzy_controller_node, effort_bridge_node (installed by pip from the dualarm project; see pyproject.toml data-files) -->
+  <!-- executables in lib/dualarm_fuzzy_control/: fuzzy_controller_node, effort_bridge_node, stamp_relay_node (installed by pip from the dualarm project; see pyproject.toml data-files) -->
   <exec_depend>dualarm_msgs_util</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -48,6 +48,9 @@ def graph_schemas() -> dict:
     # The hardware swap's bridge (docs/hardware.md); it needs no robot or task values.
     from dualarm_fuzzy_control.effort_bridge import BRIDGE_NODE, EFFORT_BRIDGE_SCHEMA
     out[BRIDGE_NODE] = _merge(EFFORT_BRIDGE_SCHEMA)
+    # The hardware swap's stamp relay (docs/hardware.md): needs the task's dt_s and t_end_s.
+    from dualarm_fuzzy_control.stamp_relay import RELAY_NODE, STAMP_RELAY_SCHEMA
+    out[RELAY_NODE] = _merge(TASK_SCHEMA, STAMP_RELAY_SCHEMA)
     return out
 
 
