@@ -13,9 +13,18 @@ update: publish state k (stamp t_k = k dt), wait for one command vector, integra
 held. If no vector arrives within ``--resend-s`` the state is published again (the controllers
 answer by stamp); ``--step-timeout-s`` ends the run with an error. It starts when it reads a line
 on stdin (the test sends it once the graph is connected) and writes what it integrated to ``--out``
-as JSON: t (N+1,), q, dq (N+1, 4) and u (N, 4), the torque applied over [t_k, t_k+1].
+as JSON: t (N+1,), q, dq (N+1, 4) and u (N, 4), the torque applied over [t_k, t_k+1], and the
+stamps it sent (ns).
+
+``--wall-stamps`` makes it a *real* robot's broadcaster instead of a simulated one: each state is
+stamped with the wall clock (``time.time_ns()``, about 1.7e9 s, plus ``--stamp-offset-s``), no
+``/clock`` is published, and a state is never resent (a broadcaster never repeats a sample; with a
+fresh stamp a repeat would be a new state to the stamp relay). ``--state-topic`` moves the state
+(``/hardware/joint_states`` for the relay), ``--robot-names`` lists the joints as a broadcaster with
+its own order and an extra joint might (reversed, ``gripper_joint`` in the middle, its values NaN).
 
     python tests/fake_hardware_node.py --params-file F ... --t-end 0.5 --out result.json
+    python tests/fake_hardware_node.py ... --wall-stamps --state-topic /hardware/joint_states --robot-names
 """
 
 from __future__ import annotations
@@ -38,6 +47,12 @@ def main(argv=None) -> int:
     ap.add_argument("--wait-subscribers", type=int, default=0,
                     help="after the start line, wait until /joint_states has this many matched subscribers")
     ap.add_argument("--step-timeout-s", type=float, default=20.0)
+    ap.add_argument("--wall-stamps", action="store_true",
+                    help="stamp states with the wall clock (+ --stamp-offset-s), no /clock, no resends")
+    ap.add_argument("--stamp-offset-s", type=float, default=0.0, help="added to wall-clock stamps (s)")
+    ap.add_argument("--state-topic", default=None, help="topic of the states (default /joint_states)")
+    ap.add_argument("--robot-names", action="store_true",
+                    help="joints reversed with an extra joint gripper_joint (NaN values) among them")
     args = ap.parse_args(argv)
 
     import rclpy
@@ -65,7 +80,22 @@ def main(argv=None) -> int:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("fake_hardware")
     clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
-    state_pub = node.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
+    state_pub = node.create_publisher(JointState, args.state_topic or JOINT_STATES_TOPIC, DATA_QOS)
+    if args.robot_names:        # reversed, with a joint of the robot's own in the middle
+        names = list(reversed(JOINT_NAMES))
+        names.insert(2, "gripper_joint")
+        order = [JOINT_NAMES.index(n) if n in JOINT_NAMES else None for n in names]
+    else:
+        names, order = list(JOINT_NAMES), None
+    offset_ns = int(round(args.stamp_offset_s * 1e9))
+    resend_s = math.inf if args.wall_stamps else args.resend_s
+
+    def state_msg(k: int, s, applied) -> JointState:
+        ns = time.time_ns() + offset_ns if args.wall_stamps else stamp_ns(k, task.dt)
+        vals = [s.q, s.dq, applied]
+        if order is not None:
+            vals = [[math.nan if i is None else float(v[i]) for i in order] for v in vals]
+        return joint_state_msg(ns, names, position=vals[0], velocity=vals[1], effort=vals[2])
     inbox: list[np.ndarray] = []
     dropped = {"size": 0, "non_finite": 0}
 
@@ -89,7 +119,7 @@ def main(argv=None) -> int:
             print("fake_hardware: error: subscribers/command publisher not matched", file=sys.stderr, flush=True)
             return 3
 
-    ts, qs, dqs, us = [], [], [], []
+    ts, qs, dqs, us, sent = [], [], [], [], []
     applied = np.zeros(len(JOINT_NAMES))
     zero = np.zeros(len(JOINT_NAMES))
     resends: list[int] = []
@@ -99,9 +129,11 @@ def main(argv=None) -> int:
             ts.append(step_time(k, task.dt))
             qs.append(s.q.tolist())
             dqs.append(s.dq.tolist())
-            ns = stamp_ns(k, task.dt)
-            msg = joint_state_msg(ns, JOINT_NAMES, position=s.q, velocity=s.dq, effort=applied)
-            clock_pub.publish(clock_msg(ns))
+            msg = state_msg(k, s, applied)
+            ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            sent.append(ns)
+            if not args.wall_stamps:
+                clock_pub.publish(clock_msg(ns))
             state_pub.publish(msg)
             if k == n:
                 break
@@ -113,7 +145,7 @@ def main(argv=None) -> int:
                     print(f"fake_hardware: error: no command for step {k} (t = {ts[-1]:.6f} s) within "
                           f"{args.step_timeout_s} s", file=sys.stderr, flush=True)
                     return 3
-                if not inbox and now - last > args.resend_s:
+                if not inbox and now - last > resend_s:
                     state_pub.publish(msg)
                     resends.append(k)
                     last = now
@@ -125,7 +157,7 @@ def main(argv=None) -> int:
             plant.step(u, zero)
             applied = u
         with open(args.out, "w") as f:
-            json.dump({"t": ts, "q": qs, "dq": dqs, "u": us, "resends": resends, "dropped": dropped,
+            json.dump({"t": ts, "q": qs, "dq": dqs, "u": us, "stamps_ns": sent, "resends": resends, "dropped": dropped,
                        "finite": all(math.isfinite(x) for row in qs for x in row)}, f)
         print(f"fake_hardware: done, {n} steps, resends at steps {resends}", flush=True)
         return 0

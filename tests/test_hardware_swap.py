@@ -7,6 +7,10 @@
    unchanged controller graph (four ``fuzzy_controller_node`` processes, ``trajectory_node``) through
    ``effort_bridge_node``. Its run must equal the in-process engine's run of the same scenario with
    the disturbances off (what the hardware setup does: no disturbance node).
+4. The same with a real robot's time base: the stand-in stamps with the wall clock, in its own joint
+   order with an extra joint, on ``/hardware/joint_states``; ``stamp_relay_node`` puts the states
+   on the control grid (and publishes ``/clock``). Still equal to the engine; the relay's counters
+   equal what the stand-in sent. (The relay's core: tests/test_stamp_relay.py.)
 """
 
 from __future__ import annotations
@@ -156,8 +160,9 @@ def _stop(procs: dict[str, subprocess.Popen]) -> dict[str, tuple[int, str]]:
     return out
 
 
-def _wait_connected(domain: int, procs, timeout_s: float = 30.0) -> None:
-    """Until every endpoint of the hardware graph is seen by a probe (publishers and subscribers)."""
+def _wait_connected(domain: int, procs, timeout_s: float = 30.0, extra_subs=None, extra_pubs=None) -> None:
+    """Until every endpoint of the hardware graph is seen by a probe (publishers and subscribers);
+    ``extra_subs`` / ``extra_pubs``: {topic: count} of more endpoints to wait for."""
     import rclpy
     from dualarm_msgs_util.names import EFFORT_COMMANDS_TOPIC, JOINT_STATES_TOPIC, REFERENCE_TOPIC, command_topic
 
@@ -165,6 +170,8 @@ def _wait_connected(domain: int, procs, timeout_s: float = 30.0) -> None:
                  **{command_topic(j): 1 for j in JOINT_NAMES}}
     want_pubs = {JOINT_STATES_TOPIC: 1, REFERENCE_TOPIC: 1, EFFORT_COMMANDS_TOPIC: 1,
                  **{command_topic(j): 1 for j in JOINT_NAMES}}
+    want_subs.update(extra_subs or {})
+    want_pubs.update(extra_pubs or {})
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     try:
@@ -186,10 +193,40 @@ def _wait_connected(domain: int, procs, timeout_s: float = 30.0) -> None:
         rclpy.shutdown(context=ctx)
 
 
-@pytest.mark.ros
-def test_stand_in_hardware_drives_the_unchanged_controllers_to_the_engine_result(tmp_path):
+def _engine_run():
+    """The swap's scenario in process, disturbances off (the hardware setup starts no disturbance node)."""
     from dualarm_sim.bringup.engine import Components, node_overrides, run_inprocess
 
+    ov = node_overrides(t_end=T_END)
+    ov["disturbance"] = {"noise_enabled": False, "elastic_enabled": False}
+    return run_inprocess(Components.from_files([Path(f) for f in _run_files()[:-1]], ov)).series
+
+
+def _assert_engine_result(hwrun: dict, label: str, wall: float) -> None:
+    """The stand-in's run equals the in-process engine's (within TOL_RAD), and it did something."""
+    ref = _engine_run()
+    q_ref_end = np.array([ref[f"q_ref_{j}"][-1] for j in JOINT_NAMES])
+    q_hw = np.array(hwrun["q"])
+    n = round(T_END / 0.001)
+    assert q_hw.shape == (n + 1, 4) and len(ref["t_s"]) == n + 1
+    e_hw = q_ref_end - q_hw[-1]
+    e_engine = np.array([ref[f"e_{j}"][-1] for j in JOINT_NAMES])
+    q_engine = np.column_stack([ref[f"q_{j}"] for j in JOINT_NAMES])
+    u_engine = np.column_stack([ref[f"u_{j}"] for j in JOINT_NAMES])[:-1]
+    dq_max = float(np.abs(q_hw - q_engine).max())
+    du_max = float(np.abs(np.array(hwrun["u"]) - u_engine).max())
+    print(f"{label}: final errors {e_hw} rad, engine {e_engine} rad, max |dq| {dq_max:.3e} rad, "
+          f"max |du| {du_max:.3e} N m, resends {hwrun['resends']}, {wall / n * 1e3:.2f} ms wall per step")
+    assert np.abs(e_hw - e_engine).max() <= TOL_RAD
+    assert dq_max <= TOL_RAD
+    assert du_max <= 1e-6
+    # and the run did something: the arms moved and the controllers hold them near the reference
+    assert float(np.abs(q_hw[-1] - q_hw[0]).max()) > 1e-2
+    assert hwrun["dropped"] == {"size": 0, "non_finite": 0}
+
+
+@pytest.mark.ros
+def test_stand_in_hardware_drives_the_unchanged_controllers_to_the_engine_result(tmp_path):
     domain = random.randint(101, 230)
     env = _ros_env(domain)
     files = _run_files()
@@ -222,27 +259,139 @@ def test_stand_in_hardware_drives_the_unchanged_controllers_to_the_engine_result
     assert rc == 0, f"stand-in hardware failed ({rc}):\n{log[-3000:]}"
     for name, (code, text) in results.items():
         assert code == 0, f"{name} exited {code}:\n{text[-3000:]}"
-    hwrun = json.loads(out.read_text())
+    _assert_engine_result(json.loads(out.read_text()), "hardware swap", wall)
 
-    # The same scenario in process, disturbances off (the hardware setup starts no disturbance node).
-    ov = node_overrides(t_end=T_END)
-    ov["disturbance"] = {"noise_enabled": False, "elastic_enabled": False}
-    ref = run_inprocess(Components.from_files([Path(f) for f in _run_files()[:-1]], ov)).series
-    q_ref_end = np.array([ref[f"q_ref_{j}"][-1] for j in JOINT_NAMES])
-    q_hw = np.array(hwrun["q"])
+
+# --- 4. a real robot's wall-clock stamps through the stamp relay -------------------------------------
+
+class _DiagnosticsProbe:
+    """Collects the ``/diagnostics`` statuses of one node in a thread of the test process."""
+
+    def __init__(self, domain: int, node_name: str):
+        import threading
+
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+
+        from dualarm_msgs_util.conversions import parse_diagnostic
+        from dualarm_msgs_util.names import DIAGNOSTICS_TOPIC
+        from dualarm_msgs_util.qos import DIAGNOSTICS_QOS
+
+        self.statuses: list[dict] = []
+        self._ctx = rclpy.Context()
+        rclpy.init(context=self._ctx, domain_id=domain)
+        self._node = rclpy.create_node("relay_probe", context=self._ctx)
+
+        def on_diag(msg):
+            for st in msg.status:
+                if st.name == node_name:
+                    self.statuses.append({**parse_diagnostic(st), "message": st.message})
+
+        self._node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diag, DIAGNOSTICS_QOS)
+        self._ex = SingleThreadedExecutor(context=self._ctx)
+        self._ex.add_node(self._node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        try:
+            while self._ctx.ok():
+                self._ex.spin_once(timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - context shut down under the loop
+            pass
+
+    def wait_for(self, pred, timeout_s: float, what: str, procs=None) -> dict:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            hits = [s for s in list(self.statuses) if pred(s)]
+            if hits:
+                return hits[-1]
+            if procs:
+                dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+                assert not dead, f"exited while waiting for {what}: {dead}"
+            assert time.monotonic() < deadline, f"no {what} within {timeout_s} s; got {self.statuses[-3:]}"
+            time.sleep(0.05)
+
+    def close(self):
+        try:
+            self._ctx.shutdown()
+        finally:
+            self._thread.join(5.0)
+            try:
+                self._node.destroy_node()
+            except Exception:  # noqa: BLE001 - after the context's shutdown
+                pass
+
+
+@pytest.mark.ros
+def test_stamp_relay_drives_the_unchanged_controllers_from_wall_clock_stamps(tmp_path, ros_env, ros_domain, procs):
+    """The stand-in stamps with the wall clock (about 1.7e9 s), lists the joints in its own order
+    with an extra joint, and publishes on /hardware/joint_states (no /clock); stamp_relay_node
+    re-stamps onto the control grid and publishes /clock. One state per step in lockstep, so the
+    run must still equal the engine's; the relay's counters must show the incoming rate."""
+    from dualarm_msgs_util.names import CLOCK_TOPIC, HARDWARE_JOINT_STATES_TOPIC
+
+    files = _run_files()
+    base = ["--ros-args"] + [a for f in files for a in ("--params-file", f)] + ["-p", f"t_end_s:={T_END!r}"]
+    graph = base + ["-p", "use_sim_time:=true"]     # the graph's ROS time runs on the relay's /clock
+    out = tmp_path / "hardware.json"
+    started: dict[str, subprocess.Popen] = {}
+
+    def start(name, cmd, **kw):
+        p = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             stdin=kw.pop("stdin", subprocess.DEVNULL))
+        procs.append(p)
+        started[name] = p
+        return p
+
+    probe = _DiagnosticsProbe(ros_domain, "stamp_relay")
+    try:
+        for j in JOINT_NAMES:
+            start(f"{j}_controller", [str(BIN / "fuzzy_controller_node")] + graph + ["-r", f"__node:={j}_controller"])
+        for exe in ("trajectory_node", "effort_bridge_node"):
+            start(exe, [str(BIN / exe)] + graph)
+        start("stamp_relay_node", [str(BIN / "stamp_relay_node")] + base)   # wall time (params/hardware.yaml)
+        hw = start("fake_hardware", [sys.executable, str(ROOT / "tests/fake_hardware_node.py"), "--t-end", repr(T_END),
+                                     "--out", str(out), "--wait-subscribers", "1", "--wall-stamps",
+                                     "--state-topic", HARDWARE_JOINT_STATES_TOPIC, "--robot-names"]
+                   + [a for f in files for a in ("--params-file", f)], stdin=subprocess.PIPE)
+        _wait_connected(ros_domain, started, extra_subs={HARDWARE_JOINT_STATES_TOPIC: 1},
+                        extra_pubs={HARDWARE_JOINT_STATES_TOPIC: 1, CLOCK_TOPIC: 1})
+        # k = 0 must be the stand-in's first state: start it once the relay's subscribers are matched
+        probe.wait_for(lambda s: s.get("ready") is True, 20.0, "ready relay", started)
+        hw.stdin.write("start\n")
+        hw.stdin.flush()
+        wall0 = time.monotonic()
+        hw.wait(timeout=60)
+        wall = time.monotonic() - wall0
+        final = probe.wait_for(lambda s: s.get("final") is True, 10.0, "final relay diagnostics", started)
+    finally:
+        probe.close()
+        results = _stop(started)
+    rc, log = results["fake_hardware"]
+    assert rc == 0, f"stand-in hardware failed ({rc}):\n{log[-3000:]}"
+    for name, (code, text) in results.items():
+        assert code == 0, f"{name} exited {code}:\n{text[-3000:]}"
+    hwrun = json.loads(out.read_text())
+    _assert_engine_result(hwrun, "stamp relay swap", wall)
+
+    # what the relay saw: the stand-in's wall-clock stamps, one state per step, nothing rejected
     n = round(T_END / 0.001)
-    assert q_hw.shape == (n + 1, 4) and len(ref["t_s"]) == n + 1
-    e_hw = q_ref_end - q_hw[-1]
-    e_engine = np.array([ref[f"e_{j}"][-1] for j in JOINT_NAMES])
-    q_engine = np.column_stack([ref[f"q_{j}"] for j in JOINT_NAMES])
-    u_engine = np.column_stack([ref[f"u_{j}"] for j in JOINT_NAMES])[:-1]
-    dq_max = float(np.abs(q_hw - q_engine).max())
-    du_max = float(np.abs(np.array(hwrun["u"]) - u_engine).max())
-    print(f"hardware swap: final errors {e_hw} rad, engine {e_engine} rad, max |dq| {dq_max:.3e} rad, "
-          f"max |du| {du_max:.3e} N m, resends {hwrun['resends']}, {wall / n * 1e3:.2f} ms wall per step")
-    assert np.abs(e_hw - e_engine).max() <= TOL_RAD
-    assert dq_max <= TOL_RAD
-    assert du_max <= 1e-6
-    # and the run did something: the arms moved and the controllers hold them near the reference
-    assert float(np.abs(q_hw[-1] - q_hw[0]).max()) > 1e-2
-    assert hwrun["dropped"] == {"size": 0, "non_finite": 0}
+    stamps = np.array(hwrun["stamps_ns"], dtype=np.int64)
+    assert len(stamps) == n + 1 and stamps[0] > 1.6e18 and (np.diff(stamps) > 0).all()
+    periods = np.diff(stamps) * 1e-9
+    print(f"stamp relay: incoming period mean {final['period_mean_s'] * 1e3:.3f} ms, jitter "
+          f"{final['period_jitter_s'] * 1e3:.3f} ms, min {final['period_min_s'] * 1e3:.3f} ms, max "
+          f"{final['period_max_s'] * 1e3:.3f} ms, {final['periods_outside_tolerance']} of {final['periods']} periods "
+          f"outside {final['period_tolerance_s'] * 1e3:g} ms of dt, drift {final['drift_s']:.3f} s")
+    assert final["accepted"] == final["published"] == n + 1 and final["next_step"] == n + 1 and final["done"]
+    assert final["rejected_total"] == 0 and final["rejected"] == {} and final["after_end"] == 0
+    assert final["waiting"] == 0 and final["first_in_stamp_ns"] == int(stamps[0])
+    assert final["last_in_stamp_ns"] == int(stamps[-1]) and final["periods"] == n
+    assert final["period_mean_s"] == pytest.approx(periods.mean(), rel=1e-9)
+    assert final["period_jitter_s"] == pytest.approx(periods.std(ddof=1), rel=1e-6)
+    assert final["max_period_error_s"] == pytest.approx(np.abs(periods - 0.001).max(), rel=1e-9)
+    outside = int((np.abs(periods - 0.001) > final["period_tolerance_s"]).sum())
+    assert final["periods_outside_tolerance"] == outside
+    assert final["rate_mismatch"] == (abs(periods.mean() - 0.001) > final["period_tolerance_s"])

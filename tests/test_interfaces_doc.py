@@ -202,10 +202,14 @@ def code_endpoints() -> list[dict]:
     return out
 
 
+#: Topics of the graph whose publisher is not our code: a real robot's joint_state_broadcaster.
+EXTERNAL_TOPICS = {names.HARDWARE_JOINT_STATES_TOPIC}
+
 #: Which node a source file's endpoints belong to, as the doc's publisher/subscriber cells name it.
 FILE_NODE = {
     "plant_node.py": "plant", "trajectory_node.py": "trajectory", "disturbance_node.py": "disturbance",
     "fuzzy_controller_node.py": "controller", "effort_bridge_node.py": "effort_bridge",
+    "stamp_relay_node.py": "stamp_relay",
     "collector.py": "collector", "runtime.py": "every graph node",
 }
 
@@ -257,7 +261,8 @@ def test_topic_qos_and_type_equal_what_the_nodes_use():
         if c["type"] is not None:
             assert rows[c["topic"]][1] == c["type"], f"{where}: type {c['type']}, the doc says {rows[c['topic']][1]}"
     published = {c["topic"] for c in calls if c["kind"] == "create_publisher"}
-    assert published == set(doc), f"topics without a publisher in the code: {sorted(set(doc) - published)}"
+    assert published | EXTERNAL_TOPICS == set(doc), \
+        f"topics without a publisher in the code: {sorted(set(doc) - published - EXTERNAL_TOPICS)}"
 
 
 def test_publishers_and_subscribers_are_documented():

@@ -426,7 +426,7 @@ def test_select_topics():
     from dualarm_sim.bringup.record_node import graph_topics, select_topics
 
     allt = graph_topics()
-    assert len(allt) == 18 and len({t.name for t in allt}) == 18
+    assert len(allt) == 19 and len({t.name for t in allt}) == 19
     assert select_topics(None) == allt
     assert [t.name for t in select_topics(["/clock", "/x:std_msgs/msg/String"])] == ["/clock", "/x"]
     with pytest.raises(ValueError, match="twice"):

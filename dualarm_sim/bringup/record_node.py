@@ -72,6 +72,7 @@ def graph_topics() -> tuple[TopicSpec, ...]:
                TopicSpec(names.INTERACTION_TOPIC, fma),
                TopicSpec(names.EVENTS_TOPIC, "std_msgs/msg/String", QOS_EVENTS),
                TopicSpec(names.EFFORT_COMMANDS_TOPIC, fma),
+               TopicSpec(names.HARDWARE_JOINT_STATES_TOPIC, js),
                TopicSpec(names.START_TOPIC, "std_msgs/msg/Empty", QOS_EVENTS),
                TopicSpec(names.DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray")]
     return tuple(topics)
