@@ -108,6 +108,7 @@ class PlantNode(GraphNode):
         self._periods: list[float] = []
         self._last_tick = None
         self._rt_timer = None
+        self._rt_wait_timer = None
 
         self.get_logger().info(
             f"plant model {self.plant.model}, {self.mode}, dt {self.dt:g} s, {self.n} steps; "
@@ -157,8 +158,10 @@ class PlantNode(GraphNode):
         self._loop_t0 = time.monotonic()
         self._publish_state()
         if self.mode == "realtime":
-            self._last_tick = time.monotonic()
-            self._rt_timer = self.create_timer(self.period_s, self._tick, clock=self.steady)
+            # The wall clock starts once every source has answered s_0 (as a robot is enabled once
+            # its controllers are up): start-up latency is not a missed deadline or a watchdog trip.
+            self._rt_wait_timer = self.create_timer(min(0.05, self.resend_s / 4), self._rt_first_watch,
+                                                    clock=self.steady)
 
     # -- publishing ----------------------------------------------------------------------------------
     def _publish_state(self) -> None:
@@ -201,6 +204,7 @@ class PlantNode(GraphNode):
         if self.mode == "realtime":
             if k > self._latest_u[j][0] and (self.k is None or k <= self.k):
                 self._latest_u[j] = (k, float(effort[0]))
+                self._rt_maybe_start()
             elif self.k is not None and k > self.k:
                 self.reject(command_topic(JOINT_NAMES[j]), MessageError("future", f"stamp of step {k} > {self.k}"))
             return
@@ -217,6 +221,7 @@ class PlantNode(GraphNode):
         if self.mode == "realtime":
             if k > self._latest_d[0] and (self.k is None or k <= self.k):
                 self._latest_d = (k, effort)
+                self._rt_maybe_start()
             elif self.k is not None and k > self.k:
                 self.reject(DISTURBANCE_TORQUES_TOPIC, MessageError("future", f"stamp of step {k} > {self.k}"))
             return
@@ -309,6 +314,37 @@ class PlantNode(GraphNode):
             self._tripped[idx] = False
             self._event(step_time(self.k, self.dt), "watchdog_recovered", {"source": name, "age_periods": age})
         return value
+
+    def _rt_missing(self) -> list[str]:
+        out = [f"{command_topic(j)} ({j}_controller)" for j, (k, _u) in zip(JOINT_NAMES, self._latest_u) if k < 0]
+        if self._latest_d[0] < 0:
+            out.append(f"{DISTURBANCE_TORQUES_TOPIC} (disturbance)")
+        return out
+
+    def _rt_maybe_start(self) -> None:
+        if self._rt_timer is not None or self.finished or self._rt_missing():
+            return
+        self._rt_wait_timer.cancel()
+        self.destroy_timer(self._rt_wait_timer)
+        self._loop_t0 = self._last_tick = time.monotonic()
+        self._rt_timer = self.create_timer(self.period_s, self._tick, clock=self.steady)
+
+    def _rt_first_watch(self) -> None:
+        """Realtime, before the timer runs: resend s_0, and time out like lockstep."""
+        if self._rt_timer is not None or self.exit_request is not None:
+            return
+        waited = time.monotonic() - self._step_t0
+        if waited > self.timeout_s:
+            missing = self._rt_missing()
+            msg = f"realtime start: no answer to the state at t = 0 within {waited:.1f} s from {', '.join(missing)}"
+            self._event(0.0, "lockstep_timeout", {"step": 0, "missing": missing})
+            self.publish_diagnostics(0, message=msg, final=True)
+            self.request_exit(EXIT_RUN_FAILED, msg)
+        elif time.monotonic() - self._last_send > self.resend_s:
+            self.stats["resends"] += 1
+            s = self.plant.state
+            self.pub_js.publish(self._js.make(stamp_ns(0, self.dt), s.q, s.dq, self.applied))
+            self._last_send = time.monotonic()
 
     def _tick(self) -> None:
         now = time.monotonic()

@@ -76,8 +76,9 @@ def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
     res = run_ros_graph(files, "paper", "pi_pd", tmp_path, overrides=_overrides(t_end=2.0), domain_id=_domain(1),
                         timing_mode="realtime", record=False, progress=False, on_started=freeze)
     trips = res.info["ros"]["realtime"]["watchdog_trips"]
-    assert trips[JOINT_NAMES[1]] == 1, trips
-    assert all(trips[j] == 0 for j in JOINT_NAMES if j != JOINT_NAMES[1]), trips
+    wd = [(e["t_s"], e["kind"], e["detail"]) for e in res.events if e["kind"].startswith("watchdog")]
+    assert trips[JOINT_NAMES[1]] == 1, (trips, wd)
+    assert all(trips[j] == 0 for j in JOINT_NAMES if j != JOINT_NAMES[1]), (trips, wd)
     kinds = [(e["kind"], e["detail"]["source"]) for e in res.events if e["kind"].startswith("watchdog")]
     assert kinds == [("watchdog", JOINT_NAMES[1]), ("watchdog_recovered", JOINT_NAMES[1])], kinds
     t_trip = next(e["t_s"] for e in res.events if e["kind"] == "watchdog")
