@@ -59,7 +59,7 @@ def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path):
 
 
 def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
-    """SIGSTOP one controller for 0.5 s of wall time: its torque is zeroed and reported, then it
+    """SIGSTOP one controller for 1 s of wall time: its torque is zeroed and reported, then it
     comes back; the other joints' watchdogs stay quiet."""
     files = default_param_files("paper")
     victim = CONTROLLER_NODES[1]
@@ -69,7 +69,7 @@ def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
             time.sleep(1.0)
             pid = children[victim].pid
             os.kill(pid, signal.SIGSTOP)
-            time.sleep(0.5)
+            time.sleep(1.0)
             os.kill(pid, signal.SIGCONT)
         threading.Thread(target=run, daemon=True).start()
 
@@ -83,8 +83,9 @@ def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
     assert kinds == [("watchdog", JOINT_NAMES[1]), ("watchdog_recovered", JOINT_NAMES[1])], kinds
     t_trip = next(e["t_s"] for e in res.events if e["kind"] == "watchdog")
     t_back = next(e["t_s"] for e in res.events if e["kind"] == "watchdog_recovered")
-    # 0.5 s of wall time is 0.125 s of sim time at RTF 0.25; the trip comes 50 periods after the stop
-    assert 0.05 < t_back - t_trip < 0.2, (t_trip, t_back)
+    # 1 s of wall time is 0.25 s of sim time at RTF 0.25 (less when ticks come late); the trip comes
+    # 50 periods (0.05 s) after the stop, the recovery with the first answer after SIGCONT
+    assert 0.08 < t_back - t_trip < 0.3, (t_trip, t_back)
     # while tripped the plant applied zero torque on that joint
     t = res.series["t_s"]
     held = (t > t_trip + 0.002) & (t < t_back - 0.002)
