@@ -25,6 +25,11 @@ from pathlib import Path
 
 import pytest
 
+from dualarm_msgs_util.dds import TRANSPORT, graph_env
+
+# rclpy contexts inside the pytest process use the graph's transport too (read at participant creation).
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
+
 ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
 SESSION_VAR = "DUALARM_TEST_SESSION"
@@ -61,10 +66,7 @@ def ros_domain() -> int:
 @pytest.fixture
 def ros_env(ros_domain) -> dict:
     """Environment of an isolated DDS graph: a domain id of its own, localhost discovery only."""
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(ros_domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_STATIC_PEERS", None)
+    env = graph_env(ros_domain)       # the orchestrator's: domain, localhost discovery, transport
     env["PYTHONUNBUFFERED"] = "1"
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
     return env

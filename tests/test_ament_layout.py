@@ -26,6 +26,8 @@ from pathlib import Path
 
 import pytest
 
+from dualarm_msgs_util.dds import graph_env
+
 ROOT = Path(__file__).resolve().parents[1]
 PREFIX = Path(sys.prefix)
 PACKAGES = ("dualarm_msgs_util", "dualarm_sim", "dualarm_trajectory", "dualarm_fuzzy_control")
@@ -207,7 +209,7 @@ def test_resolved_executables_start_their_nodes(ament_env):
     import rclpy
 
     domain = random.randint(101, 230)
-    env = dict(ament_env, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = graph_env(domain, ament_env)
     args = ["--ros-args"] + [a for f in _param_files() for a in ("--params-file", f)]
     procs = {}
     try:

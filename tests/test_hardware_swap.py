@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dualarm_msgs_util.dds import graph_env
+
 from dualarm_fuzzy_control.effort_bridge import (EFFORT_BRIDGE_SCHEMA, CommandGatherer, EffortVector,
                                                  joint_order)
 from dualarm_msgs_util.names import JOINT_NAMES
@@ -113,8 +115,8 @@ def test_joint_order_and_params_file_errors_name_file_key_value(tmp_path):
 # --- 2. the bridge process refuses a bad value ------------------------------------------------------
 
 def _ros_env(domain: int) -> dict:
-    env = os.environ.copy()
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env = graph_env(domain)
+    env["PYTHONUNBUFFERED"] = "1"
     return env
 
 

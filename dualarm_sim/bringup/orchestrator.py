@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from dualarm_msgs_util.dds import graph_env
 from dualarm_msgs_util.names import (
     COLLECTOR_NODE, CONTROLLER_NODES, DISTURBANCE_COMPONENTS_TOPIC, DISTURBANCE_NODE, DISTURBANCE_TORQUES_TOPIC,
     EVENTS_TOPIC, INTERACTION_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC, PLANT_NODE, REFERENCE_TOPIC, START_TOPIC,
@@ -195,10 +196,8 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
     if result_path.exists():
         result_path.unlink()
     domain = default_domain_id() if domain_id is None else int(domain_id)
-    env = dict(os.environ)
-    env.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                "PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
-    env.pop("ROS_STATIC_PEERS", None)
+    env = graph_env(domain)
+    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
 
     recorded: Sequence[str] = ()
     bag_dir = out_dir / "bag" / controller
