@@ -76,7 +76,10 @@ class EffortBridgeNode(GraphNode):
             self._send(vec)
 
     def _send(self, vec: EffortVector) -> None:
-        self.pub.publish(labelled_msg(self.gatherer.joints, vec.data, self._out))
+        # send(): the first vector waits until the effort controller's subscription is matched
+        # (a volatile sample written before the match is lost, and a robot does not resend).
+        self._out = labelled_msg(self.gatherer.joints, vec.data, self._out)
+        self.send(self.pub, self._out)
         self.sent += 1
 
     def diagnostics(self) -> dict:

@@ -16,6 +16,7 @@ Exit codes: 0 normal (also after SIGINT/SIGTERM), 2 bad parameters, 3 run-time f
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import time
@@ -43,6 +44,9 @@ _PARAM_TYPES = {
     "int_array": Parameter.Type.INTEGER_ARRAY, "bool_array": Parameter.Type.BOOL_ARRAY,
     "string_array": Parameter.Type.STRING_ARRAY,
 }
+
+#: Wall time the clean-up of a node process may take before it is cut short (s).
+CLEANUP_LIMIT_S = 4.0
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -317,6 +321,11 @@ def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> in
     except KeyboardInterrupt:
         code = EXIT_OK
     finally:
+        # Cleanup is bounded: should the middleware hang in a destroy call (seen once, after the
+        # node had drained and logged its end), the traceback goes to the log and the process
+        # exits with 1 instead of waiting for the supervisor's SIGKILL. A C thread, so it fires
+        # even when the hung call holds the GIL.
+        faulthandler.dump_traceback_later(CLEANUP_LIMIT_S, exit=True)
         if node is not None and executor is not None:
             shutdown_nodes([node], executor)
         elif node is not None:

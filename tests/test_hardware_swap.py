@@ -351,8 +351,11 @@ def test_stamp_relay_drives_the_unchanged_controllers_from_wall_clock_stamps(tmp
     try:
         for j in JOINT_NAMES:
             start(f"{j}_controller", [str(BIN / "fuzzy_controller_node")] + graph + ["-r", f"__node:={j}_controller"])
-        for exe in ("trajectory_node", "effort_bridge_node"):
-            start(exe, [str(BIN / exe)] + graph)
+        start("trajectory_node", [str(BIN / "trajectory_node")] + graph)
+        # The stand-in waits for each command vector and never resends a wall-stamped state, so the
+        # bridge must not give up on a stamp whose first commands are slow (the controllers' first
+        # publish waits for its subscribers to match); the timeout policy is tested elsewhere.
+        start("effort_bridge_node", [str(BIN / "effort_bridge_node")] + graph + ["-p", "command_timeout_s:=5.0"])
         start("stamp_relay_node", [str(BIN / "stamp_relay_node")] + base)   # wall time (params/hardware.yaml)
         hw = start("fake_hardware", [sys.executable, str(ROOT / "tests/fake_hardware_node.py"), "--t-end", repr(T_END),
                                      "--out", str(out), "--wait-subscribers", "1", "--wall-stamps",
@@ -368,9 +371,16 @@ def test_stamp_relay_drives_the_unchanged_controllers_from_wall_clock_stamps(tmp
         hw.wait(timeout=60)
         wall = time.monotonic() - wall0
         final = probe.wait_for(lambda s: s.get("final") is True, 10.0, "final relay diagnostics", started)
+    except AssertionError as exc:       # name what the processes said
+        failure = exc
+    else:
+        failure = None
     finally:
         probe.close()
         results = _stop(started)
+    if failure is not None:
+        logs = "\n".join(f"--- {n} ({c}):\n{t[-1500:]}" for n, (c, t) in results.items())
+        raise AssertionError(f"{failure}\n{logs}")
     rc, log = results["fake_hardware"]
     assert rc == 0, f"stand-in hardware failed ({rc}):\n{log[-3000:]}"
     for name, (code, text) in results.items():
