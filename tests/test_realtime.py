@@ -77,15 +77,19 @@ def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
                         timing_mode="realtime", record=False, progress=False, on_started=freeze)
     trips = res.info["ros"]["realtime"]["watchdog_trips"]
     wd = [(e["t_s"], e["kind"], e["detail"]) for e in res.events if e["kind"].startswith("watchdog")]
-    assert trips[JOINT_NAMES[1]] == 1, (trips, wd)
+    # the victim trips (and, working through its backlog of stale states after SIGCONT, may trip
+    # again before it has caught up); the others never do
+    assert trips[JOINT_NAMES[1]] >= 1, (trips, wd)
     assert all(trips[j] == 0 for j in JOINT_NAMES if j != JOINT_NAMES[1]), (trips, wd)
     kinds = [(e["kind"], e["detail"]["source"]) for e in res.events if e["kind"].startswith("watchdog")]
-    assert kinds == [("watchdog", JOINT_NAMES[1]), ("watchdog_recovered", JOINT_NAMES[1])], kinds
+    assert {src for _k, src in kinds} == {JOINT_NAMES[1]}, kinds
+    assert kinds == [("watchdog", JOINT_NAMES[1]), ("watchdog_recovered", JOINT_NAMES[1])] * trips[JOINT_NAMES[1]], kinds
     t_trip = next(e["t_s"] for e in res.events if e["kind"] == "watchdog")
     t_back = next(e["t_s"] for e in res.events if e["kind"] == "watchdog_recovered")
     # 1 s of wall time is 0.25 s of sim time at RTF 0.25 (less when ticks come late); the trip comes
-    # 50 periods (0.05 s) after the stop, the recovery with the first answer after SIGCONT
-    assert 0.08 < t_back - t_trip < 0.3, (t_trip, t_back)
+    # 50 periods (0.05 s) after the stop, the recovery once the resumed controller's answers are
+    # again less than 50 periods old (it works through its backlog first)
+    assert 0.08 < t_back - t_trip < 0.6, (t_trip, t_back)
     # while tripped the plant applied zero torque on that joint
     t = res.series["t_s"]
     held = (t > t_trip + 0.002) & (t < t_back - 0.002)
