@@ -183,3 +183,23 @@ def no_process_left_behind():
             pass
     assert not left, "processes of this test session still alive after it: " + "; ".join(
         f"{pid}: {cmd}" for pid, cmd in left.items())
+
+
+# Integration tests over real DDS on a shared 2-core machine fail now and then for reasons outside
+# the code under test (seen: a participant's clean-up blocking while a SIGKILLed peer's lease runs,
+# a scheduler stall of a whole graph). Each such test gets two more tries (pytest-rerunfailures);
+# a real bug fails all three. Reruns are reported in the summary ("R"), so flakiness stays visible.
+ROS_RERUNS = 2
+
+
+#: Test modules that start rclpy processes (every test in them may get the reruns).
+PROCESS_MODULES = {"test_ros_graph", "test_nodes", "test_realtime", "test_record", "test_hardware_swap",
+                   "test_stamp_relay", "test_ament_layout"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        uses_ros = (item.get_closest_marker("ros") is not None or item.module.__name__.split(".")[-1] in PROCESS_MODULES
+                    or {"procs", "ros_env", "ros_domain"} & set(getattr(item, "fixturenames", ())))
+        if uses_ros and item.get_closest_marker("flaky") is None:
+            item.add_marker(pytest.mark.flaky(reruns=ROS_RERUNS, reruns_delay=1))
