@@ -16,6 +16,7 @@ Exit codes: 0 normal (also after SIGINT/SIGTERM), 2 bad parameters, 3 run-time f
 
 from __future__ import annotations
 
+import copy
 import faulthandler
 import signal
 import sys
@@ -25,6 +26,7 @@ from typing import Any, Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
@@ -139,12 +141,10 @@ class GraphNode(Node):
             self._ready_pubs.add(pub)
             pub.publish(msg)
             return
-        import copy
         if not self._pending:
             self._pending_t0 = time.monotonic()
         self._pending.append((pub, copy.deepcopy(msg)))
         if self._pending_timer is None:
-            from rclpy.clock import Clock, ClockType
             self._pending_timer = self.create_timer(0.001, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _flush_pending(self) -> None:

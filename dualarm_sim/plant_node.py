@@ -278,22 +278,27 @@ class PlantNode(GraphNode):
             return
         waited = time.monotonic() - self._step_t0
         if waited > self.timeout_s:
-            missing = ", ".join(self._missing())
-            msg = (f"lockstep timeout: step {self.k} (t = {step_time(self.k, self.dt):.6g} s) waited "
-                   f"{waited:.1f} s for {missing}")
-            self._event(step_time(self.k, self.dt), "lockstep_timeout", {"step": self.k, "missing": self._missing()})
-            self.publish_diagnostics(stamp_ns(self.k, self.dt), message=msg, final=True)
-            self.request_exit(EXIT_RUN_FAILED, msg)
+            missing = self._missing()
+            self._time_out(missing, f"lockstep timeout: step {self.k} (t = {step_time(self.k, self.dt):.6g} s) "
+                                    f"waited {waited:.1f} s for {', '.join(missing)}")
         elif time.monotonic() - self._last_send > self.resend_s:
-            # Publish s_k again (every resend_after_s until the timeout): answers are idempotent by
-            # stamp, so this only recovers a lost message.
-            self.stats["resends"] += 1
             self.get_logger().warning(f"step {self.k}: no answer yet from {', '.join(self._missing())}; "
                                       "publishing the state again")
-            s = self.plant.state
-            ns = stamp_ns(self.k, self.dt)
-            self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
-            self._last_send = time.monotonic()
+            self._resend_state()
+
+    def _time_out(self, missing: list[str], msg: str) -> None:
+        """End the run: a ``lockstep_timeout`` event naming what is missing, final diagnostics, exit 3."""
+        self._event(step_time(self.k, self.dt), "lockstep_timeout", {"step": self.k, "missing": missing})
+        self.publish_diagnostics(stamp_ns(self.k, self.dt), message=msg, final=True)
+        self.request_exit(EXIT_RUN_FAILED, msg)
+
+    def _resend_state(self) -> None:
+        # Publish s_k again (every resend_after_s until the timeout): answers are idempotent by
+        # stamp, so this only recovers a lost message.
+        self.stats["resends"] += 1
+        s = self.plant.state
+        self.pub_js.publish(self._js.make(stamp_ns(self.k, self.dt), s.q, s.dq, self.applied))
+        self._last_send = time.monotonic()
 
     # -- realtime ------------------------------------------------------------------------------------
     def _held(self, idx: int, k_ans: int, value):
@@ -336,15 +341,10 @@ class PlantNode(GraphNode):
         waited = time.monotonic() - self._step_t0
         if waited > self.timeout_s:
             missing = self._rt_missing()
-            msg = f"realtime start: no answer to the state at t = 0 within {waited:.1f} s from {', '.join(missing)}"
-            self._event(0.0, "lockstep_timeout", {"step": 0, "missing": missing})
-            self.publish_diagnostics(0, message=msg, final=True)
-            self.request_exit(EXIT_RUN_FAILED, msg)
+            self._time_out(missing, f"realtime start: no answer to the state at t = 0 within {waited:.1f} s "
+                                    f"from {', '.join(missing)}")
         elif time.monotonic() - self._last_send > self.resend_s:
-            self.stats["resends"] += 1
-            s = self.plant.state
-            self.pub_js.publish(self._js.make(stamp_ns(0, self.dt), s.q, s.dq, self.applied))
-            self._last_send = time.monotonic()
+            self._resend_state()
 
     def _tick(self) -> None:
         now = time.monotonic()
