@@ -205,6 +205,13 @@ class GraphNode(Node):
                 pass
 
 
+def install_stack_dump() -> None:
+    """SIGUSR1 writes the stacks of every thread to stderr (the process's log) and the process goes
+    on: how the orchestrator shows where a hung run is stuck. faulthandler's handler is C code, so
+    it answers even while a middleware call holds the GIL."""
+    faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True, chain=False)
+
+
 class _Stop:
     """SIGINT/SIGTERM set a flag the spin loop checks (instead of rclpy's handler that shuts the
     context down before the publishers could drain)."""
@@ -215,6 +222,7 @@ class _Stop:
     def install(self):
         for s in (signal.SIGINT, signal.SIGTERM):
             signal.signal(s, self._handler)
+        install_stack_dump()
 
     def _handler(self, signum, _frame):
         if self.signal is not None:      # second signal: leave at once

@@ -168,6 +168,36 @@ def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path
 
 
 @pytest.mark.ros
+def test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_logs(tmp_path, ros_domain):
+    """A process that hangs outright (SIGSTOP: not even its own lockstep timeout can fire) must not
+    hang the orchestrator: no progress for stall_timeout_s -> GraphError('orchestrator'), the other
+    processes write their stacks to their logs, every child (the stopped one too) is reaped."""
+    from dualarm_sim.bringup.orchestrator import GraphError, run_ros_graph
+
+    pids: dict[str, int] = {}
+
+    def on_started(children):
+        pids.update({n: c.pid for n, c in children.items()})
+        threading.Timer(0.5, lambda: os.kill(children["plant"].pid, signal.SIGSTOP)).start()
+
+    t0 = time.monotonic()
+    with pytest.raises(GraphError) as err:
+        run_ros_graph(FILES, "paper", "pd", tmp_path, overrides=node_overrides("paper", "pd", None),
+                      domain_id=ros_domain, record=False, progress=False, stall_timeout_s=4.0,
+                      on_started=on_started)
+    took = time.monotonic() - t0
+    assert err.value.node == "orchestrator", str(err.value)
+    assert "no progress for 4 s" in str(err.value), str(err.value)
+    assert took < 60.0, took            # start-up + 0.5 s + 4 s stall + the bounded stop
+    assert_reaped(pids)
+    assert graph_processes(ros_domain) == {}
+    logs = tmp_path / "logs" / "pd"
+    for name in ("arm1_joint1_controller", "trajectory", "collector"):
+        text = (logs / f"{name}.log").read_text(errors="replace")
+        assert "most recent call first" in text, f"{name}: no stack dump in its log:\n{text[-2000:]}"
+
+
+@pytest.mark.ros
 def test_every_child_is_reaped_after_a_normal_short_run(tmp_path, ros_domain):
     from dualarm_sim.bringup.orchestrator import run_ros_graph
 

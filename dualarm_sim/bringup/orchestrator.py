@@ -56,6 +56,8 @@ NODE_EXECUTABLES = {
 NODE_ROLES = {PLANT_NODE: "plant", TRAJECTORY_NODE: "trajectory", DISTURBANCE_NODE: "disturbance",
               **{n: "controller" for n in CONTROLLER_NODES}}
 RECORDER_NODE = "recorder"
+#: Wall time without progress of sim time after which a started run is declared hung (s).
+STALL_TIMEOUT_S = 60.0
 GRAPH_NODES = tuple(NODE_EXECUTABLES)
 
 #: Default range of per-run domain ids (Fast DDS: 0..232; 0 is everyone's default, stay away from it).
@@ -165,6 +167,7 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
                   overrides: Mapping[str, Mapping[str, Any]] | None = None, domain_id: int | None = None,
                   composed: bool = False, timing_mode: str = "lockstep", record: bool = True,
                   progress: bool = True, connect_timeout_s: float = 60.0, run_timeout_s: float | None = None,
+                  stall_timeout_s: float = STALL_TIMEOUT_S,
                   on_started: Callable[[dict[str, supervisor.Child]], None] | None = None) -> EngineResult:
     """Run ``controller`` on ``plant_model`` through the ROS graph; return the collected result.
 
@@ -174,7 +177,10 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
     domain_id: ROS_DOMAIN_ID of the run (default :func:`default_domain_id`). composed: every node in
     one process on one executor. timing_mode: ``lockstep`` | ``realtime``. run_timeout_s: wall-time
     limit of the whole run (default: none in lockstep -- the plant's own timeout ends a stalled run --
-    and 10 x t_end + 60 s in realtime). on_started: called with the children once sim time started
+    and 10 x t_end + 60 s in realtime). stall_timeout_s: wall time without any progress of sim time
+    (once started) after which the run fails -- the plant's lockstep timeout names a missing answer
+    much sooner, so this catches a process that hangs outright; before stopping, every child is
+    asked to write the stacks of all its threads to its log (SIGUSR1). on_started: called with the children once sim time started
     (tests use it to kill a node).
 
     Raises ParamError (bad parameters; nothing was started), GraphError (a node failed; every
@@ -250,6 +256,8 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
     lines: queue.Queue = queue.Queue()
     t_launch = time.monotonic()
     t_started = None
+    t_moved = None          # wall time (monotonic) of the last start/progress line
+    t_sim_last = 0.0
     done_path = None
     failure: GraphError | None = None
     how: dict[str, str] = {}
@@ -263,11 +271,13 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
             except queue.Empty:
                 name, line = None, None
             if line is not None:
-                if line.startswith("@@progress") and bar is not None:
-                    t_sim = round(min(float(line.split()[1]), task.t_end), 6)
-                    bar.update(t_sim - bar.n)     # update() honours mininterval; refresh() would not
+                if line.startswith("@@progress"):
+                    t_moved = time.monotonic()
+                    t_sim_last = round(min(float(line.split()[1]), task.t_end), 6)
+                    if bar is not None:
+                        bar.update(t_sim_last - bar.n)     # update() honours mininterval; refresh() would not
                 elif line.startswith("@@started"):
-                    t_started = time.monotonic()
+                    t_started = t_moved = time.monotonic()
                     if on_started is not None:
                         on_started(children)
                 elif line.startswith("@@done"):
@@ -287,6 +297,11 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
                                      + (f": {detail}" if detail else "") + f" (log: {c.log_path})")
             if (t_started is None and time.monotonic() - t_launch > connect_timeout_s + 30.0):
                 raise GraphError("orchestrator", f"the graph did not start within {connect_timeout_s + 30.0:.0f} s")
+            if t_moved is not None and time.monotonic() - t_moved > stall_timeout_s:
+                supervisor.dump_stacks(children.values())
+                raise GraphError("orchestrator", f"no progress for {stall_timeout_s:.0f} s of wall time (sim time at "
+                                 f"{t_sim_last:g} s); the stacks of every process are at the end of its log "
+                                 f"({log_dir})")
             if run_timeout_s is not None and time.monotonic() - t_launch > run_timeout_s:
                 raise GraphError("orchestrator", f"the run did not finish within {run_timeout_s:.0f} s of wall time")
     except GraphError as exc:

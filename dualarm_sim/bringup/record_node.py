@@ -390,6 +390,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
     for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, on_signal)
+    from dualarm_msgs_util.runtime import install_stack_dump
+    install_stack_dump()
 
     bag = BagWriter(args.out, topics, checkpoint_period_s=args.checkpoint_period_s)
     node = None

@@ -10,6 +10,7 @@ Writes, per plant model, ``metrics.json``, ``timeseries_<controller>.csv`` and
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import signal
 import sys
@@ -109,6 +110,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _interrupt)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)    # `kill -USR1`: where is it stuck?
     files = default_param_files(args.scenario) + list(args.params)
     try:
         check_files(files, graph_schemas())

@@ -102,6 +102,22 @@ def _group_alive(pgid: int) -> bool:
         return True
 
 
+def dump_stacks(children: Sequence[Child], settle_s: float = 1.0) -> None:
+    """Ask every live child to write the Python stacks of all its threads to its log (SIGUSR1, which
+    every dualarm process hands to ``faulthandler``), then give them ``settle_s`` to do it. Only to
+    the process itself, not its group: anything else in the group would die of the default action."""
+    sent = False
+    for c in children:
+        if c.proc is not None and c.proc.poll() is None:
+            try:
+                c.proc.send_signal(signal.SIGUSR1)
+                sent = True
+            except ProcessLookupError:
+                pass
+    if sent:
+        time.sleep(settle_s)
+
+
 def stop(children: Sequence[Child], int_timeout_s: float = 3.0, term_timeout_s: float = 2.0) -> dict[str, str]:
     """Stop and reap ``children`` together: SIGINT, then SIGTERM, then SIGKILL to each still-alive group,
     each stage bounded. Returns {name: how it ended} ('exited N', 'SIGTERM', 'SIGKILL')."""
