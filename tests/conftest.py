@@ -203,3 +203,29 @@ def pytest_collection_modifyitems(config, items):
                     or {"procs", "ros_env", "ros_domain"} & set(getattr(item, "fixturenames", ())))
         if uses_ros and item.get_closest_marker("flaky") is None:
             item.add_marker(pytest.mark.flaky(reruns=ROS_RERUNS, reruns_delay=1))
+
+
+# A failed graph test shows the end of every log its processes wrote (tmp_path/**/*.log): in CI the
+# output is all there is, and the orchestrator's stack dumps of a hung run land in those logs.
+LOG_TAIL_LINES = 30
+LOG_FILES_SHOWN = 12
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if not report.failed or call.when != "call":
+        return
+    tmp = getattr(item, "funcargs", {}).get("tmp_path")
+    if tmp is None:
+        return
+    logs = sorted(Path(tmp).rglob("*.log"), key=lambda p: p.stat().st_mtime, reverse=True)[:LOG_FILES_SHOWN]
+    for path in sorted(logs):
+        try:
+            lines = path.read_text(errors="replace").splitlines()
+        except OSError:
+            continue
+        if lines:
+            report.sections.append((f"log {path.relative_to(tmp)} (last {LOG_TAIL_LINES} lines)",
+                                    "\n".join(lines[-LOG_TAIL_LINES:])))

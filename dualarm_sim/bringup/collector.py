@@ -60,6 +60,11 @@ def robot_task(files, overrides: Mapping[str, Mapping[str, Any]] | None = None) 
     return RobotParams.from_values(v), TaskParams.from_values(v)
 
 
+#: Lockstep: wall time (s) after the plant's end, with no row assembled, before the collector
+#: declares the missing messages lost.
+LOST_WAIT_S = 5.0
+
+
 def emit(line: str) -> None:
     """A protocol line for the orchestrator on stdout."""
     sys.stdout.write(line + "\n")
@@ -101,6 +106,7 @@ class Collector:
         self.realtime = cfg.get("timing_mode", "lockstep") == "realtime"
         self.applied: dict[int, np.ndarray] = {}
         self.filled_rows = 0
+        self.max_lag = 0        # most states received ahead of the next row to assemble (steps)
         node = self.node
         noop = lambda _m: None  # noqa: E731 - never called: messages are taken in poll()
         cb = (lambda fn: fn) if callbacks else (lambda fn: noop)  # noqa: E731
@@ -124,6 +130,7 @@ class Collector:
         self.t_start: float | None = None
         self.t_rows_done: float | None = None
         self._end_t0: float | None = None
+        self._t_last_row = 0.0
         self._next_graph_check = 0.0
         self.progress_every = max(1, self.n // 200)
 
@@ -140,7 +147,7 @@ class Collector:
         if self.t_start is None and self.exit_request is None and now >= self._next_graph_check:
             self._next_graph_check = now + 0.02
             self._check_graph()
-        if (self.t_rows_done is not None or self.realtime) and self.plant_report is not None and not self.done:
+        if self.plant_report is not None and not self.done and self.exit_request is None:
             self._end_check()
 
     def _take_all(self) -> None:
@@ -215,6 +222,7 @@ class Collector:
         k, a = self._joint_state(JOINT_STATES_TOPIC, raw, JOINT_NAMES, ("position", "velocity", "effort"))
         if k is not None and k >= self.next_row:
             self.js.setdefault(k, (a[0], a[1]))
+            self.max_lag = max(self.max_lag, k - self.next_row)
             if self.realtime and k >= 1:
                 self.applied.setdefault(k - 1, np.asarray(a[2], dtype=float))
 
@@ -277,6 +285,14 @@ class Collector:
                 and all(k in c for c in self.cmd) and all(k in t for t in self.terms)
                 and (not self.realtime or k == self.n or k in self.applied))
 
+    def missing_parts(self, k: int) -> list[str]:
+        """The topics whose message for step ``k`` has not arrived."""
+        parts = [(JOINT_STATES_TOPIC, self.js), (REFERENCE_TOPIC, self.ref),
+                 (DISTURBANCE_COMPONENTS_TOPIC, self.dist), (INTERACTION_TOPIC, self.inter)]
+        parts += [(command_topic(j), c) for j, c in zip(JOINT_NAMES, self.cmd)]
+        parts += [(terms_topic(j), t) for j, t in zip(JOINT_NAMES, self.terms)]
+        return [topic for topic, got in parts if k not in got]
+
     def _rows(self, fill: bool = False) -> None:
         """Assemble rows in order while complete; ``fill`` (realtime, at the end): also the rest,
         with NaN for what never arrived."""
@@ -300,6 +316,8 @@ class Collector:
                 noise=d[1:5], elastic=d[5:9], F1=i[1], F2=i[2], Fs1y=i[3], Fs2y=i[4], friction_margin=i[5],
                 mismatch=(i[6], i[7]), grasped=bool(i[8] > 0.5), load_pos=(i[9], i[10]))
             self.next_row = k + 1
+        if self.next_row != last:
+            self._t_last_row = time.monotonic()
         if self.next_row != last and self.cfg.get("progress", True):
             emit(f"@@progress {(self.next_row - 1) * self.dt:.6f}")
         if self.next_row > self.n and self.t_rows_done is None:
@@ -313,6 +331,18 @@ class Collector:
         want = set(self.cfg.get("diagnostics_from", ()))
         final = {n for n, d in self.diagnostics.items() if d.get("final")}
         waited = time.monotonic() - self._end_t0 >= self.cfg.get("final_wait_s", 2.0)
+        if self.t_rows_done is None and not self.realtime:
+            # Lockstep: the plant only finishes once every step was answered, so a row that stays
+            # incomplete while no row advances lost a message on the way here; say which, never
+            # wait on.
+            since = time.monotonic() - max(self._end_t0, self._t_last_row)
+            if since >= self.cfg.get("lost_wait_s", LOST_WAIT_S):
+                msg = (f"the plant finished but row {self.next_row} of {self.n} never completed: missing "
+                       + ", ".join(self.missing_parts(self.next_row)))
+                emit("@@failed collector: " + msg)
+                self.node.get_logger().error(msg)
+                self.exit_request = (EXIT_RUN_FAILED, msg)
+            return
         if self.t_rows_done is None:           # realtime: rows some node never answered
             if not waited:
                 return
@@ -336,6 +366,7 @@ class Collector:
             "diagnostics": self.diagnostics,
             "rejected_messages": {"collector": dict(self.rejected), **diag_rejected},
             "incomplete_rows": self.filled_rows,
+            "collector_max_lag_steps": self.max_lag,
         }
         return {"series": self.builder.finish(), "events": self.events, "info": info}
 
