@@ -145,7 +145,9 @@ def stop(children: Sequence[Child], int_timeout_s: float = 3.0, term_timeout_s: 
             how.setdefault(c.name, f"exited {code}")
         except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL failed?
             how[c.name] = "unreaped"
-        if c.proc.stdout is not None:
+        # A reader thread may be blocked on the pipe, holding its lock: close() would wait for the
+        # EOF that only comes once every writer (the group) is gone -- never, for an unreaped one.
+        if c.proc.stdout is not None and how[c.name] != "unreaped" and not _group_alive(c.proc.pid):
             try:
                 c.proc.stdout.close()
             except OSError:
