@@ -152,8 +152,14 @@ class GraphNode(Node):
         while self._pending:
             pub, msg = self._pending[0]
             if pub not in self._ready_pubs:
-                if not (give_up or self._matched(pub)):
-                    return
+                if not self._matched(pub):
+                    if not give_up:
+                        return
+                    if self.count_subscribers(pub.topic_name) > pub.get_subscription_count():
+                        self.get_logger().warning(
+                            f"{pub.topic_name}: {pub.get_subscription_count()} of "
+                            f"{self.count_subscribers(pub.topic_name)} subscribers matched after "
+                            f"{self.MATCH_WAIT_S:g} s; publishing anyway (the unmatched ones miss the first messages)")
                 self._ready_pubs.add(pub)
             pub.publish(msg)
             self._pending.pop(0)
