@@ -259,6 +259,15 @@ def _doubles(buf, off: int, e: str) -> tuple[np.ndarray, int]:
     return np.frombuffer(buf, dtype=e + "f8", count=n, offset=off).astype(np.float64), off + 8 * n
 
 
+def parse_clock_raw(buf) -> int:
+    """The time (ns) of a serialized ``rosgraph_msgs/Clock`` (``clock``: int32 sec, uint32 nanosec)."""
+    e = _endian(buf)
+    if len(buf) < 12:
+        raise MessageError("cdr", "truncated Clock")
+    sec, nanosec = struct.unpack_from(e + "iI", buf, 4)
+    return sec * _NS + nanosec
+
+
 def parse_joint_state_raw(buf) -> tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]:
     """(stamp ns, names, position, velocity, effort) of a serialized sensor_msgs/JointState."""
     e = _endian(buf)

@@ -49,6 +49,8 @@ _PARAM_TYPES = {
 
 #: Wall time the clean-up of a node process may take before it is cut short (s).
 CLEANUP_LIMIT_S = 4.0
+#: Period (s, wall time) of the check of a node's writers' matched-subscriber counts.
+MATCH_WATCH_S = 0.05
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -120,6 +122,13 @@ class GraphNode(Node):
         self._pending: list = []            # (publisher, message copy) waiting for their subscribers to match
         self._pending_t0 = 0.0
         self._pending_timer = None
+        # Our writers' matched-subscriber counts go out on /diagnostics whenever they change (until
+        # the final diagnostics): how the orchestrator's collector knows, before sim time starts,
+        # that every writer has matched every reader the run needs -- the graph it sees itself
+        # does not tell what the writers of other processes have matched.
+        self._matched_sent: dict | None = None
+        self._final_sent = False
+        self._match_watch = self.create_timer(MATCH_WATCH_S, self._watch_matches, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # -- publishing before everything is matched ------------------------------------------------------
     #: Wall time a first message waits for its subscribers to match before it is sent anyway (s).
@@ -182,9 +191,23 @@ class GraphNode(Node):
         """Key values of this node's status (subclasses add theirs)."""
         return {"rejected": dict(self.rejected), "rejected_total": int(sum(self.rejected.values()))}
 
+    def matched_counts(self) -> dict[str, int]:
+        """{topic: subscriptions matched} of this node's publishers (ROS's own topics left out)."""
+        return {p.topic_name: p.get_subscription_count() for p in self.publishers
+                if p.topic_name not in ("/rosout", "/parameter_events")}
+
+    def _watch_matches(self) -> None:
+        if self._final_sent:
+            self._match_watch.cancel()
+            return
+        if self.matched_counts() != self._matched_sent:
+            self.publish_diagnostics(message="matched")
+
     def publish_diagnostics(self, ns: int = 0, message: str = "", final: bool = False) -> None:
         values = self.diagnostics()
         values["final"] = bool(final)
+        values["matched"] = self._matched_sent = self.matched_counts()
+        self._final_sent = self._final_sent or bool(final)
         level = 1 if values.get("rejected_total") else 0
         self._diag_pub.publish(diagnostic_msg(self.get_name(), values, ns=ns, level=level, message=message))
 

@@ -229,3 +229,21 @@ def pytest_runtest_makereport(item, call):
         if lines:
             report.sections.append((f"log {path.relative_to(tmp)} (last {LOG_TAIL_LINES} lines)",
                                     "\n".join(lines[-LOG_TAIL_LINES:])))
+
+
+# Why a test was rerun, in the summary: a flake that a rerun hides is still worth a look.
+_RERUN_REASONS: list[tuple[str, str]] = []
+
+
+def pytest_runtest_logreport(report):
+    if report.outcome == "rerun":
+        text = getattr(report, "longreprtext", "") or ""
+        lines = [ln for ln in text.splitlines() if ln.startswith("E ")] or text.splitlines()[-3:]
+        _RERUN_REASONS.append((report.nodeid, "\n".join(lines[:6])))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _RERUN_REASONS:
+        terminalreporter.section("why tests were rerun")
+        for nodeid, why in _RERUN_REASONS:
+            terminalreporter.write_line(f"{nodeid}:\n{why}")

@@ -217,7 +217,8 @@ def test_controller_rejects_and_counts_malformed_messages_and_never_answers_them
     outs[2] = valid(2)
     outs[3] = valid(3)
     cmds = probe.wait_for(cmd_topic, 3)
-    diag = probe.wait_for("/diagnostics", 1, where=lambda m: m["status"][0]["name"] == node_name)
+    diag = probe.wait_for("/diagnostics", 1, where=lambda m: m["status"][0]["name"] == node_name
+                          and m["status"][0]["message"] == "run complete")
     time.sleep(0.2)  # asserts absence of further commands below, not a speed
     cmds = probe.messages(cmd_topic)
     assert [stamp_k(m) for m in cmds] == [0.0, 2.0, 3.0]

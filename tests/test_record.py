@@ -347,6 +347,37 @@ def test_sigint_mid_stream_keeps_everything_received(tmp_path, ros_env, procs):
 
 
 @pytest.mark.ros
+def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path, ros_env, procs):
+    """A recorder stalled (SIGSTOP) while a stream runs misses what the writers' short queues (depth
+    50) cannot hold for it. The bag says so: per reliable topic, recorded + lost = sent exactly, and
+    the steps absent from the bag are as many as it reports lost."""
+    from dualarm_sim.bringup.record_node import bag_lost
+
+    bag = tmp_path / "bag"
+    rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1")
+    pub = start_publisher(procs, ros_env, "--steps", "3000", "--rate", "1000", "--depth", "50")
+    _wait_metadata_count(bag, 500)
+    os.kill(rec.pid, signal.SIGSTOP)       # 1 s of a 1 kHz stream against 50-deep queues
+    time.sleep(1.0)
+    os.kill(rec.pid, signal.SIGCONT)
+    sent = wait_sent(pub)
+    assert pub.wait(20) == 0
+    assert stop(rec) == 0
+    out = rec.stdout.read()
+    lost = bag_lost(bag)
+    recorded = _metadata_topic_counts(bag)
+    assert lost.get("/joint_states", 0) > 100, (lost, out)
+    assert "messages never reached the recorder" in out, out
+    for topic, n_sent in sent.items():
+        if topic == "/clock":                 # best effort: drops by design, not counted
+            continue
+        assert recorded.get(topic, 0) + lost.get(topic, 0) == n_sent, (topic, recorded.get(topic), lost.get(topic))
+    steps = [round((m.header.stamp.sec * 1e9 + m.header.stamp.nanosec) / 1e6) for _t, m in read_any(bag)["/joint_states"]]
+    assert steps == sorted(set(steps))        # never reordered or repeated
+    assert 3000 - len(steps) == lost["/joint_states"]
+
+
+@pytest.mark.ros
 def test_sigkill_keeps_last_checkpoint(tmp_path, ros_env, procs):
     """SIGKILL leaves a bag both readers open, holding at least what the last checkpoint reported;
     killed mid-stream, and killed after everything arrived (then nothing is missing)."""

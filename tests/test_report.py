@@ -105,7 +105,8 @@ def closed_form_metrics(c: str) -> dict:
     }
 
 
-def make_run(d: Path, controllers=("pi_pd", "pd"), model="closed_chain", csv=True, metrics=True, bag=False) -> dict:
+def make_run(d: Path, controllers=("pi_pd", "pd"), model="closed_chain", csv=True, metrics=True, bag=False,
+             lost: dict | None = None) -> dict:
     d.mkdir(parents=True, exist_ok=True)
     runs = {}
     for c in controllers:
@@ -114,7 +115,7 @@ def make_run(d: Path, controllers=("pi_pd", "pd"), model="closed_chain", csv=Tru
             write_csv(s, d / f"timeseries_{c}.csv")
             write_events(synthetic_events(c), d / f"events_{c}.json")
         if bag:
-            write_bag(d / "bag" / c, s, synthetic_events(c))
+            write_bag(d / "bag" / c, s, synthetic_events(c), lost=(lost or {}).get(c))
         runs[c] = closed_form_metrics(c)
     doc = {"scenario": "paper", "plant_model": model, "engine": "inprocess", "dt": DT, "t_end": T_END,
            "mg_over_2mu_N": RobotParams.default().min_grip_force_N, "runs": runs}
@@ -123,9 +124,10 @@ def make_run(d: Path, controllers=("pi_pd", "pd"), model="closed_chain", csv=Tru
     return doc
 
 
-def write_bag(path: Path, s: dict, events: list[dict]) -> None:
+def write_bag(path: Path, s: dict, events: list[dict], lost: dict | None = None) -> None:
     """The run as the ROS graph publishes it (docs/architecture.md topic table), serialized with the
-    rosbags type store and written with the project's BagWriter."""
+    rosbags type store and written with the project's BagWriter; ``lost``: what the bag reports as
+    never received ({topic: n})."""
     from rosbags.typesys import Stores, get_typestore
 
     from dualarm_sim.bringup.record_node import BagWriter, graph_topics
@@ -147,6 +149,8 @@ def write_bag(path: Path, s: dict, events: list[dict]) -> None:
                                  data_offset=0), data=np.array(values, dtype=float))
 
     with BagWriter(path, graph_topics(), checkpoint_period_s=0) as bag:
+        bag.lost.update(lost or {})
+
         def w(topic, k, msg, typ):
             bag.write(topic, int(round(k * DT * 1e9)), ts.serialize_cdr(msg, typ))
         for e in events:
@@ -330,6 +334,25 @@ def test_report_from_bags_only(tmp_path):
     check_table_matches(report, doc, ["pi_pd", "pd"])
     check_figures(d, report)
     assert "metrics_from_bag.json" in report.read_text() and "bag/pd/" in report.read_text()
+
+
+def test_report_says_per_bag_whether_the_recorder_missed_messages(tmp_path):
+    from dualarm_sim.bringup.record_node import bag_lost
+    from dualarm_sim.bringup.report import build_report
+
+    d = tmp_path / "run"
+    make_run(d, bag=True, lost={"pd": {"/joint_states": 7, "/plant/interaction": 2}})
+    assert bag_lost(d / "bag" / "pd") == {"/joint_states": 7, "/plant/interaction": 2}
+    assert bag_lost(d / "bag" / "pi_pd") == {}
+    text = build_report(d).read_text()
+    assert "**Warning:** `bag/pd` lacks 9 messages that never reached the recorder" in text
+    assert "`/joint_states` 7" in text and "`/plant/interaction` 2" in text
+    assert "`bag/pi_pd`: every message published on its reliable topics reached the recorder." in text
+    # a bag without the record (not written by dualarm-record) claims nothing
+    meta = d / "bag" / "pi_pd" / "metadata.yaml"
+    meta.write_text("\n".join(ln for ln in meta.read_text().splitlines() if "dualarm.lost_messages" not in ln) + "\n")
+    assert bag_lost(d / "bag" / "pi_pd") is None
+    assert "`bag/pi_pd`" not in build_report(d).read_text()
 
 
 def test_report_cli_errors(tmp_path):

@@ -155,16 +155,28 @@ def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path
     import yaml
     bag = tmp_path / "bag" / "pi_pd"
     (mcap_file,) = bag.glob("*.mcap")
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    steps: dict[str, list[int]] = {}
     with mcap_file.open("rb") as fh:
         counts: dict[str, int] = {}
-        for _schema, channel, _msg in make_reader(fh).iter_messages():
+        for schema, channel, msg in make_reader(fh).iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if schema.name == "sensor_msgs/msg/JointState":
+                m = ts.deserialize_cdr(msg.data, schema.name)
+                steps.setdefault(channel.topic, []).append(round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6))
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["message_count"] == sum(counts.values())
     n_states = counts.get("/joint_states", 0)
     assert 100 < n_states < 4001, counts                 # sim time ran, and the run did not finish
-    # the victim's commands stop where it died; the others went on until the plant waited for it
-    assert counts["/fuzzy/arm1_joint2/command"] <= counts["/fuzzy/arm1_joint1/command"] <= n_states
+    # what it holds is what the recorder got: no sequence gap on any topic. (Counts across topics
+    # are not compared: the graph is stopped at once after a failure, and the tail a lagging
+    # recorder had not received yet goes with the publishers.)
+    from dualarm_sim.bringup.record_node import bag_lost
+    assert bag_lost(bag) == {}
+    # every stamped topic from step 0 on, without a hole (a state may come twice: a resend)
+    for topic, ks in steps.items():
+        assert sorted(set(ks)) == list(range(len(set(ks)))), (topic, ks[:5])
 
 
 @pytest.mark.ros
@@ -195,6 +207,45 @@ def test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_
     for name in ("arm1_joint1_controller", "trajectory", "collector"):
         text = (logs / f"{name}.log").read_text(errors="replace")
         assert "most recent call first" in text, f"{name}: no stack dump in its log:\n{text[-2000:]}"
+
+
+@pytest.mark.ros
+def test_a_recorded_run_bag_holds_every_step_with_the_time_series_values(tmp_path, ros_domain):
+    """Read back with the ``mcap`` package (decoded with the rosbags type store, not our code): every
+    data topic holds steps 0..N, the values equal the time series, and the run reports the bag
+    complete (the orchestrator lets the recorder take the tail before stopping the publishers)."""
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from dualarm_msgs_util.names import JOINT_NAMES
+    from dualarm_sim.bringup.orchestrator import recorded_counts, run_ros_graph
+    from dualarm_sim.bringup.record_node import bag_lost
+
+    res = run_ros_graph(FILES, "paper", "pi_pd", tmp_path, overrides=node_overrides("paper", "pi_pd", 0.3),
+                        domain_id=ros_domain, record=True, progress=False)
+    n = len(res.series["t_s"]) - 1
+    assert n == 300
+    assert res.info["ros"]["bag_lost_messages"] == {} and bag_lost(tmp_path / "bag" / "pi_pd") == {}
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    by_topic: dict[str, list] = {}
+    (mcap_file,) = (tmp_path / "bag" / "pi_pd").glob("*.mcap")
+    with mcap_file.open("rb") as fh:
+        for schema, channel, msg in make_reader(fh).iter_messages():
+            by_topic.setdefault(channel.topic, []).append(ts.deserialize_cdr(msg.data, schema.name))
+    for topic, want in recorded_counts("lockstep", n).items():
+        assert len(by_topic.get(topic, [])) >= want == n + 1, topic
+
+    def step(m):
+        return round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
+    states = {step(m): m for m in by_topic["/joint_states"]}
+    assert sorted(states) == list(range(n + 1))
+    for k in (0, 1, 150, n):
+        for i, j in enumerate(JOINT_NAMES):
+            assert states[k].position[i] == res.series[f"q_{j}"][k], (k, j)
+            assert states[k].velocity[i] == res.series[f"dq_{j}"][k], (k, j)
+    cmds = {step(m): m.effort[0] for m in by_topic["/fuzzy/arm2_joint1/command"]}
+    assert [cmds[k] for k in range(n + 1)] == list(res.series["u_arm2_joint1"])
+    assert any(c != 0.0 for c in cmds.values())
 
 
 @pytest.mark.ros

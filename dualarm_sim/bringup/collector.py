@@ -179,6 +179,14 @@ class Collector:
                 out.append(f"{sub.topic_name}: collector subscription not matched yet")
         if self.pub_start.get_subscription_count() < 1:
             out.append(f"{START_TOPIC}: start trigger not matched to the plant yet")
+        # the writers' side, as each node reports it on /diagnostics: every reader the run needs
+        ours = {sub.topic_name for sub, _ in self.data_subs + self.msg_subs}
+        for topic, spec in self.cfg["expect"].items():
+            want = len(spec.get("sub", ())) + (topic in ours)
+            for n in spec.get("pub", ()):
+                got = self.diagnostics.get(n, {}).get("matched", {}).get(topic)
+                if got is None or got < want:
+                    out.append(f"{topic}: {n} has matched {got if got is not None else '?'} of {want} subscribers")
         return out
 
     def _check_graph(self) -> None:
@@ -277,7 +285,9 @@ class Collector:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
-            self.diagnostics[st.name] = parse_diagnostic(st)
+            d = parse_diagnostic(st)
+            if not self.diagnostics.get(st.name, {}).get("final") or d.get("final"):   # the final one stays
+                self.diagnostics[st.name] = d
 
     # -- rows --------------------------------------------------------------------------------------
     def _complete(self, k: int) -> bool:

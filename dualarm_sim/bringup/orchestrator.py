@@ -56,6 +56,8 @@ NODE_EXECUTABLES = {
 NODE_ROLES = {PLANT_NODE: "plant", TRAJECTORY_NODE: "trajectory", DISTURBANCE_NODE: "disturbance",
               **{n: "controller" for n in CONTROLLER_NODES}}
 RECORDER_NODE = "recorder"
+#: Longest wait (s) at the end of a run for the recorder to hold every message of the run.
+RECORDER_CATCH_UP_S = 10.0
 #: Wall time without progress of sim time after which a started run is declared hung (s).
 STALL_TIMEOUT_S = 60.0
 GRAPH_NODES = tuple(NODE_EXECUTABLES)
@@ -84,6 +86,16 @@ def _executable(script: str, module: str) -> list[str]:
     if exe.exists():
         return [str(exe)]
     return [sys.executable, "-m", module]
+
+
+def recorded_counts(timing_mode: str, n_steps: int) -> dict[str, int]:
+    """Messages per topic a complete run publishes at least (steps 0..N; resends add more): in
+    lockstep every data topic answers every state, in realtime only the plant's topics are sure."""
+    topics = [JOINT_STATES_TOPIC, INTERACTION_TOPIC]
+    if timing_mode == "lockstep":
+        topics += [REFERENCE_TOPIC, DISTURBANCE_TORQUES_TOPIC, DISTURBANCE_COMPONENTS_TOPIC]
+        topics += [t for j in JOINT_NAMES for t in (command_topic(j), terms_topic(j))]
+    return {t: n_steps + 1 for t in topics}
 
 
 def expected_graph(record: bool, recorded_topics: Sequence[str] = ()) -> dict[str, dict[str, list[str]]]:
@@ -310,6 +322,11 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
         t_end_loop = time.monotonic()
         cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
         graph = [c for n, c in children.items() if n != RECORDER_NODE]
+        expected = recorded_counts(timing_mode, task.n_steps) if record else {}
+        if expected and failure is None and done_path is not None and children[RECORDER_NODE].poll() is None:
+            # The publishers' queues go with them: let a lagging recorder take the tail first.
+            from .record_node import wait_for_counts
+            wait_for_counts(bag_dir, expected, timeout_s=RECORDER_CATCH_UP_S)
         how = supervisor.stop(graph)
         if RECORDER_NODE in children:
             how.update(supervisor.stop([children[RECORDER_NODE]], int_timeout_s=20.0, term_timeout_s=5.0))
@@ -337,6 +354,14 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
             "watchdog_trips", "sim_over_wall")}
         ros_info["realtime"]["incomplete_rows"] = info_in.get("incomplete_rows", 0)
     if record:
+        from .record_node import bag_counts, bag_lost
         ros_info["bag"] = str(bag_dir)
+        lost = dict(bag_lost(bag_dir) or {})
+        got = bag_counts(bag_dir)
+        for topic, n in expected.items():      # a tail that never arrived leaves no sequence gap
+            short = n - got.get(topic, 0) - lost.get(topic, 0)
+            if short > 0:
+                lost[topic] = lost.get(topic, 0) + short
+        ros_info["bag_lost_messages"] = lost
     return EngineResult(series=res["series"], events=res["events"], wall_s=float(info_in.get("loop_wall_s") or 0.0),
                         info={"ros": ros_info})

@@ -18,12 +18,17 @@ indexed bag holding every message received up to the last checkpoint; only durin
 SIGKILLed recorder loses at most the last ``checkpoint_period_s`` of messages; SIGINT, SIGTERM and
 SIGHUP close the bag with everything received.
 
-The :class:`BagWriter` core imports without rclpy; the node is built in :func:`make_recorder`.
+Nothing lost unseen. A message that never reached the recorder (its subscription queue overflowed)
+is counted per topic from the gaps in the publication sequence numbers, logged, printed at the end
+and stored in ``metadata.yaml`` under ``custom_data["dualarm.lost_messages"]`` (JSON).
+
+The :class:`BagWriter` core imports without rclpy; the node is :class:`Recorder`.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import signal
@@ -46,6 +51,11 @@ QOS_EVENTS = "events"    # reliable, transient local
 #: History depth of the recorder's subscriptions: deep enough to buffer ~1 s of a 1 kHz topic
 #: while the writer checkpoints.
 SUBSCRIPTION_DEPTH = 1000
+#: Sleep of the receive loop when no message was waiting (s).
+POLL_S = 0.002
+#: Key of ``metadata.yaml``'s ``custom_data`` holding the messages that never reached the recorder
+#: (JSON ``{topic: count}``; written at every checkpoint).
+LOST_KEY = "dualarm.lost_messages"
 
 
 @dataclass(frozen=True)
@@ -184,6 +194,8 @@ class BagWriter:
         self._last_checkpoint = 0.0
         self.n_checkpoints = 0
         self.closed = False
+        #: Messages per topic that never reached the recorder (see :class:`Recorder`).
+        self.lost: dict[str, int] = {}
 
     # -- lifecycle -------------------------------------------------------------------------------
     def open(self) -> "BagWriter":
@@ -227,6 +239,7 @@ class BagWriter:
         if storage.chunk.bio.tell():
             storage.close_chunk()
         pos = self._file.tell()
+        self._set_lost()
         w.close()              # writes summary + footer (our file only flushes) and metadata.yaml
         w.storage = storage    # Writer.close forgets its storage; keep writing into the same file
         self._file.mark(pos)   # the next checkpoint writes over the summary just written
@@ -238,8 +251,12 @@ class BagWriter:
         if self.closed or self._file is None:
             return
         self._file.final = True
+        self._set_lost()
         self._writer.close()
         self.closed = True
+
+    def _set_lost(self) -> None:
+        self._writer.set_custom_data(LOST_KEY, json.dumps(self.lost, sort_keys=True))
 
     # -- counters --------------------------------------------------------------------------------
     @property
@@ -267,6 +284,19 @@ def bag_counts(bag: str | Path) -> dict[str, int]:
     except (FileNotFoundError, TypeError, KeyError):
         return {}
     return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in info["topics_with_message_count"]}
+
+
+def bag_lost(bag: str | Path) -> dict[str, int] | None:
+    """Messages per topic that never reached the recorder of ``bag`` (from its ``metadata.yaml``):
+    {} when none were lost; None when the bag keeps no such record (not written by dualarm-record)."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        text = (info.get("custom_data") or {}).get(LOST_KEY)
+        return None if text is None else {str(t): int(n) for t, n in json.loads(text).items()}
+    except (OSError, TypeError, KeyError, ValueError, AttributeError):
+        return None
 
 
 def wait_for_counts(bag: str | Path, want: dict[str, int], timeout_s: float = 10.0, poll_s: float = 0.1) -> dict[str, int]:
@@ -304,46 +334,102 @@ def _msg_class(msgtype: str):
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-def make_recorder(bag: BagWriter, node_name: str = NODE_NAME, **node_kwargs):
-    """An rclpy node subscribed (raw CDR) to every topic of ``bag``, writing into it.
+class Recorder:
+    """The recorder node: subscriptions (raw CDR) to every topic of ``bag``, taken by :meth:`take_all`.
 
-    The log time is ``node.get_clock().now()`` at receive (sim time with ``use_sim_time``).
-    The caller owns ``rclpy.init`` and spinning; call ``bag.maybe_checkpoint()`` between spins.
+    Not on an executor: :meth:`take_all` takes each queued message together with its message info,
+    whose ``publication_sequence_number`` (consecutive per writer) shows a message that never
+    reached the recorder -- a reliable keep-last queue overflows silently when the recorder falls
+    a whole queue behind. Such gaps are counted per topic in ``bag.lost`` (for topics with one
+    reliable publisher; best-effort ``/clock`` may drop by design) and logged.
+
+    Log time: the last ``/clock`` taken (sim time) with ``use_sim_time``, else wall time (ns).
+    The caller owns ``rclpy.init``; call :meth:`take_all` and ``bag.maybe_checkpoint()`` in a loop.
     """
-    from rclpy.node import Node
 
-    node = Node(node_name, **node_kwargs)
-    clock = node.get_clock()
+    def __init__(self, bag: BagWriter, node_name: str = NODE_NAME, **node_kwargs):
+        from rclpy.node import Node
 
-    def writer_for(topic: str) -> Callable[[bytes], None]:
-        write = bag.write
+        self.node = node = Node(node_name, **node_kwargs)
+        self.bag = bag
+        self.sim = bool(node.get_parameter("use_sim_time").value)
+        self.clock_ns = 0                    # sim time: 0 until the first /clock, as ROS time is
+        noop = lambda _m: None  # noqa: E731 - never called: messages are taken in take_all()
+        topics = sorted(bag.topics, key=lambda t: t.name != names.CLOCK_TOPIC)   # /clock first
+        self.subs = [(t, node.create_subscription(_msg_class(t.msgtype), t.name, noop, subscription_qos(t.qos),
+                                                  raw=True), True) for t in topics]
+        if self.sim and all(t.name != names.CLOCK_TOPIC for t in topics):   # the log time needs it
+            t = TopicSpec(names.CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", QOS_CLOCK)
+            self.subs.insert(0, (t, node.create_subscription(_msg_class(t.msgtype), t.name, noop,
+                                                             subscription_qos(t.qos), raw=True), False))
+        self._last_seq: dict[str, int] = {}
 
-        def cb(data: bytes) -> None:
-            write(topic, clock.now().nanoseconds, data)
-        return cb
+    def now_ns(self) -> int:
+        return self.clock_ns if self.sim else time.time_ns()
 
-    node._dualarm_subs = [node.create_subscription(_msg_class(t.msgtype), t.name, writer_for(t.name),
-                                                   subscription_qos(t.qos), raw=True)
-                          for t in bag.topics]
-    return node
+    def take_all(self) -> int:
+        """Take and write every message waiting in the subscriptions; returns how many."""
+        from dualarm_msgs_util.conversions import MessageError, parse_clock_raw
+
+        n = 0
+        write = self.bag.write
+        for spec, sub, record in self.subs:
+            is_clock = spec.name == names.CLOCK_TOPIC
+            with sub.handle:
+                while (got := sub.handle.take_message(sub.msg_type, True)) is not None:
+                    raw, info = got
+                    if is_clock and self.sim:
+                        try:
+                            self.clock_ns = max(self.clock_ns, parse_clock_raw(raw))
+                        except MessageError:
+                            pass
+                    if record:
+                        write(spec.name, self.now_ns(), raw)
+                        if spec.qos != QOS_CLOCK:
+                            self._check_sequence(spec.name, sub, info.get("publication_sequence_number"))
+                    n += 1
+        return n
+
+    def _check_sequence(self, topic: str, sub, seq: int | None) -> None:
+        if seq is None:
+            return
+        last = self._last_seq.get(topic)
+        self._last_seq[topic] = seq
+        # first message (a late joiner misses the volatile past, not a loss) or a new writer (restart)
+        if last is None or seq <= last + 1:
+            return
+        if sub.get_publisher_count() != 1:   # several writers: their numbers interleave
+            return
+        missed = seq - last - 1
+        first = topic not in self.bag.lost
+        self.bag.lost[topic] = self.bag.lost.get(topic, 0) + missed
+        if first:
+            self.node.get_logger().warning(
+                f"{topic}: {missed} messages never reached the recorder (publication sequence "
+                f"{last} -> {seq}): its queue overflowed; the bag lacks them")
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
 
 
-def drain(executor, bag: BagWriter, stop: dict, idle_s: float = 0.2, max_s: float = 5.0) -> int:
-    """After a stop signal, take what already waits in the subscriptions' queues: spin until no
+def drain(rec: Recorder, stop: dict, idle_s: float = 0.2, max_s: float = 5.0) -> int:
+    """After a stop signal, take what already waits in the subscriptions' queues: until no
     message came for ``idle_s`` or ``max_s`` passed or a second signal arrives; returns the number
     of messages taken. (A graph stopped together with the recorder leaves samples the DDS layer has
-    delivered but the executor has not taken yet.)"""
+    delivered but the recorder has not taken yet.)"""
     t0 = last = time.monotonic()
-    n0 = n = bag.message_count
+    total = 0
     while stop.get("count", 1) < 2:
-        executor.spin_once(timeout_sec=0.02)
+        got = rec.take_all()
         now = time.monotonic()
-        if bag.message_count != n:
-            n, last = bag.message_count, now
+        if got:
+            total, last = total + got, now
         elif now - last >= idle_s or now - t0 >= max_s:
             break
-        bag.maybe_checkpoint()
-    return n - n0
+        else:
+            time.sleep(POLL_S)
+        rec.bag.maybe_checkpoint()
+    return total
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -394,40 +480,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     install_stack_dump()
 
     bag = BagWriter(args.out, topics, checkpoint_period_s=args.checkpoint_period_s)
-    node = None
-    executor = None
+    rec = None
     t0 = time.monotonic()
     try:
         bag.open()
-        node = make_recorder(bag)
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-        executor.add_node(node)
-        sim = node.get_parameter("use_sim_time").value
+        rec = Recorder(bag)
         print(f"dualarm-record: recording {len(topics)} topics to {args.out} "
-              f"(log time: {'sim' if sim else 'wall'} time)", flush=True)
+              f"(log time: {'sim' if rec.sim else 'wall'} time)", flush=True)
         deadline = math.inf if args.duration_s is None else t0 + args.duration_s
         while stop["signal"] is None and rclpy.ok() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+            if not rec.take_all():
+                time.sleep(POLL_S)
             bag.maybe_checkpoint()
         if stop["signal"] is not None:
-            n_drained = drain(executor, bag, stop, idle_s=args.drain_idle_s, max_s=args.drain_max_s)
+            n_drained = drain(rec, stop, idle_s=args.drain_idle_s, max_s=args.drain_max_s)
             if n_drained:
                 print(f"dualarm-record: took {n_drained} queued messages after the stop signal", flush=True)
     except KeyboardInterrupt:
         pass
     finally:
         bag.close()
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
+        if rec is not None:
+            rec.destroy()
         if rclpy.ok():
             rclpy.shutdown()
     wall = time.monotonic() - t0
     counts = bag.counts
     print(f"dualarm-record: wrote {bag.message_count} messages on {sum(1 for c in counts.values() if c)} topics "
           f"in {wall:.1f} s to {args.out}", flush=True)
+    if bag.lost:
+        print(f"dualarm-record: warning: {sum(bag.lost.values())} messages never reached the recorder: "
+              + ", ".join(f"{t} {n}" for t, n in bag.lost.items()), flush=True)
     return 0
 
 

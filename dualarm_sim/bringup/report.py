@@ -288,6 +288,25 @@ def _events_lines(events: Mapping) -> list[str]:
     return out
 
 
+def _recording_lines(d: Path, ctrls: Sequence[str]) -> list[str]:
+    """What the bags say of messages that never reached the recorder (nothing for bags that keep
+    no such record)."""
+    from .record_node import bag_lost
+
+    out = []
+    for c in ctrls:
+        lost = bag_lost(d / "bag" / c) if (d / "bag" / c).is_dir() else None
+        if lost is None:
+            continue
+        if lost:
+            out.append(f"**Warning:** `bag/{c}` lacks {sum(lost.values())} messages that never reached the recorder "
+                       "(gaps in the publication sequence numbers): "
+                       + ", ".join(f"`{t}` {n}" for t, n in sorted(lost.items())) + ".")
+        else:
+            out.append(f"`bag/{c}`: every message published on its reliable topics reached the recorder.")
+    return [""] + out if out else []
+
+
 def write_run_report(run: RunData) -> Path:
     """Figures into ``run.directory/figures/`` and ``run.directory/report.md``; returns the report path."""
     d = run.directory
@@ -306,6 +325,7 @@ def write_run_report(run: RunData) -> Path:
     missing = [c for c in CONTROLLER_TYPES if c not in ctrls]
     if missing:
         lines.append(f"Not in this run: {', '.join(f'`{c}`' for c in missing)}.")
+    lines += _recording_lines(d, ctrls)
     lines += ["", "## Metrics", ""]
     lines.append(f"Every number is `{run.metrics_file}` rounded to 4 significant digits; the last column "
                  "gives its key (`<c>` = the controller).")

@@ -142,6 +142,11 @@ def main(argv=None) -> int:
             except Exception as exc:  # noqa: BLE001 - report any failure of the run plainly
                 print(f"dualarm-run: {plant}/{c} failed: {exc}", file=sys.stderr)
                 return 1
+            lost = res.info.get("ros", {}).get("bag_lost_messages")
+            if lost:
+                print(f"dualarm-run: warning: {plant}/{c}: {sum(lost.values())} messages never reached the recorder "
+                      f"(the bag lacks them; the time series is complete): "
+                      + ", ".join(f"{t} {n}" for t, n in lost.items()), file=sys.stderr)
             write_csv(res.series, pdir / f"timeseries_{c}.csv")
             write_events(res.events, pdir / f"events_{c}.json")
             runs[c] = run_metrics(res.series, res.events, comps[plant, c].task)
