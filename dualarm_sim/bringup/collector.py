@@ -107,6 +107,8 @@ class Collector:
         self.applied: dict[int, np.ndarray] = {}
         self.filled_rows = 0
         self.max_lag = 0        # most states received ahead of the next row to assemble (steps)
+        self.newest_state = -1
+        self._progress_sent = -1
         node = self.node
         noop = lambda _m: None  # noqa: E731 - never called: messages are taken in poll()
         cb = (lambda fn: fn) if callbacks else (lambda fn: noop)  # noqa: E731
@@ -132,7 +134,6 @@ class Collector:
         self._end_t0: float | None = None
         self._t_last_row = 0.0
         self._next_graph_check = 0.0
-        self.progress_every = max(1, self.n // 200)
 
     def get_name(self) -> str:
         return COLLECTOR_NODE
@@ -143,6 +144,12 @@ class Collector:
         if not self.callbacks:
             self._take_all()
         self._rows()
+        # Progress = how far sim time got: the rows assembled, or (realtime, where a row can wait
+        # for the end-fill) the newest state. The orchestrator also takes it as the sign of life.
+        k = min(max(self.next_row - 1, self.newest_state), self.n)
+        if k > self._progress_sent and self.cfg.get("progress", True):
+            self._progress_sent = k
+            emit(f"@@progress {k * self.dt:.6f}")
         now = time.monotonic()
         if self.t_start is None and self.exit_request is None and now >= self._next_graph_check:
             self._next_graph_check = now + 0.02
@@ -231,6 +238,7 @@ class Collector:
         if k is not None and k >= self.next_row:
             self.js.setdefault(k, (a[0], a[1]))
             self.max_lag = max(self.max_lag, k - self.next_row)
+            self.newest_state = max(self.newest_state, k)
             if self.realtime and k >= 1:
                 self.applied.setdefault(k - 1, np.asarray(a[2], dtype=float))
 
@@ -328,8 +336,6 @@ class Collector:
             self.next_row = k + 1
         if self.next_row != last:
             self._t_last_row = time.monotonic()
-        if self.next_row != last and self.cfg.get("progress", True):
-            emit(f"@@progress {(self.next_row - 1) * self.dt:.6f}")
         if self.next_row > self.n and self.t_rows_done is None:
             self.t_rows_done = time.monotonic()
 
