@@ -120,6 +120,24 @@ def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plan
     assert a["runs"][controller]["max_abs_torque_Nm"][0] > 1.0
 
 
+@pytest.mark.ros
+def test_composed_run_equals_the_inprocess_engine(tmp_path, ros_domain):
+    """--composed: every node and the collector in one process on one executor, the same rows."""
+    from dualarm_sim.bringup.orchestrator import run_ros_graph
+
+    ov = node_overrides("closed_chain", "pi_pd", 2.3)         # through the grasp and the slip
+    ref = run_inprocess(Components.from_files(FILES, ov))
+    pids: dict[str, int] = {}
+    res = run_ros_graph(FILES, "closed_chain", "pi_pd", tmp_path, overrides=ov, domain_id=ros_domain, composed=True,
+                        record=False, progress=False, on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}))
+    assert set(pids) == {"composed"} and res.info["ros"]["composed"] is True
+    assert_reaped(pids)
+    assert len(res.series["t_s"]) == 2301
+    assert_series_equal(res.series, ref.series)
+    plain = lambda evs: json.loads(json.dumps(evs, default=lambda o: o.tolist()))  # noqa: E731
+    assert plain(res.events) == plain(ref.events) and any(e["kind"] == "slip" for e in ref.events)
+
+
 # ---- failures and reaping ---------------------------------------------------------------------------------
 
 @pytest.mark.ros
