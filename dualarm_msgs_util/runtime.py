@@ -119,8 +119,8 @@ class GraphNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
         self._last_reject_log = 0.0
         self._ready_pubs: set = set()
-        self._pending: list = []            # (publisher, message copy) waiting for their subscribers to match
-        self._pending_t0 = 0.0
+        self._pending: dict = {}            # publisher -> message copies waiting for its subscribers to match
+        self._pending_t0: dict = {}         # publisher -> when its first message was queued (monotonic s)
         self._pending_timer = None
         # Our writers' matched-subscriber counts go out on /diagnostics whenever they change (until
         # the final diagnostics): how the orchestrator's collector knows, before sim time starts,
@@ -142,39 +142,43 @@ class GraphNode(Node):
 
     def send(self, pub, msg) -> None:
         """Publish ``msg`` once ``pub``'s subscribers are matched (checked until the first time they
-        are, then never again); until then messages are queued in order, copied."""
+        are, then never again); until then that publisher's messages are queued in order, copied.
+        Each publisher waits for its own subscribers only: a topic nobody listens to (the terms
+        without a recorder) does not hold back another (the commands)."""
         if pub in self._ready_pubs:
             pub.publish(msg)
             return
-        if not self._pending and self._matched(pub):
+        queue = self._pending.get(pub)
+        if queue is None and self._matched(pub):
             self._ready_pubs.add(pub)
             pub.publish(msg)
             return
-        if not self._pending:
-            self._pending_t0 = time.monotonic()
-        self._pending.append((pub, copy.deepcopy(msg)))
+        if queue is None:
+            queue = self._pending[pub] = []
+            self._pending_t0[pub] = time.monotonic()
+        queue.append(copy.deepcopy(msg))
         if self._pending_timer is None:
             self._pending_timer = self.create_timer(0.001, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _flush_pending(self) -> None:
-        give_up = time.monotonic() - self._pending_t0 > self.MATCH_WAIT_S
-        while self._pending:
-            pub, msg = self._pending[0]
-            if pub not in self._ready_pubs:
-                if not self._matched(pub):
-                    if not give_up:
-                        return
-                    if self.count_subscribers(pub.topic_name) > pub.get_subscription_count():
-                        self.get_logger().warning(
-                            f"{pub.topic_name}: {pub.get_subscription_count()} of "
-                            f"{self.count_subscribers(pub.topic_name)} subscribers matched after "
-                            f"{self.MATCH_WAIT_S:g} s; publishing anyway (the unmatched ones miss the first messages)")
-                self._ready_pubs.add(pub)
-            pub.publish(msg)
-            self._pending.pop(0)
-        self._pending_timer.cancel()
-        self.destroy_timer(self._pending_timer)
-        self._pending_timer = None
+        now = time.monotonic()
+        for pub in list(self._pending):
+            if not self._matched(pub):
+                if now - self._pending_t0[pub] <= self.MATCH_WAIT_S:
+                    continue
+                if self.count_subscribers(pub.topic_name) > pub.get_subscription_count():
+                    self.get_logger().warning(
+                        f"{pub.topic_name}: {pub.get_subscription_count()} of "
+                        f"{self.count_subscribers(pub.topic_name)} subscribers matched after "
+                        f"{self.MATCH_WAIT_S:g} s; publishing anyway (the unmatched ones miss the first messages)")
+            self._ready_pubs.add(pub)
+            for msg in self._pending.pop(pub):
+                pub.publish(msg)
+            del self._pending_t0[pub]
+        if not self._pending:
+            self._pending_timer.cancel()
+            self.destroy_timer(self._pending_timer)
+            self._pending_timer = None
 
     # -- rejected messages ---------------------------------------------------------------------------
     def reject(self, topic: str, exc: Exception) -> None:
