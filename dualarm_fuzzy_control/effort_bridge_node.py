@@ -62,9 +62,11 @@ class EffortBridgeNode(GraphNode):
 
     def _on_command(self, joint: str, msg: JointState) -> None:
         topic = command_topic(joint)
-        if (msg.name and list(msg.name) != [joint]) or len(msg.effort) != 1:
-            self.reject(topic, MessageError("names", f"expected name [{joint}] and one effort, got name "
-                                                     f"{list(msg.name)} and {len(msg.effort)} efforts"))
+        if msg.name and list(msg.name) != [joint]:
+            self.reject(topic, MessageError("names", f"expected name [{joint}] (or none), got {list(msg.name)}"))
+            return
+        if len(msg.effort) != 1:
+            self.reject(topic, MessageError("length", f"expected one effort, got {len(msg.effort)}"))
             return
         for vec in self.gatherer.add(joint, ns_of(msg.header.stamp), float(msg.effort[0]), time.monotonic()):
             self._send(vec)

@@ -106,4 +106,3 @@ def test_rows_still_arriving_after_the_plant_finished_are_waited_for(collector):
         assert collector.exit_request is None or collector.exit_request[0] == EXIT_OK
     (code, _msg), _took = poll_until_exit(collector)
     assert code == EXIT_OK
-

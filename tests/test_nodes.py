@@ -392,3 +392,41 @@ def test_a_bad_override_stops_the_node_with_exit_2(ros_env, procs, node, params,
     assert p.returncode == 2, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0], err
+
+
+@pytest.mark.ros
+def test_effort_bridge_rejects_and_counts_malformed_commands_and_never_sends_them(ros_env, procs):
+    """A command named for another joint, one with two efforts, one with NaN: counted by reason
+    (/diagnostics), none completes a vector; the valid set of the same stamp still goes out."""
+    import json
+
+    node = subprocess.Popen([str(BIN / "effort_bridge_node"), "--ros-args", "--params-file", str(PARAMS / "robot.yaml"),
+                             "--params-file", str(PARAMS / "hardware.yaml")], env=ros_env, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs.append(node)
+    cmd = {j: f"/fuzzy/{j}/command" for j in JOINT_NAMES}
+    probe = Probe(procs, ros_env, subs=[("/effort_controller/commands", F64),
+                                        ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")],
+                  pubs=[(t, JS) for t in cmd.values()])
+    probe.wait_matched(pubs={t: 1 for t in cmd.values()}, subs={"/effort_controller/commands": 1, "/diagnostics": 1})
+    j0 = JOINT_NAMES[0]
+    probe.publish(cmd[j0], joint_state(0, [JOINT_NAMES[1]], effort=[9.0]))         # names
+    probe.publish(cmd[j0], joint_state(0, [j0], effort=[9.0, 9.0]))                # length
+    probe.publish(cmd[j0], joint_state(0, [j0], effort=[float("nan")]))            # non_finite
+    for i, j in enumerate(JOINT_NAMES):
+        probe.publish(cmd[j], joint_state(0, [j], effort=[float(i + 1)]))
+    (vec,) = probe.wait_for("/effort_controller/commands", 1)
+    assert vec["data"] == [1.0, 2.0, 3.0, 4.0]
+
+    def counters(m):
+        st = m["status"][0]
+        return {kv["key"]: json.loads(kv["value"]) for kv in st["values"]} if st["name"] == "effort_bridge" else {}
+    diag = probe.wait_for("/diagnostics", 1, where=lambda m: counters(m).get("rejected_total", 0) >= 2, timeout=10.0)
+    values = counters(diag[-1])
+    assert values["rejected"] == {f"{cmd[j0]}: names": 1, f"{cmd[j0]}: length": 1}, values
+    assert values["non_finite"] == 1 and values["sent"] == 1
+    time.sleep(0.3)                        # asserts absence of a second vector, not a speed
+    assert len(probe.messages("/effort_controller/commands")) == 1
+    assert probe.close() == 0
+    code, err = stop_node(node)
+    assert code == 0, err
