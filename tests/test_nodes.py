@@ -400,8 +400,11 @@ def test_effort_bridge_rejects_and_counts_malformed_commands_and_never_sends_the
     (/diagnostics), none completes a vector; the valid set of the same stamp still goes out."""
     import json
 
+    # command_timeout_s long: the probe's seven messages may spread over more than the default 5 ms,
+    # and the `wait` policy never sends a stamp completed after its timeout
     node = subprocess.Popen([str(BIN / "effort_bridge_node"), "--ros-args", "--params-file", str(PARAMS / "robot.yaml"),
-                             "--params-file", str(PARAMS / "hardware.yaml")], env=ros_env, stdin=subprocess.DEVNULL,
+                             "--params-file", str(PARAMS / "hardware.yaml"), "-p", "command_timeout_s:=5.0"],
+                            env=ros_env, stdin=subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     procs.append(node)
     cmd = {j: f"/fuzzy/{j}/command" for j in JOINT_NAMES}
@@ -421,7 +424,7 @@ def test_effort_bridge_rejects_and_counts_malformed_commands_and_never_sends_the
     def counters(m):
         st = m["status"][0]
         return {kv["key"]: json.loads(kv["value"]) for kv in st["values"]} if st["name"] == "effort_bridge" else {}
-    diag = probe.wait_for("/diagnostics", 1, where=lambda m: counters(m).get("rejected_total", 0) >= 2, timeout=10.0)
+    diag = probe.wait_for("/diagnostics", 1, where=lambda m: counters(m).get("sent", 0) >= 1, timeout=10.0)
     values = counters(diag[-1])
     assert values["rejected"] == {f"{cmd[j0]}: names": 1, f"{cmd[j0]}: length": 1}, values
     assert values["non_finite"] == 1 and values["sent"] == 1
