@@ -396,8 +396,10 @@ def test_sigkill_keeps_last_checkpoint(tmp_path, ros_env, procs):
     rec = start_recorder(procs, ros_env, bag2, "--checkpoint-period-s", "0.2")
     pub = start_publisher(procs, ros_env, "--steps", "200", "--hang")
     sent = wait_sent(pub)
-    total = sum(sent.values()) - sent["/clock"]
-    _wait_metadata_count(bag2, total)  # every reliable message is in a checkpoint now
+    from dualarm_sim.bringup.record_node import wait_for_counts
+    want = {t: c for t, c in sent.items() if t != "/clock"}
+    got = wait_for_counts(bag2, want, timeout_s=20.0)     # every reliable message is in a checkpoint now
+    assert all(got.get(t, 0) >= c for t, c in want.items()), (got, want)
     rec.kill()
     assert rec.wait(10) == -signal.SIGKILL
     assert stop(pub) == 0
