@@ -43,6 +43,7 @@ from dualarm_msgs_util.params import WILDCARD, ParamError, check_files, resolve_
 
 from . import supervisor
 from .engine import EngineResult
+from .record_node import bag_counts, bag_lost, graph_topics, wait_for_counts
 from .schemas import graph_schemas
 
 #: The graph's nodes: name -> (console script, module).
@@ -220,7 +221,6 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
     recorded: Sequence[str] = ()
     bag_dir = out_dir / "bag" / controller
     if record:
-        from .record_node import graph_topics
         recorded = [t.name for t in graph_topics()]
         if bag_dir.exists():
             shutil.rmtree(bag_dir)
@@ -325,7 +325,6 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
         expected = recorded_counts(timing_mode, task.n_steps) if record else {}
         if expected and failure is None and done_path is not None and children[RECORDER_NODE].poll() is None:
             # The publishers' queues go with them: let a lagging recorder take the tail first.
-            from .record_node import wait_for_counts
             wait_for_counts(bag_dir, expected, timeout_s=RECORDER_CATCH_UP_S)
         how = supervisor.stop(graph)
         if RECORDER_NODE in children:
@@ -354,7 +353,6 @@ def run_ros_graph(files: Sequence[str | Path], plant_model: str, controller: str
             "watchdog_trips", "sim_over_wall")}
         ros_info["realtime"]["incomplete_rows"] = info_in.get("incomplete_rows", 0)
     if record:
-        from .record_node import bag_counts, bag_lost
         ros_info["bag"] = str(bag_dir)
         lost = dict(bag_lost(bag_dir) or {})
         got = bag_counts(bag_dir)

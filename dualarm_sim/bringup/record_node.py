@@ -363,14 +363,14 @@ class Recorder:
             self.subs.insert(0, (t, node.create_subscription(_msg_class(t.msgtype), t.name, noop,
                                                              subscription_qos(t.qos), raw=True), False))
         self._last_seq: dict[str, int] = {}
+        from dualarm_msgs_util.conversions import MessageError, parse_clock_raw   # rclpy messages: not at module level
+        self._parse_clock, self._cdr_error = parse_clock_raw, MessageError
 
     def now_ns(self) -> int:
         return self.clock_ns if self.sim else time.time_ns()
 
     def take_all(self) -> int:
         """Take and write every message waiting in the subscriptions; returns how many."""
-        from dualarm_msgs_util.conversions import MessageError, parse_clock_raw
-
         n = 0
         write = self.bag.write
         for spec, sub, record in self.subs:
@@ -380,8 +380,8 @@ class Recorder:
                     raw, info = got
                     if is_clock and self.sim:
                         try:
-                            self.clock_ns = max(self.clock_ns, parse_clock_raw(raw))
-                        except MessageError:
+                            self.clock_ns = max(self.clock_ns, self._parse_clock(raw))
+                        except self._cdr_error:
                             pass
                     if record:
                         write(spec.name, self.now_ns(), raw)
