@@ -8,7 +8,7 @@ OUT    ?= results/latest
 .PHONY: run test bench surfaces figures clean venv
 
 # Editable installs copy the ament layout and params/ into the venv (setup.py), so a change there reinstalls.
-$(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* params/*.yaml params/scenarios/*.yaml)
+$(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* ament/resource_index/packages/* params/*.yaml params/scenarios/*.yaml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
@@ -32,11 +32,11 @@ surfaces: $(STAMP)
 # the lockstep ROS run, tests/test_ros_graph.py), so they can be regenerated in seconds.
 figures: $(STAMP)
 	$(BIN)/dualarm-run --engine inprocess --controller both --plant both --out results/figures --no-progress
-	$(BIN)/python -m dualarm_sim.bringup.readme_figures results/figures docs/figures
+	$(BIN)/python -m tools.readme_figures results/figures docs/figures
 
 # Wall time of the 4 s paper scenario per engine (not a test; writes results/bench/bench.json).
 bench: $(STAMP)
-	$(BIN)/python -m dualarm_sim.bringup.bench --out results/bench
+	$(BIN)/python -m tools.bench --out results/bench
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -7,7 +7,8 @@ looks for ``Distribution.has_<category>()``. Distribution spells the data check
 what ``make`` does) silently leaves out every ``data-files`` entry, i.e. the whole ament layout
 (``share/<pkg>/package.xml``, the resource-index markers, ``lib/<pkg>/<exe>``). Giving the
 distribution a ``has_data`` makes editable installs copy the data files exactly like a regular
-install does. Checked with setuptools 84; ``tests/test_ament_layout.py`` fails when the layout is
+install does. Checked with setuptools 84; ``tests/architecture/test_ament_layout.py`` fails when
+the layout is
 missing from the installed prefix.
 """
 

@@ -43,8 +43,10 @@ class FuzzyJointController:
         self._use_pi = params.controller_type == "pi_pd"
         self._sf1, self._sf2, self._sfu = params.pd_sf_e, params.pd_sf_de, params.pd_sf_u
         self._sf3, self._sf4, self._sfdu = params.pi_sf_e, params.pi_sf_de, params.pi_sf_du
-        # The paper uses the same input scaling in both parts (SF1 = SF3, SF2 = SF4): then both parts
-        # infer from the same normalized point and one evaluation serves both (same float, bit for bit).
+        # The paper uses the same input scaling in both parts (SF1 = SF3, SF2 = SF4): then both
+        # parts
+        # infer from the same normalized point and one evaluation serves both (same float, bit for
+        # bit).
         self._shared_inputs = (self._sf1, self._sf2) == (self._sf3, self._sf4)
         self._u_pi = 0.0
         self._k = 0
@@ -83,7 +85,8 @@ class FuzzyJointController:
         self._k = int(samples)
 
     def step(self, e: float, de: float, u_ff: float = 0.0) -> ControlOutput:
-        """One sample: error ``e`` (rad), error rate ``de`` (rad/s), feed-forward ``u_ff`` (N m)."""
+        """One sample: error ``e`` (rad), error rate ``de`` (rad/s), feed-forward ``u_ff`` (N
+        m)."""
         f_pd = self._F(self._sf1 * e, self._sf2 * de)
         u_pd = self._sfu * f_pd
         if self._use_pi:

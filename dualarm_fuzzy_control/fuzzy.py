@@ -1,7 +1,8 @@
 """Two-input, one-output Mamdani fuzzy system of the paper (Sect. 2, Table 1, Fig. 5).
 
 Inputs e_N and de_N (normalized error and error rate) have five Gaussian terms NB NS Z PS PB; the
-output u_N (or Delta u_N for the PI part) has seven, NB NM NS Z PS PM PB. All universes are [-1, 1].
+output u_N (or Delta u_N for the PI part) has seven, NB NM NS Z PS PM PB. All universes are [-1,
+1].
 Inference is the common Mamdani set: AND = min, implication = min, aggregation = max, centroid
 defuzzification on a discretized output universe of ``universe_points`` equally spaced points.
 
@@ -9,7 +10,8 @@ The centroid integrals are computed with trapezoid weights: a plain sum over the
 two end points of the universe twice as much as the trapezoid rule does and biases the centroid by
 O(1/N) toward the ends; the trapezoid rule is O(1/N^2) even though the aggregated membership has
 kinks. At the default resolution the crisp output is within 1e-3 of the exact continuous centroid
-over the whole input square (``tests/test_fuzzy.py`` checks it against a closed-form reference).
+over the whole input square (``tests/fuzzy_control/test_fuzzy.py`` checks it against a closed-form
+reference).
 
 Two evaluation paths, pure deterministic numpy (same inputs, bit-identical outputs):
 
@@ -20,7 +22,7 @@ Two evaluation paths, pure deterministic numpy (same inputs, bit-identical outpu
 
 Both paths do the same floating-point operations (np.exp, min/max, numpy's row-wise pairwise sums,
 no BLAS), so a point gives the same bits whichever path and however many points are evaluated
-together (``tests/test_fuzzy.py`` checks it).
+together (``tests/fuzzy_control/test_fuzzy.py`` checks it).
 """
 
 from __future__ import annotations
@@ -36,14 +38,15 @@ INPUT_LABELS = ("NB", "NS", "Z", "PS", "PB")
 #: Labels of the seven output terms (u_N and Delta u_N), in order of their centres.
 OUTPUT_LABELS = ("NB", "NM", "NS", "Z", "PS", "PM", "PB")
 
-#: Table 1 of the paper: ``RULE_TABLE[i][j]`` is the output term when e_N is ``INPUT_LABELS[i]`` and
+# : Table 1 of the paper: ``RULE_TABLE[i][j]`` is the output term when e_N is ``INPUT_LABELS[i]``
+# and
 #: de_N is ``INPUT_LABELS[j]``. It depends on i + j only (so the surface is odd-symmetric).
 RULE_TABLE = (
-    ("NB", "NB", "NM", "NS", "Z"),   # e_N = NB
-    ("NB", "NM", "NS", "Z", "PS"),   # e_N = NS
-    ("NM", "NS", "Z", "PS", "PM"),   # e_N = Z
-    ("NS", "Z", "PS", "PM", "PB"),   # e_N = PS
-    ("Z", "PS", "PM", "PB", "PB"),   # e_N = PB
+    ("NB", "NB", "NM", "NS", "Z"),  # e_N = NB
+    ("NB", "NM", "NS", "Z", "PS"),  # e_N = NS
+    ("NM", "NS", "Z", "PS", "PM"),  # e_N = Z
+    ("NS", "Z", "PS", "PM", "PB"),  # e_N = PS
+    ("Z", "PS", "PM", "PB", "PB"),  # e_N = PB
 )
 
 #: Universe of discourse of every variable (normalized units).
@@ -56,13 +59,15 @@ def _crossing_sigma(spacing: float) -> float:
 
 
 #: Default geometry (MODEL-NOTES section 7; the paper gives no widths): equally spaced centres,
-#: neighbours crossing at 0.5. sigma = spacing / (2 sqrt(2 ln 2)) = 0.21233 (inputs), 0.14155 (output),
+# : neighbours crossing at 0.5. sigma = spacing / (2 sqrt(2 ln 2)) = 0.21233 (inputs), 0.14155
+# (output),
 #: rounded to the 4 digits the notes and ``params/controllers.yaml`` use.
 DEFAULT_INPUT_CENTERS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 DEFAULT_OUTPUT_CENTERS = (-1.0, -2.0 / 3.0, -1.0 / 3.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
 DEFAULT_INPUT_SIGMA = 0.2123
 DEFAULT_OUTPUT_SIGMA = 0.1415
-#: Default number of points of the discretized output universe (max centroid error ~1e-4, see module doc).
+# : Default number of points of the discretized output universe (max centroid error ~1e-4, see
+# module doc).
 DEFAULT_UNIVERSE_POINTS = 201
 
 # Rows of the vectorized path are processed in chunks to bound memory to ~ chunk * N doubles.
@@ -79,7 +84,7 @@ class Term:
 
     def membership(self, x):
         """Membership degree in [0, 1] at ``x`` (scalar or array)."""
-        return np.exp(-((np.asarray(x, dtype=float) - self.center) ** 2) / (2.0 * self.sigma ** 2))
+        return np.exp(-((np.asarray(x, dtype=float) - self.center) ** 2) / (2.0 * self.sigma**2))
 
 
 class FuzzySystem:
@@ -110,7 +115,11 @@ class FuzzySystem:
     ):
         ci, si = self._terms_arrays("input", input_centers, input_sigmas, len(INPUT_LABELS))
         co, so = self._terms_arrays("output", output_centers, output_sigmas, len(OUTPUT_LABELS))
-        if isinstance(universe_points, bool) or int(universe_points) != universe_points or universe_points < 3:
+        if (
+            isinstance(universe_points, bool)
+            or int(universe_points) != universe_points
+            or universe_points < 3
+        ):
             raise ValueError(f"universe_points = {universe_points!r}: must be an integer >= 3")
         n = int(universe_points)
         rules = tuple(tuple(row) for row in rules)
@@ -119,33 +128,46 @@ class FuzzySystem:
         for row in rules:
             for lab in row:
                 if lab not in OUTPUT_LABELS:
-                    raise ValueError(f"rules: unknown output label {lab!r}; expected one of {' '.join(OUTPUT_LABELS)}")
+                    raise ValueError(
+                        f"rules: unknown output label {lab!r}; "
+                        f"expected one of {' '.join(OUTPUT_LABELS)}"
+                    )
 
         self._ci, self._si, self._co, self._so = ci, si, co, so
         self._n = n
         self._rules = rules
         # rule_index[i, j] = output term index of rule (e term i, de term j)
-        self._rule_index = np.array([[OUTPUT_LABELS.index(lab) for lab in row] for row in rules], dtype=int)
-        # For each output term k, the flat indices i*5 + j of the rules concluding it (aggregation by max).
-        self._rules_of = tuple(
-            tuple(int(f) for f in np.flatnonzero(self._rule_index.ravel() == k)) for k in range(len(OUTPUT_LABELS))
+        self._rule_index = np.array(
+            [[OUTPUT_LABELS.index(lab) for lab in row] for row in rules], dtype=int
         )
-        # Discretized output universe, trapezoid weights, and the precomputed output membership table.
+        # For each output term k, the flat indices i*5 + j of the rules concluding it (aggregation
+        # by max).
+        self._rules_of = tuple(
+            tuple(int(f) for f in np.flatnonzero(self._rule_index.ravel() == k))
+            for k in range(len(OUTPUT_LABELS))
+        )
+        # Discretized output universe, trapezoid weights, and the precomputed output membership
+        # table.
         lo, hi = UNIVERSE
-        # y_i = -1 + 2 i/(n-1), written as (2i - (n-1))/(n-1) so the points are exactly mirror-symmetric.
+        # y_i = -1 + 2 i/(n-1), written as (2i - (n-1))/(n-1) so the points are exactly
+        # mirror-symmetric.
         assert (lo, hi) == (-1.0, 1.0)
         self._y = (2.0 * np.arange(n) - (n - 1)) / (n - 1)
         h = (hi - lo) / (n - 1)
         w = np.full(n, h)
         w[0] = w[-1] = 0.5 * h
         # First-moment weights y*w and zeroth-moment weights w. The moments are summed with numpy's
-        # row-wise (pairwise) sum, not BLAS: a row's result then does not depend on how many rows are
+        # row-wise (pairwise) sum, not BLAS: a row's result then does not depend on how many rows
+        # are
         # evaluated together, so any batching of the same inputs gives the same bits.
         self._wy = self._y * w
         self._w = w
-        self._mu_out = np.exp(-((self._y[None, :] - co[:, None]) ** 2) / (2.0 * so[:, None] ** 2))  # (7, N)
-        self._buf = np.empty_like(self._mu_out)   # scratch of the scalar path (not thread-safe)
-        # For the scalar path: both inputs' term parameters side by side, rule lists as Python lists.
+        self._mu_out = np.exp(
+            -((self._y[None, :] - co[:, None]) ** 2) / (2.0 * so[:, None] ** 2)
+        )  # (7, N)
+        self._buf = np.empty_like(self._mu_out)  # scratch of the scalar path (not thread-safe)
+        # For the scalar path: both inputs' term parameters side by side, rule lists as Python
+        # lists.
         self._ki = 1.0 / (2.0 * si * si)
         self._ci2 = np.concatenate([ci, ci])
         self._ki2 = np.concatenate([self._ki, self._ki])
@@ -166,7 +188,9 @@ class FuzzySystem:
         if np.any(c < UNIVERSE[0]) or np.any(c > UNIVERSE[1]):
             raise ValueError(f"{which}_centers = {c.tolist()}: must lie in [-1, 1]")
         if np.any(np.diff(c) <= 0):
-            raise ValueError(f"{which}_centers = {c.tolist()}: must be strictly increasing (NB ... PB)")
+            raise ValueError(
+                f"{which}_centers = {c.tolist()}: must be strictly increasing (NB ... PB)"
+            )
         if np.any(s <= 0):
             raise ValueError(f"{which}_sigmas = {s.tolist()}: must be > 0")
         return c, s
@@ -175,12 +199,16 @@ class FuzzySystem:
     @property
     def input_terms(self) -> tuple[Term, ...]:
         """The five input terms NB NS Z PS PB (shared by e_N and de_N)."""
-        return tuple(Term(lab, float(c), float(s)) for lab, c, s in zip(INPUT_LABELS, self._ci, self._si))
+        return tuple(
+            Term(lab, float(c), float(s)) for lab, c, s in zip(INPUT_LABELS, self._ci, self._si)
+        )
 
     @property
     def output_terms(self) -> tuple[Term, ...]:
         """The seven output terms NB NM NS Z PS PM PB."""
-        return tuple(Term(lab, float(c), float(s)) for lab, c, s in zip(OUTPUT_LABELS, self._co, self._so))
+        return tuple(
+            Term(lab, float(c), float(s)) for lab, c, s in zip(OUTPUT_LABELS, self._co, self._so)
+        )
 
     @property
     def rules(self) -> tuple[tuple[str, ...], ...]:
@@ -200,20 +228,23 @@ class FuzzySystem:
     def _input_memberships(self, x: np.ndarray) -> np.ndarray:
         """(..., 5) membership degrees of already clipped inputs ``x`` (...)."""
         d = x[..., None] - self._ci
-        return np.exp(-(d * d) * self._ki)      # same arithmetic as the scalar path
+        return np.exp(-(d * d) * self._ki)  # same arithmetic as the scalar path
 
     def firing(self, e_n, de_n) -> np.ndarray:
         """Strength of each output term, (..., 7): max over its rules of min(mu_e, mu_de).
 
         Inputs are clipped to [-1, 1] first. Shapes broadcast.
         """
-        e, de = np.broadcast_arrays(np.clip(np.asarray(e_n, float), *UNIVERSE), np.clip(np.asarray(de_n, float), *UNIVERSE))
+        e, de = np.broadcast_arrays(
+            np.clip(np.asarray(e_n, float), *UNIVERSE), np.clip(np.asarray(de_n, float), *UNIVERSE)
+        )
         me, md = self._input_memberships(e), self._input_memberships(de)
         w = np.minimum(me[..., :, None], md[..., None, :]).reshape(e.shape + (25,))
         return np.stack([w[..., list(idx)].max(axis=-1) for idx in self._rules_of], axis=-1)
 
     def aggregated(self, e_n, de_n) -> np.ndarray:
-        """Aggregated output membership on the universe points, (..., N): max_k min(W_k, mu_k(y))."""
+        """Aggregated output membership on the universe points, (..., N): max_k min(W_k,
+        mu_k(y))."""
         W = self.firing(e_n, de_n)
         out = np.minimum(W[..., 0, None], self._mu_out[0])
         for k in range(1, self._mu_out.shape[0]):
@@ -221,9 +252,11 @@ class FuzzySystem:
         return out
 
     def evaluate(self, e_n, de_n) -> np.ndarray:
-        """Crisp output u_N = centroid of the aggregated membership; shape of ``broadcast(e_n, de_n)``.
+        """Crisp output u_N = centroid of the aggregated membership; shape of ``broadcast(e_n,
+        de_n)``.
 
-        ``e_n``, ``de_n``: normalized inputs (arrays of any broadcastable shapes; clipped to [-1, 1]).
+        ``e_n``, ``de_n``: normalized inputs (arrays of any broadcastable shapes; clipped to [-1,
+        1]).
         Returns a float ndarray (0-d for scalar inputs). NaN inputs give NaN.
         """
         e, de = np.broadcast_arrays(np.asarray(e_n, dtype=float), np.asarray(de_n, dtype=float))
@@ -232,7 +265,7 @@ class FuzzySystem:
         out = np.empty(e.size)
         for a in range(0, e.size, _CHUNK):
             b = min(a + _CHUNK, e.size)
-            A = self.aggregated(e[a:b], de[a:b])                   # (rows, N)
+            A = self.aggregated(e[a:b], de[a:b])  # (rows, N)
             out[a:b] = (A * self._wy).sum(axis=-1) / (A * self._w).sum(axis=-1)
         bad = np.isnan(e) | np.isnan(de)
         if bad.any():
@@ -243,7 +276,8 @@ class FuzzySystem:
 
     # ------------------------------------------------------------------ inference, one point
     def evaluate_scalar(self, e_n: float, de_n: float) -> float:
-        """Crisp output u_N for one pair of floats (the per-sample controller path); NaN in, NaN out."""
+        """Crisp output u_N for one pair of floats (the per-sample controller path); NaN in, NaN
+        out."""
         if e_n != e_n or de_n != de_n:
             return math.nan
         e = -1.0 if e_n < -1.0 else (1.0 if e_n > 1.0 else float(e_n))
@@ -253,7 +287,7 @@ class FuzzySystem:
         x = np.array((e, e, e, e, e, d, d, d, d, d)) - self._ci2
         m = np.exp(-(x * x) * self._ki2).tolist()
         me, md = m[:5], m[5:]
-        w = [a if a < b else b for a in me for b in md]          # min(mu_e_i, mu_de_j), flat i*5 + j
+        w = [a if a < b else b for a in me for b in md]  # min(mu_e_i, mu_de_j), flat i*5 + j
         W = np.array([max([w[f] for f in idx]) for idx in self._rules_py])
         buf = self._buf
         np.minimum(W[:, None], self._mu_out, out=buf)

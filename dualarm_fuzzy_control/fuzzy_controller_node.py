@@ -1,14 +1,17 @@
 """``fuzzy_controller_node``: one joint's PI+PD (or PD-only) fuzzy controller as a ROS 2 node.
 
     fuzzy_controller_node --ros-args -r __node:=arm1_joint1_controller \
-        --params-file params/controllers.yaml --params-file params/scenarios/paper.yaml -p joint:=arm1_joint1
+        --params-file params/controllers.yaml --params-file params/scenarios/paper.yaml -p
+        joint:=arm1_joint1
 
 One process per joint (parameter ``joint``). Subscribes to ``/joint_states`` (s_k) and
 ``/reference/joint_states`` (r_k), matches them by stamp, and for each step k runs
 :meth:`FuzzyJointController.step` once with e = q_ref - q, de = dq_ref - dq, u_ff = the reference's
-effort. Publishes ``/fuzzy/<joint>/command`` (name [joint], effort [u] N m, stamped with the state it
+effort. Publishes ``/fuzzy/<joint>/command`` (name [joint], effort [u] N m, stamped with the state
+it
 answers) and ``/fuzzy/<joint>/terms`` (u_pd, u_pi, u_ff, e, de). A state seen again (the plant
-resends it) is answered again from the cache, never stepped twice; older states are counted as stale.
+resends it) is answered again from the cache, never stepped twice; older states are counted as
+stale.
 """
 
 from __future__ import annotations
@@ -18,21 +21,35 @@ import sys
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import JointStateWriter, MessageError, labelled_msg, read_joint_state, step_of
+from dualarm_msgs_util.conversions import (
+    JointStateWriter,
+    MessageError,
+    labelled_msg,
+    read_joint_state,
+    step_of,
+)
 from dualarm_msgs_util.layouts import TERMS_FIELDS
 from dualarm_msgs_util.params import ParamError
 from dualarm_msgs_util.names import (
-    CONTROLLER_NODES, JOINT_NAMES, JOINT_STATES_TOPIC, REFERENCE_TOPIC, command_topic, joint_index, terms_topic)
+    CONTROLLER_NODES,
+    JOINT_NAMES,
+    JOINT_STATES_TOPIC,
+    REFERENCE_TOPIC,
+    command_topic,
+    joint_index,
+    terms_topic,
+)
 from dualarm_msgs_util.qos import DATA_QOS
 from dualarm_msgs_util.robot import TaskParams
 from dualarm_msgs_util.runtime import GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
 
 from .controller import FuzzyJointController
-from .params import ControllerParams
+from .params import CONTROLLER_NODE_SCHEMA, ControllerParams
 
 
 class FuzzyControllerNode(GraphNode):
+    SCHEMA = CONTROLLER_NODE_SCHEMA
     ROLE = "controller"
     DEFAULT_NAME = CONTROLLER_NODES[0]
 
@@ -46,23 +63,29 @@ class FuzzyControllerNode(GraphNode):
         self.j = joint_index(self.joint)
         name = self.get_name()
         if name in CONTROLLER_NODES and CONTROLLER_NODES.index(name) != self.j:
-            raise ParamError(f"{name}.joint = {self.joint!r}: node {name!r} drives "
-                             f"{JOINT_NAMES[CONTROLLER_NODES.index(name)]!r}")
+            raise ParamError(
+                f"{name}.joint = {self.joint!r}: node {name!r} drives "
+                f"{JOINT_NAMES[CONTROLLER_NODES.index(name)]!r}"
+            )
         self.ctrl = FuzzyJointController(params)
         self.ctrl.reset()
         self.max_pending = v["max_pending_steps"]
         self._w = JointStateWriter([self.joint])
         self._terms_msg = None
         self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint), DATA_QOS)
-        self.pub_terms = self.create_publisher(Float64MultiArray, terms_topic(self.joint), DATA_QOS)
+        self.pub_terms = self.create_publisher(
+            Float64MultiArray, terms_topic(self.joint), DATA_QOS
+        )
         self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS)
         self.create_subscription(JointState, REFERENCE_TOPIC, self._on_reference, DATA_QOS)
         self.states: dict[int, tuple[float, float]] = {}
         self.refs: dict[int, tuple[float, float, float]] = {}
         self.last_k = -1
-        self._last_out = None          # (k, u, terms values) of the last answer
+        self._last_out = None  # (k, u, terms values) of the last answer
         self.counts = {"answered": 0, "stale": 0, "skipped": 0, "reanswered": 0}
-        self.get_logger().info(f"{params.controller_type} controller of {self.joint}, dt {self.dt:g} s")
+        self.get_logger().info(
+            f"{params.controller_type} controller of {self.joint}, dt {self.dt:g} s"
+        )
 
     def _on_state(self, msg: JointState) -> None:
         try:
@@ -89,7 +112,7 @@ class FuzzyControllerNode(GraphNode):
             self.reject(REFERENCE_TOPIC, exc)
             return
         if k <= self.last_k or k in self.refs:
-            return                      # already used, or sent again after a resend
+            return  # already used, or sent again after a resend
         self.refs[k] = (qr[self.j], dqr[self.j], ff[self.j])
         if len(self.refs) > self.max_pending:
             del self.refs[min(self.refs)]

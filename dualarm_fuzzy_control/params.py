@@ -15,9 +15,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from dualarm_msgs_util.names import CONTROLLER_TYPES, JOINT_NAMES
-from dualarm_msgs_util.params import ParamError, ParamSpec, resolve_node_params
-from dualarm_msgs_util.robot import TASK_SCHEMA
+from dualarm_msgs_util.names import CONTROLLER_NODES, CONTROLLER_TYPES, JOINT_NAMES
+from dualarm_msgs_util.params import ParamError, ParamSpec, merge_schemas, resolve_node_params
+from dualarm_msgs_util.robot import ROBOT_SCHEMA, TASK_SCHEMA
 
 from .fuzzy import (
     DEFAULT_INPUT_CENTERS,
@@ -28,43 +28,138 @@ from .fuzzy import (
     FuzzySystem,
 )
 
-#: Node names of the four controllers, in joint order (fixed, see docs/architecture.md).
-CONTROLLER_NODES = tuple(f"{j}_controller" for j in JOINT_NAMES)
-
 _DT_SPEC = next(s for s in TASK_SCHEMA if s.name == "dt_s")
 
 CONTROLLER_SCHEMA: tuple[ParamSpec, ...] = (
-    ParamSpec("controller_type", "string", "pi_pd",
-              "pi_pd: PI+PD fuzzy controller (Eq. 16); pd: the paper's conventional controller, the PD part alone",
-              choices=CONTROLLER_TYPES),
-    ParamSpec("joint", "string", JOINT_NAMES[0], "joint this controller instance drives", choices=JOINT_NAMES),
+    ParamSpec(
+        "controller_type",
+        "string",
+        "pi_pd",
+        "pi_pd: PI+PD fuzzy controller (Eq. 16); pd: the paper's conventional controller, the PD "
+        "part alone",
+        choices=CONTROLLER_TYPES,
+    ),
+    ParamSpec(
+        "joint",
+        "string",
+        JOINT_NAMES[0],
+        "joint this controller instance drives",
+        choices=JOINT_NAMES,
+    ),
     # PD part, Eqs. 17-19
-    ParamSpec("pd_sf_e", "double", 10.0, "SF1: PD-part error scaling, e_N = SF1 e (1/rad)", min=0.0, exclusive_min=True),
-    ParamSpec("pd_sf_de", "double", 1.0, "SF2: PD-part error-rate scaling, de_N = SF2 de (s/rad)", min=0.0, exclusive_min=True),
-    ParamSpec("pd_sf_u_N_m", "double", 1500.0, "SFu: PD-part output scaling, u_PD = SFu u_N (N m)", min=0.0),
+    ParamSpec(
+        "pd_sf_e",
+        "double",
+        10.0,
+        "SF1: PD-part error scaling, e_N = SF1 e (1/rad)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "pd_sf_de",
+        "double",
+        1.0,
+        "SF2: PD-part error-rate scaling, de_N = SF2 de (s/rad)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "pd_sf_u_N_m",
+        "double",
+        1500.0,
+        "SFu: PD-part output scaling, u_PD = SFu u_N (N m)",
+        min=0.0,
+    ),
     # PI part, Eqs. 20-22 and 15
-    ParamSpec("pi_sf_e", "double", 10.0, "SF3: PI-part error scaling, e_N = SF3 e (1/rad)", min=0.0, exclusive_min=True),
-    ParamSpec("pi_sf_de", "double", 1.0, "SF4: PI-part error-rate scaling, de_N = SF4 de (s/rad)", min=0.0, exclusive_min=True),
-    ParamSpec("pi_sf_du_N_m", "double", 20.0,
-              "SFdu: PI-part increment scaling per sample, Delta u_PI = SFdu Delta u_N (N m per sample)", min=0.0),
+    ParamSpec(
+        "pi_sf_e",
+        "double",
+        10.0,
+        "SF3: PI-part error scaling, e_N = SF3 e (1/rad)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "pi_sf_de",
+        "double",
+        1.0,
+        "SF4: PI-part error-rate scaling, de_N = SF4 de (s/rad)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "pi_sf_du_N_m",
+        "double",
+        20.0,
+        "SFdu: PI-part increment scaling per sample, Delta u_PI = SFdu Delta u_N (N m per sample)",
+        min=0.0,
+    ),
     # Membership functions (Fig. 5; widths not given by the paper)
-    ParamSpec("input_term_centers", "double_array", list(DEFAULT_INPUT_CENTERS),
-              "centres of the input terms NB NS Z PS PB of e_N and de_N (normalized, strictly increasing)",
-              min=-1.0, max=1.0, length=5),
-    ParamSpec("input_term_sigmas", "double_array", [DEFAULT_INPUT_SIGMA] * 5,
-              "standard deviations of the Gaussian input terms NB NS Z PS PB (normalized)",
-              min=0.0, exclusive_min=True, length=5),
-    ParamSpec("output_term_centers", "double_array", list(DEFAULT_OUTPUT_CENTERS),
-              "centres of the output terms NB NM NS Z PS PM PB of u_N and Delta u_N (normalized, strictly increasing)",
-              min=-1.0, max=1.0, length=7),
-    ParamSpec("output_term_sigmas", "double_array", [DEFAULT_OUTPUT_SIGMA] * 7,
-              "standard deviations of the Gaussian output terms NB NM NS Z PS PM PB (normalized)",
-              min=0.0, exclusive_min=True, length=7),
-    ParamSpec("universe_points", "int", DEFAULT_UNIVERSE_POINTS,
-              "number of points of the discretized output universe [-1, 1] used by the centroid",
-              min=3, max=100001),
+    ParamSpec(
+        "input_term_centers",
+        "double_array",
+        list(DEFAULT_INPUT_CENTERS),
+        "centres of the input terms NB NS Z PS PB of e_N and de_N (normalized, strictly "
+        "increasing)",
+        min=-1.0,
+        max=1.0,
+        length=5,
+    ),
+    ParamSpec(
+        "input_term_sigmas",
+        "double_array",
+        [DEFAULT_INPUT_SIGMA] * 5,
+        "standard deviations of the Gaussian input terms NB NS Z PS PB (normalized)",
+        min=0.0,
+        exclusive_min=True,
+        length=5,
+    ),
+    ParamSpec(
+        "output_term_centers",
+        "double_array",
+        list(DEFAULT_OUTPUT_CENTERS),
+        "centres of the output terms NB NM NS Z PS PM PB of u_N and Delta u_N (normalized, "
+        "strictly increasing)",
+        min=-1.0,
+        max=1.0,
+        length=7,
+    ),
+    ParamSpec(
+        "output_term_sigmas",
+        "double_array",
+        [DEFAULT_OUTPUT_SIGMA] * 7,
+        "standard deviations of the Gaussian output terms NB NM NS Z PS PM PB (normalized)",
+        min=0.0,
+        exclusive_min=True,
+        length=7,
+    ),
+    ParamSpec(
+        "universe_points",
+        "int",
+        DEFAULT_UNIVERSE_POINTS,
+        "number of points of the discretized output universe [-1, 1] used by the centroid",
+        min=3,
+        max=100001,
+    ),
     _DT_SPEC,
 )
+
+
+#: Parameters only the controller node has.
+_NODE_ONLY = (
+    ParamSpec(
+        "max_pending_steps",
+        "int",
+        1000,
+        "states or references waiting for their partner (matched by stamp) that are kept; older "
+        "ones are "
+        "dropped and counted",
+        min=1,
+    ),
+)
+
+#: Full schema of a controller node.
+CONTROLLER_NODE_SCHEMA = merge_schemas(ROBOT_SCHEMA, TASK_SCHEMA, CONTROLLER_SCHEMA, _NODE_ONLY)
 
 
 def controller_schemas() -> dict[str, tuple[ParamSpec, ...]]:
@@ -76,41 +171,50 @@ def controller_schemas() -> dict[str, tuple[ParamSpec, ...]]:
 class ControllerParams:
     """Values of one controller node. Scaling factors as in the paper, torques in N m."""
 
-    controller_type: str                 # "pi_pd" | "pd"
-    joint: str                           # one of JOINT_NAMES
-    pd_sf_e: float                       # SF1, 1/rad
-    pd_sf_de: float                      # SF2, s/rad
-    pd_sf_u: float                       # SFu, N m
-    pi_sf_e: float                       # SF3, 1/rad
-    pi_sf_de: float                      # SF4, s/rad
-    pi_sf_du: float                      # SFdu, N m per sample
+    controller_type: str  # "pi_pd" | "pd"
+    joint: str  # one of JOINT_NAMES
+    pd_sf_e: float  # SF1, 1/rad
+    pd_sf_de: float  # SF2, s/rad
+    pd_sf_u: float  # SFu, N m
+    pi_sf_e: float  # SF3, 1/rad
+    pi_sf_de: float  # SF4, s/rad
+    pi_sf_du: float  # SFdu, N m per sample
     input_term_centers: tuple[float, ...]
     input_term_sigmas: tuple[float, ...]
     output_term_centers: tuple[float, ...]
     output_term_sigmas: tuple[float, ...]
     universe_points: int
-    dt: float                            # s; the PI part's integral gain is SFdu/dt per unit of Delta u_N
+    dt: float  # s; the PI part's integral gain is SFdu/dt per unit of Delta u_N
 
     @classmethod
     def from_values(cls, v: Mapping[str, Any]) -> "ControllerParams":
-        """From a mapping of parameter name to (already validated) value, e.g. ``ResolvedParams.values``.
+        """From a mapping of parameter name to (already validated) value, e.g.
+        ``ResolvedParams.values``.
 
         Checks what a single ParamSpec cannot: term centres strictly increasing (ParamError).
         """
         p = cls(
-            controller_type=str(v["controller_type"]), joint=str(v["joint"]),
-            pd_sf_e=float(v["pd_sf_e"]), pd_sf_de=float(v["pd_sf_de"]), pd_sf_u=float(v["pd_sf_u_N_m"]),
-            pi_sf_e=float(v["pi_sf_e"]), pi_sf_de=float(v["pi_sf_de"]), pi_sf_du=float(v["pi_sf_du_N_m"]),
+            controller_type=str(v["controller_type"]),
+            joint=str(v["joint"]),
+            pd_sf_e=float(v["pd_sf_e"]),
+            pd_sf_de=float(v["pd_sf_de"]),
+            pd_sf_u=float(v["pd_sf_u_N_m"]),
+            pi_sf_e=float(v["pi_sf_e"]),
+            pi_sf_de=float(v["pi_sf_de"]),
+            pi_sf_du=float(v["pi_sf_du_N_m"]),
             input_term_centers=tuple(float(x) for x in v["input_term_centers"]),
             input_term_sigmas=tuple(float(x) for x in v["input_term_sigmas"]),
             output_term_centers=tuple(float(x) for x in v["output_term_centers"]),
             output_term_sigmas=tuple(float(x) for x in v["output_term_sigmas"]),
-            universe_points=int(v["universe_points"]), dt=float(v["dt_s"]),
+            universe_points=int(v["universe_points"]),
+            dt=float(v["dt_s"]),
         )
         for key in ("input_term_centers", "output_term_centers"):
             c = getattr(p, key)
             if np.any(np.diff(c) <= 0):
-                raise ParamError(f"{key} = {list(c)!r}: centres must be strictly increasing (NB ... PB)")
+                raise ParamError(
+                    f"{key} = {list(c)!r}: centres must be strictly increasing (NB ... PB)"
+                )
         return p
 
     @classmethod
@@ -120,8 +224,10 @@ class ControllerParams:
         node: str = CONTROLLER_NODES[0],
         overrides: Mapping[str, Any] | None = None,
     ) -> "ControllerParams":
-        """Load node ``node``'s values from ROS 2 parameter ``files`` (later wins), then ``overrides``
-        (e.g. ``{"controller_type": "pd"}``). Errors (:class:`ParamError`) name file, key and value.
+        """Load node ``node``'s values from ROS 2 parameter ``files`` (later wins), then
+        ``overrides``
+        (e.g. ``{"controller_type": "pd"}``). Errors (:class:`ParamError`) name file, key and
+        value.
 
         For the four fixed controller node names, ``joint`` must be the node's own joint.
         """
@@ -132,8 +238,10 @@ class ControllerParams:
             key = str(exc).split(" ", 1)[0]
             raise ParamError(f"{r.origin.get(key, '?')}: {node}.{exc}") from None
         if node in CONTROLLER_NODES and p.joint != JOINT_NAMES[CONTROLLER_NODES.index(node)]:
-            raise ParamError(f"{r.origin['joint']}: {node}.joint = {p.joint!r}: node {node!r} drives "
-                             f"{JOINT_NAMES[CONTROLLER_NODES.index(node)]!r}")
+            raise ParamError(
+                f"{r.origin['joint']}: {node}.joint = {p.joint!r}: node {node!r} drives "
+                f"{JOINT_NAMES[CONTROLLER_NODES.index(node)]!r}"
+            )
         return p
 
     @classmethod
@@ -143,10 +251,16 @@ class ControllerParams:
 
     def fuzzy_system(self) -> FuzzySystem:
         """The Mamdani system with these terms and resolution (shared by the PD and PI parts)."""
-        return FuzzySystem(self.input_term_centers, self.input_term_sigmas,
-                           self.output_term_centers, self.output_term_sigmas, self.universe_points)
+        return FuzzySystem(
+            self.input_term_centers,
+            self.input_term_sigmas,
+            self.output_term_centers,
+            self.output_term_sigmas,
+            self.universe_points,
+        )
 
     @property
     def pi_integral_gain_N_m_s(self) -> float:
-        """SFdu / dt: the PI part adds SFdu Delta u_N per sample, i.e. integrates SFdu/dt Delta u_N (N m/s)."""
+        """SFdu / dt: the PI part adds SFdu Delta u_N per sample, i.e. integrates SFdu/dt Delta
+        u_N (N m/s)."""
         return self.pi_sf_du / self.dt

@@ -1,4 +1,5 @@
-"""``dualarm-fuzzy-surface``: control surfaces of the PD and PI parts (MATLAB ``gensurf`` equivalent).
+"""``dualarm-fuzzy-surface``: control surfaces of the PD and PI parts (MATLAB ``gensurf``
+equivalent).
 
 Evaluates the controller's Mamdani system on a grid of normalized inputs and writes the surface as
 JSON (format below, for other tools to check) and as a PNG (3-D surface with colorbar)::
@@ -13,7 +14,8 @@ JSON::
                 {"name": "de", "terms": [...]}],
      "output": {"name": "u", "terms": [... 7 terms]},
      "rules": {"<e label>": {"<de label>": "<output label>", ...}, ...},
-     "operators": {"and": "min", "implication": "min", "aggregation": "max", "defuzzification": "centroid"},
+     "operators": {"and": "min", "implication": "min", "aggregation": "max", "defuzzification":
+     "centroid"},
      "grid": {"e": [...], "de": [...]},
      "surface": [[...], ...],          # surface[i][j] = u_N at e_N = grid.e[i], de_N = grid.de[j]
      "part": "pd" | "pi",
@@ -35,10 +37,11 @@ from typing import Sequence
 import numpy as np
 
 from dualarm_msgs_util.params import ParamError
-from dualarm_msgs_util.robot import params_dir
+from dualarm_msgs_util.names import CONTROLLER_NODES
+from dualarm_msgs_util.param_files import params_dir
 
 from .fuzzy import INPUT_LABELS, UNIVERSE, FuzzySystem
-from .params import CONTROLLER_NODES, ControllerParams
+from .params import ControllerParams
 
 PARTS = ("pd", "pi")
 
@@ -52,9 +55,17 @@ def default_params_files() -> list[Path]:
 def scaling_of(params: ControllerParams, part: str) -> dict:
     """The part's scaling factors, named as in the paper and in controllers.yaml."""
     if part == "pd":
-        return {"SF1_1_rad": params.pd_sf_e, "SF2_s_rad": params.pd_sf_de, "SFu_N_m": params.pd_sf_u}
+        return {
+            "SF1_1_rad": params.pd_sf_e,
+            "SF2_s_rad": params.pd_sf_de,
+            "SFu_N_m": params.pd_sf_u,
+        }
     if part == "pi":
-        return {"SF3_1_rad": params.pi_sf_e, "SF4_s_rad": params.pi_sf_de, "SFdu_N_m": params.pi_sf_du}
+        return {
+            "SF3_1_rad": params.pi_sf_e,
+            "SF4_s_rad": params.pi_sf_de,
+            "SFdu_N_m": params.pi_sf_du,
+        }
     raise ValueError(f"part = {part!r}: expected pd or pi")
 
 
@@ -62,8 +73,11 @@ def _terms(terms) -> list[dict]:
     return [{"label": t.label, "center": t.center, "sigma": t.sigma} for t in terms]
 
 
-def surface_data(params: ControllerParams, part: str = "pd", grid: int = 41, range_: float = 1.0) -> dict:
-    """The JSON document of one part's surface on a ``grid`` x ``grid`` grid over [-range_, range_]^2."""
+def surface_data(
+    params: ControllerParams, part: str = "pd", grid: int = 41, range_: float = 1.0
+) -> dict:
+    """The JSON document of one part's surface on a ``grid`` x ``grid`` grid over [-range_,
+    range_]^2."""
     if grid < 2:
         raise ValueError(f"grid = {grid}: need at least 2 points")
     if not range_ > 0:
@@ -73,11 +87,20 @@ def surface_data(params: ControllerParams, part: str = "pd", grid: int = 41, ran
     surf = fs.evaluate(g[:, None], g[None, :])
     return {
         "universe": {"min": UNIVERSE[0], "max": UNIVERSE[1], "points": fs.universe_points},
-        "inputs": [{"name": "e", "terms": _terms(fs.input_terms)},
-                   {"name": "de", "terms": _terms(fs.input_terms)}],
+        "inputs": [
+            {"name": "e", "terms": _terms(fs.input_terms)},
+            {"name": "de", "terms": _terms(fs.input_terms)},
+        ],
         "output": {"name": "u", "terms": _terms(fs.output_terms)},
-        "rules": {INPUT_LABELS[i]: {INPUT_LABELS[j]: fs.rules[i][j] for j in range(5)} for i in range(5)},
-        "operators": {"and": "min", "implication": "min", "aggregation": "max", "defuzzification": "centroid"},
+        "rules": {
+            INPUT_LABELS[i]: {INPUT_LABELS[j]: fs.rules[i][j] for j in range(5)} for i in range(5)
+        },
+        "operators": {
+            "and": "min",
+            "implication": "min",
+            "aggregation": "max",
+            "defuzzification": "centroid",
+        },
         "grid": {"e": [float(x) for x in g], "de": [float(x) for x in g]},
         "surface": [[float(v) for v in row] for row in surf],
         "part": part,
@@ -88,6 +111,7 @@ def surface_data(params: ControllerParams, part: str = "pd", grid: int = 41, ran
 def write_png(data: dict, path: str | Path) -> None:
     """Plot a surface document as a 3-D surface with colorbar (matplotlib, Agg)."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -116,17 +140,35 @@ def write_json(data: dict, path: str | Path) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="dualarm-fuzzy-surface",
-                                description="Write the PD/PI fuzzy control surfaces (MATLAB gensurf equivalent).")
-    p.add_argument("--part", choices=PARTS, default="pd", help="which part (default pd); ignored with --out")
+    p = argparse.ArgumentParser(
+        prog="dualarm-fuzzy-surface",
+        description="Write the PD/PI fuzzy control surfaces (MATLAB gensurf equivalent).",
+    )
+    p.add_argument(
+        "--part", choices=PARTS, default="pd", help="which part (default pd); ignored with --out"
+    )
     p.add_argument("--grid", type=int, default=41, help="grid points per input axis (default 41)")
-    p.add_argument("--range", type=float, default=1.0, dest="range_",
-                   help="grid on [-R, R] in normalized units; R > 1 shows the saturation (default 1)")
+    p.add_argument(
+        "--range",
+        type=float,
+        default=1.0,
+        dest="range_",
+        help="grid on [-R, R] in normalized units; R > 1 shows the saturation (default 1)",
+    )
     p.add_argument("--json", type=Path, help="write the surface JSON here")
     p.add_argument("--png", type=Path, help="write the surface plot here")
-    p.add_argument("--params", type=Path, action="append",
-                   help="ROS 2 parameter file (repeatable, later wins; default params/robot.yaml, params/controllers.yaml)")
-    p.add_argument("--node", default=CONTROLLER_NODES[0], help=f"controller node whose parameters to use (default {CONTROLLER_NODES[0]})")
+    p.add_argument(
+        "--params",
+        type=Path,
+        action="append",
+        help="ROS 2 parameter file (repeatable, later wins; default params/robot.yaml, "
+        "params/controllers.yaml)",
+    )
+    p.add_argument(
+        "--node",
+        default=CONTROLLER_NODES[0],
+        help=f"controller node whose parameters to use (default {CONTROLLER_NODES[0]})",
+    )
     p.add_argument("--out", type=Path, help="write both parts: DIR/surface_{pd,pi}.{json,png}")
     return p
 
@@ -149,7 +191,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     jobs: list[tuple[str, Path | None, Path | None]] = []
     if a.out is not None:
         a.out.mkdir(parents=True, exist_ok=True)
-        jobs += [(part, a.out / f"surface_{part}.json", a.out / f"surface_{part}.png") for part in PARTS]
+        jobs += [
+            (part, a.out / f"surface_{part}.json", a.out / f"surface_{part}.png") for part in PARTS
+        ]
     if a.json is not None or a.png is not None:
         jobs.append((a.part, a.json, a.png))
     for part, jpath, ppath in jobs:

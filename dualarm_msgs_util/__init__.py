@@ -1,5 +1,39 @@
-"""What every dualarm node shares: names, parameter schemas and loader, QoS, message conversions.
+"""dualarm_msgs_util: Names, parameter schemas and loading, robot and task parameters, sim timing
+(no rclpy here; the ROS adapters are the modules qos, conversions, ros_params, runtime, dds).
 
-The modules ``names``, ``params`` and ``robot`` import without rclpy; ``qos`` and ``conversions``
-need it.
+The public API, as docs/architecture.md ("Public API") lists it.
 """
+
+from .names import (
+    JOINT_NAMES,
+    CONTROLLER_NODES,
+    CONTROLLER_TYPES,
+    PLANT_MODELS,
+    TIMING_MODES,
+    resolve,
+)
+from .params import ParamError, ParamSpec, check_files, resolve_node_params
+from .robot import ROBOT_SCHEMA, TASK_SCHEMA, RobotParams, TaskParams
+from .param_files import default_param_files, params_dir
+from .timing import stamp_ns, step_time
+
+__all__ = [
+    "JOINT_NAMES",
+    "CONTROLLER_NODES",
+    "CONTROLLER_TYPES",
+    "PLANT_MODELS",
+    "TIMING_MODES",
+    "resolve",
+    "ParamError",
+    "ParamSpec",
+    "check_files",
+    "resolve_node_params",
+    "ROBOT_SCHEMA",
+    "TASK_SCHEMA",
+    "RobotParams",
+    "TaskParams",
+    "default_param_files",
+    "params_dir",
+    "stamp_ns",
+    "step_time",
+]

@@ -37,7 +37,9 @@ class MessageError(ValueError):
         self.reason = reason
 
 
-# --- time -----------------------------------------------------------------------------------------
+# --- time
+# -----------------------------------------------------------------------------------------
+
 
 def time_msg(ns: int) -> Time:
     """builtin_interfaces/Time of ``ns`` nanoseconds (ns >= 0)."""
@@ -67,7 +69,8 @@ def clock_msg(ns: int) -> Clock:
 
 
 def _darray(values) -> array.array:
-    """A float sequence as array('d') (what rclpy stores; assigning it skips per-element checks)."""
+    """A float sequence as array('d') (what rclpy stores; assigning it skips per-element
+    checks)."""
     if isinstance(values, np.ndarray):
         a = array.array("d")
         a.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
@@ -76,6 +79,7 @@ def _darray(values) -> array.array:
 
 
 # --- sensor_msgs/JointState ----------------------------------------------------------------------
+
 
 class JointStateWriter:
     """Builds JointState messages for a fixed list of joint names."""
@@ -95,7 +99,9 @@ class JointStateWriter:
         return m
 
 
-def joint_state_msg(ns: int, names: Sequence[str], position=None, velocity=None, effort=None) -> JointState:
+def joint_state_msg(
+    ns: int, names: Sequence[str], position=None, velocity=None, effort=None
+) -> JointState:
     """One JointState (a fresh object)."""
     w = JointStateWriter(names)
     return w.make(ns, position, velocity, effort)
@@ -104,14 +110,21 @@ def joint_state_msg(ns: int, names: Sequence[str], position=None, velocity=None,
 def _finite_array(values, what: str, n: int) -> np.ndarray:
     if len(values) != n:
         raise MessageError("length", f"{what} has {len(values)} values, expected {n}")
-    a = np.frombuffer(values, dtype=np.float64) if isinstance(values, array.array) else np.asarray(values, dtype=float)
+    a = (
+        np.frombuffer(values, dtype=np.float64)
+        if isinstance(values, array.array)
+        else np.asarray(values, dtype=float)
+    )
     if not np.isfinite(a).all():
         raise MessageError("non_finite", f"{what} holds a non-finite value: {a.tolist()}")
     return a.copy()
 
 
-def read_joint_state(msg: JointState, names: Sequence[str],
-                     fields: Iterable[str] = ("position", "velocity", "effort")) -> tuple[np.ndarray, ...]:
+def read_joint_state(
+    msg: JointState,
+    names: Sequence[str],
+    fields: Iterable[str] = ("position", "velocity", "effort"),
+) -> tuple[np.ndarray, ...]:
     """The requested ``fields`` of ``msg`` as (len(names),) float arrays, in ``names`` order.
 
     The message must name exactly ``names`` in that order (JointState from our graph always does).
@@ -122,15 +135,20 @@ def read_joint_state(msg: JointState, names: Sequence[str],
     return tuple(_finite_array(getattr(msg, f), f, n) for f in fields)
 
 
-def read_joint_state_any_order(msg: JointState, names: Sequence[str],
-                               fields: Iterable[str] = ("position", "velocity", "effort")) -> tuple[np.ndarray, ...]:
+def read_joint_state_any_order(
+    msg: JointState,
+    names: Sequence[str],
+    fields: Iterable[str] = ("position", "velocity", "effort"),
+) -> tuple[np.ndarray, ...]:
     """Like :func:`read_joint_state` but accepts the joints in any order (and extra joints), as a
     ``joint_state_broadcaster`` may publish them; the result is in ``names`` order."""
     got = list(msg.name)
     try:
         idx = [got.index(j) for j in names]
     except ValueError:
-        raise MessageError("names", f"joint names {got} do not contain all of {list(names)}") from None
+        raise MessageError(
+            "names", f"joint names {got} do not contain all of {list(names)}"
+        ) from None
     out = []
     for f in fields:
         vals = getattr(msg, f)
@@ -141,29 +159,41 @@ def read_joint_state_any_order(msg: JointState, names: Sequence[str],
     return tuple(out)
 
 
-# --- std_msgs/Float64MultiArray with a labelled layout ---------------------------------------------
+# --- std_msgs/Float64MultiArray with a labelled layout
+# ---------------------------------------------
 
-def labelled_msg(fields: Sequence[str], values, msg: Float64MultiArray | None = None) -> Float64MultiArray:
-    """A labelled vector (layouts.py): dim[0].label = the field list, size = stride = len(fields)."""
+
+def labelled_msg(
+    fields: Sequence[str], values, msg: Float64MultiArray | None = None
+) -> Float64MultiArray:
+    """A labelled vector (layouts.py): dim[0].label = the field list, size = stride =
+    len(fields)."""
     if len(values) != len(fields):
         raise ValueError(f"{len(values)} values for {len(fields)} fields {list(fields)}")
     if msg is None:
         msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label=label(fields), size=len(fields), stride=len(fields))]
+        msg.layout.dim = [
+            MultiArrayDimension(label=label(fields), size=len(fields), stride=len(fields))
+        ]
         msg.layout.data_offset = 0
     msg.data = _darray(values)
     return msg
 
 
-def read_labelled(msg: Float64MultiArray, fields: Sequence[str], allow_inf: Sequence[str] = ()) -> np.ndarray:
+def read_labelled(
+    msg: Float64MultiArray, fields: Sequence[str], allow_inf: Sequence[str] = ()
+) -> np.ndarray:
     """The values of a labelled vector, checked against ``fields``. ``allow_inf`` names fields that
     may be +-inf (e.g. ``friction_margin_N`` when not grasped); NaN is never accepted."""
     dims = msg.layout.dim
     if len(dims) != 1 or dims[0].label != label(fields) or dims[0].size != len(fields):
         got = dims[0].label if len(dims) == 1 else f"{len(dims)} dimensions"
         raise MessageError("layout", f"layout {got!r} != expected {label(fields)!r}")
-    a = np.frombuffer(msg.data, dtype=np.float64).copy() if isinstance(msg.data, array.array) \
+    a = (
+        np.frombuffer(msg.data, dtype=np.float64).copy()
+        if isinstance(msg.data, array.array)
         else np.asarray(msg.data, dtype=float)
+    )
     return check_labelled(dims[0].label, a, fields, allow_inf)
 
 
@@ -176,6 +206,7 @@ def float_array_msg(values) -> Float64MultiArray:
 
 # --- events and diagnostics ----------------------------------------------------------------------
 
+
 def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
@@ -186,8 +217,12 @@ def _json_default(o):
 
 def event_msg(t_s: float, kind: str, detail: Mapping | None = None) -> String:
     """One event ``{"t_s", "kind", "detail"}`` as JSON in a std_msgs/String."""
-    return String(data=json.dumps({"t_s": float(t_s), "kind": str(kind), "detail": dict(detail or {})},
-                                  default=_json_default))
+    return String(
+        data=json.dumps(
+            {"t_s": float(t_s), "kind": str(kind), "detail": dict(detail or {})},
+            default=_json_default,
+        )
+    )
 
 
 def parse_event(msg: String) -> dict:
@@ -201,10 +236,14 @@ def parse_event(msg: String) -> dict:
     return ev
 
 
-def diagnostic_msg(node: str, values: Mapping, *, ns: int = 0, level: int = 0, message: str = "") -> DiagnosticArray:
+def diagnostic_msg(
+    node: str, values: Mapping, *, ns: int = 0, level: int = 0, message: str = ""
+) -> DiagnosticArray:
     """A DiagnosticArray with one status named ``node``; ``values`` become key/value strings."""
     st = DiagnosticStatus(level=bytes([level]), name=node, message=message, hardware_id="dualarm")
-    st.values = [KeyValue(key=str(k), value=json.dumps(v, default=_json_default)) for k, v in values.items()]
+    st.values = [
+        KeyValue(key=str(k), value=json.dumps(v, default=_json_default)) for k, v in values.items()
+    ]
     arr = DiagnosticArray(status=[st])
     arr.header.stamp = time_msg(ns)
     return arr
@@ -221,9 +260,13 @@ def parse_diagnostic(status: DiagnosticStatus) -> dict:
     return out
 
 
-# --- raw CDR (XCDR1, what rmw_fastrtps sends) for the collector's bulk path ------------------------
-# The collector takes ~13 messages per control step; decoding the serialized bytes directly is several
-# times cheaper than building Python message objects. Only the two message shapes it reads are handled.
+# --- raw CDR (XCDR1, what rmw_fastrtps sends) for the collector's bulk path
+# ------------------------
+# The collector takes ~13 messages per control step; decoding the serialized bytes directly is
+# several
+# times cheaper than building Python message objects. Only the two message shapes it reads are
+# handled.
+
 
 def _align(off: int, a: int) -> int:
     # CDR alignment counts from the end of the 4-byte encapsulation header
@@ -246,7 +289,7 @@ def _string(buf, off: int, e: str) -> tuple[str, int]:
     n, off = _u32(buf, off, e)
     if n == 0 or off + n > len(buf):
         raise MessageError("cdr", "truncated string")
-    return bytes(buf[off:off + n - 1]).decode("utf-8", "replace"), off + n
+    return bytes(buf[off : off + n - 1]).decode("utf-8", "replace"), off + n
 
 
 def _doubles(buf, off: int, e: str) -> tuple[np.ndarray, int]:
@@ -260,7 +303,8 @@ def _doubles(buf, off: int, e: str) -> tuple[np.ndarray, int]:
 
 
 def parse_clock_raw(buf) -> int:
-    """The time (ns) of a serialized ``rosgraph_msgs/Clock`` (``clock``: int32 sec, uint32 nanosec)."""
+    """The time (ns) of a serialized ``rosgraph_msgs/Clock`` (``clock``: int32 sec, uint32
+    nanosec)."""
     e = _endian(buf)
     if len(buf) < 12:
         raise MessageError("cdr", "truncated Clock")
@@ -273,7 +317,7 @@ def parse_joint_state_raw(buf) -> tuple[int, list[str], np.ndarray, np.ndarray, 
     e = _endian(buf)
     try:
         sec, nsec = struct.unpack_from(e + "iI", buf, 4)
-        _, off = _string(buf, 12, e)                  # frame_id
+        _, off = _string(buf, 12, e)  # frame_id
         n, off = _u32(buf, off, e)
         names = []
         for _ in range(n):
@@ -295,18 +339,20 @@ def parse_labelled_raw(buf) -> tuple[str, np.ndarray]:
         lab = ""
         for i in range(ndim):
             s, off = _string(buf, off, e)
-            _, off = _u32(buf, off, e)                # size
-            _, off = _u32(buf, off, e)                # stride
+            _, off = _u32(buf, off, e)  # size
+            _, off = _u32(buf, off, e)  # stride
             if i == 0:
                 lab = s
-        _, off = _u32(buf, off, e)                    # data_offset
+        _, off = _u32(buf, off, e)  # data_offset
         data, off = _doubles(buf, off, e)
     except struct.error:
         raise MessageError("cdr", "truncated Float64MultiArray") from None
     return lab, data
 
 
-def check_labelled(lab: str, data: np.ndarray, fields: Sequence[str], allow_inf: Sequence[str] = ()) -> np.ndarray:
+def check_labelled(
+    lab: str, data: np.ndarray, fields: Sequence[str], allow_inf: Sequence[str] = ()
+) -> np.ndarray:
     """The checks of :func:`read_labelled` on already decoded label and data."""
     if lab != label(fields):
         raise MessageError("layout", f"layout {lab!r} != expected {label(fields)!r}")

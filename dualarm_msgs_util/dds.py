@@ -1,7 +1,8 @@
 """The environment of an isolated dualarm graph: its own domain, localhost-only discovery, and the
 DDS transport. No rclpy.
 
-Transport: Fast DDS's shared-memory transport keeps per-participant ports in ``/dev/shm``; a process
+Transport: Fast DDS's shared-memory transport keeps per-participant ports in ``/dev/shm``; a
+process
 that is SIGKILLed (the last step of stopping a graph) or SIGSTOPped leaves its ports locked, and a
 later participant that reuses such a port can lose every sample of a topic without an error
 (eProsima/Fast-DDS#5469, #2811; seen here: a recorder that got no ``/joint_states`` at all after
@@ -20,7 +21,8 @@ TRANSPORT = "UDPv4"
 
 
 def graph_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """``base`` (default ``os.environ``) with ROS_DOMAIN_ID, localhost-only discovery, the transport,
+    """``base`` (default ``os.environ``) with ROS_DOMAIN_ID, localhost-only discovery, the
+    transport,
     and no static peers."""
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(int(domain_id))

@@ -13,12 +13,26 @@ from .names import JOINT_NAMES
 TERMS_FIELDS = ("stamp_s", "u_pd_N_m", "u_pi_N_m", "u_ff_N_m", "e_rad", "de_rad_s")
 
 #: /disturbance/components: noise and elastic torques per joint (N m) of step k.
-DISTURBANCE_FIELDS = (("stamp_s",) + tuple(f"noise_{j}_N_m" for j in JOINT_NAMES)
-                      + tuple(f"elastic_{j}_N_m" for j in JOINT_NAMES))
+DISTURBANCE_FIELDS = (
+    ("stamp_s",)
+    + tuple(f"noise_{j}_N_m" for j in JOINT_NAMES)
+    + tuple(f"elastic_{j}_N_m" for j in JOINT_NAMES)
+)
 
 #: /plant/interaction: row k's contact forces at s_k with u_k and d_k (docs/architecture.md).
-INTERACTION_FIELDS = ("stamp_s", "F1_N", "F2_N", "Fs1y_N", "Fs2y_N", "friction_margin_N",
-                      "mismatch_x_m", "mismatch_y_m", "grasped", "load_x_m", "load_y_m")
+INTERACTION_FIELDS = (
+    "stamp_s",
+    "F1_N",
+    "F2_N",
+    "Fs1y_N",
+    "Fs2y_N",
+    "friction_margin_N",
+    "mismatch_x_m",
+    "mismatch_y_m",
+    "grasped",
+    "load_x_m",
+    "load_y_m",
+)
 
 #: /effort_controller/commands: JointGroupEffortController input, joint order (N m).
 EFFORT_COMMAND_FIELDS = tuple(JOINT_NAMES)

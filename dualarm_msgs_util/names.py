@@ -8,6 +8,8 @@ N_JOINTS = len(JOINT_NAMES)
 CONTROLLER_TYPES = ("pi_pd", "pd")
 #: Plant models of the simulator.
 PLANT_MODELS = ("paper", "closed_chain")
+#: Sim timing of the plant node: lockstep (deterministic) or realtime (wall-clock timer).
+TIMING_MODES = ("lockstep", "realtime")
 
 
 def joint_index(joint: str) -> int:
@@ -15,10 +17,13 @@ def joint_index(joint: str) -> int:
     try:
         return JOINT_NAMES.index(joint)
     except ValueError:
-        raise ValueError(f"unknown joint {joint!r}; expected one of {', '.join(JOINT_NAMES)}") from None
+        raise ValueError(
+            f"unknown joint {joint!r}; expected one of {', '.join(JOINT_NAMES)}"
+        ) from None
 
 
-# --- Node and topic names of the ROS graph (docs/interfaces.md) -----------------------------------
+# --- Node and topic names of the ROS graph (docs/interfaces.md)
+# -----------------------------------
 
 #: Node names (fixed; params-file section names).
 PLANT_NODE = "plant"
@@ -27,27 +32,85 @@ DISTURBANCE_NODE = "disturbance"
 COLLECTOR_NODE = "collector"
 CONTROLLER_NODES = tuple(f"{j}_controller" for j in JOINT_NAMES)
 
+# Topic names are relative, as ROS nodes write them: they resolve against the node's namespace
+# (``--ros-args -r __ns:=/cell1`` moves a node, ``dualarm-run --namespace /cell1`` a whole graph).
+# /clock and /diagnostics stay global by ROS convention (rclpy's time source and the diagnostic
+# aggregator read them there).
 CLOCK_TOPIC = "/clock"
-JOINT_STATES_TOPIC = "/joint_states"
-#: A real robot's joint_state_broadcaster, remapped here (``-r /joint_states:=/hardware/joint_states``);
+JOINT_STATES_TOPIC = "joint_states"
+# : A real robot's joint_state_broadcaster, remapped here (``-r
+# joint_states:=hardware/joint_states``);
 #: the stamp relay republishes its states on /joint_states on the control grid (docs/hardware.md).
-HARDWARE_JOINT_STATES_TOPIC = "/hardware/joint_states"
-REFERENCE_TOPIC = "/reference/joint_states"
-DISTURBANCE_TORQUES_TOPIC = "/disturbance/torques"
-DISTURBANCE_COMPONENTS_TOPIC = "/disturbance/components"
-INTERACTION_TOPIC = "/plant/interaction"
-EVENTS_TOPIC = "/plant/events"
+HARDWARE_JOINT_STATES_TOPIC = "hardware/joint_states"
+REFERENCE_TOPIC = "reference/joint_states"
+DISTURBANCE_TORQUES_TOPIC = "disturbance/torques"
+DISTURBANCE_COMPONENTS_TOPIC = "disturbance/components"
+INTERACTION_TOPIC = "plant/interaction"
+EVENTS_TOPIC = "plant/events"
 #: Start trigger of the plant (std_msgs/Empty, reliable transient local): sim time starts on it.
-START_TOPIC = "/plant/start"
+START_TOPIC = "plant/start"
 DIAGNOSTICS_TOPIC = "/diagnostics"
-EFFORT_COMMANDS_TOPIC = "/effort_controller/commands"
+EFFORT_COMMANDS_TOPIC = "effort_controller/commands"
 
 
 def command_topic(joint: str) -> str:
     """Torque command of ``joint``'s controller (sensor_msgs/JointState)."""
-    return f"/fuzzy/{joint}/command"
+    return f"fuzzy/{joint}/command"
 
 
 def terms_topic(joint: str) -> str:
     """The controller's parts u_pd, u_pi, u_ff, e, de (std_msgs/Float64MultiArray)."""
-    return f"/fuzzy/{joint}/terms"
+    return f"fuzzy/{joint}/terms"
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` as a ROS namespace (``""`` or ``"/"`` is the root ``"/"``; ``cell1`` is
+    ``/cell1``); ValueError naming the value unless its tokens are ROS names
+    (``[A-Za-z_][A-Za-z0-9_]*``)."""
+    ns = "/" + namespace.strip("/") if namespace else "/"
+    for token in ns.strip("/").split("/") if ns != "/" else ():
+        if (
+            not token
+            or not (token[0].isalpha() or token[0] == "_")
+            or not all(c.isalnum() or c == "_" for c in token)
+            or not token.isascii()
+        ):
+            raise ValueError(f"namespace {namespace!r}: {token!r} is not a valid ROS name token")
+    return ns
+
+
+def resolve(topic: str, namespace: str = "/") -> str:
+    """The fully qualified name of ``topic`` in ``namespace``, as rcl resolves it: an absolute name
+    stays as it is, a relative one is put under the namespace (``resolve("joint_states",
+    "/cell1")``
+    is ``/cell1/joint_states``)."""
+    if topic.startswith("/"):
+        return topic
+    ns = check_namespace(namespace)
+    return f"{ns.rstrip('/')}/{topic}"
+
+
+def namespace_of(topics) -> str:
+    """The namespace a graph's fully qualified topic names were resolved in, found from its
+    ``joint_states`` topic (the shortest name ending in ``/joint_states`` that is not the
+    reference's
+    or the hardware's); ``"/"`` when there is none."""
+    cands = [
+        t
+        for t in topics
+        if t.endswith("/" + JOINT_STATES_TOPIC)
+        and not t.endswith("/" + REFERENCE_TOPIC)
+        and not t.endswith("/" + HARDWARE_JOINT_STATES_TOPIC)
+    ]
+    if not cands:
+        return "/"
+    return min(cands, key=len)[: -len(JOINT_STATES_TOPIC) - 1] or "/"
+
+
+def relative_to(topic: str, namespace: str) -> str:
+    """``topic`` (fully qualified) as the graph's relative name in ``namespace``; global names
+    (/clock, /diagnostics) and names outside the namespace stay as they are."""
+    if topic in (CLOCK_TOPIC, DIAGNOSTICS_TOPIC):
+        return topic
+    prefix = namespace.rstrip("/") + "/"
+    return topic[len(prefix) :] if topic.startswith(prefix) else topic

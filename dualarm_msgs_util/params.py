@@ -30,7 +30,16 @@ import yaml
 
 WILDCARD = "/**"
 
-KINDS = ("double", "int", "bool", "string", "double_array", "int_array", "bool_array", "string_array")
+KINDS = (
+    "double",
+    "int",
+    "bool",
+    "string",
+    "double_array",
+    "int_array",
+    "bool_array",
+    "string_array",
+)
 
 
 class ParamError(ValueError):
@@ -93,8 +102,10 @@ def _scalar_ok(kind: str, v: Any) -> bool:
 def check_value(spec: ParamSpec, value: Any, where: str) -> Any:
     """Validate ``value`` against ``spec``; return it normalized (arrays as lists).
 
-    ``where`` is how the error message names the value's origin, e.g. ``"params/plant.yaml: plant.dt_s"``.
+    ``where`` is how the error message names the value's origin, e.g. ``"params/plant.yaml:
+    plant.dt_s"``.
     """
+
     def fail(why: str):
         raise ParamError(f"{where} = {value!r}: {why} ({spec.description})")
 
@@ -163,7 +174,10 @@ def read_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     if doc is None:
         return {}
     if not isinstance(doc, Mapping):
-        raise ParamError(f"{path}: expected a mapping of node names to 'ros__parameters', got {type(doc).__name__}")
+        raise ParamError(
+            f"{path}: expected a mapping of node names to 'ros__parameters', got "
+            f"{type(doc).__name__}"
+        )
     sections: dict[str, dict[str, Any]] = {}
     for key, body in doc.items():
         if not isinstance(key, str):
@@ -211,7 +225,10 @@ def resolve_node_params(
     checks that some node does).
     """
     specs = {s.name: s for s in schema}
-    values = {s.name: (list(s.default) if isinstance(s.default, (list, tuple)) else s.default) for s in schema}
+    values = {
+        s.name: (list(s.default) if isinstance(s.default, (list, tuple)) else s.default)
+        for s in schema
+    }
     origin = {s.name: "default" for s in schema}
     for f in files:
         sections = read_params_file(f)
@@ -223,15 +240,32 @@ def resolve_node_params(
                     if section == WILDCARD or partial:
                         continue
                     known = ", ".join(sorted(specs))
-                    raise ParamError(f"{f}: {node}.{key} = {value!r}: unknown parameter of node '{node}' (known: {known})")
+                    raise ParamError(
+                        f"{f}: {node}.{key} = {value!r}: unknown parameter of node '{node}' "
+                        f"(known: {known})"
+                    )
                 values[key] = check_value(specs[key], value, where=f"{f}: {section}.{key}")
                 origin[key] = str(f)
     for key, value in (overrides or {}).items():
         if key not in specs:
-            raise ParamError(f"override {node}.{key} = {value!r}: unknown parameter of node '{node}'")
+            raise ParamError(
+                f"override {node}.{key} = {value!r}: unknown parameter of node '{node}'"
+            )
         values[key] = check_value(specs[key], value, where=f"override {node}.{key}")
         origin[key] = "override"
     return ResolvedParams(node=node, values=values, origin=origin)
+
+
+def merge_schemas(*schemas: Sequence[ParamSpec]) -> tuple[ParamSpec, ...]:
+    """The parameters of ``schemas`` in order, each name once (the first spec of a name wins)."""
+    seen: set[str] = set()
+    out: list[ParamSpec] = []
+    for schema in schemas:
+        for s in schema:
+            if s.name not in seen:
+                seen.add(s.name)
+                out.append(s)
+    return tuple(out)
 
 
 def check_files(files: Sequence[str | Path], schemas: Mapping[str, Sequence[ParamSpec]]) -> None:
@@ -249,8 +283,10 @@ def check_files(files: Sequence[str | Path], schemas: Mapping[str, Sequence[Para
         sections = read_params_file(f)
         for section, params in sections.items():
             if section != WILDCARD and section not in schemas:
-                raise ParamError(f"{f}: section '{section}' names no node of this graph "
-                                 f"(nodes: {', '.join(sorted(schemas))})")
+                raise ParamError(
+                    f"{f}: section '{section}' names no node of this graph "
+                    f"(nodes: {', '.join(sorted(schemas))})"
+                )
             for key, value in params.items():
                 if key in ROS_BUILTIN:
                     if key == "use_sim_time" and not isinstance(value, bool):
@@ -258,13 +294,18 @@ def check_files(files: Sequence[str | Path], schemas: Mapping[str, Sequence[Para
                     continue
                 if section == WILDCARD:
                     if key not in all_specs:
-                        raise ParamError(f"{f}: /**.{key} = {value!r}: no node has a parameter '{key}'")
+                        raise ParamError(
+                            f"{f}: /**.{key} = {value!r}: no node has a parameter '{key}'"
+                        )
                     for spec in all_specs[key]:
                         check_value(spec, value, where=f"{f}: /**.{key}")
                 else:
                     specs = {s.name: s for s in schemas[section]}
                     if key not in specs:
-                        raise ParamError(f"{f}: {section}.{key} = {value!r}: unknown parameter of node '{section}'")
+                        raise ParamError(
+                            f"{f}: {section}.{key} = {value!r}: unknown parameter of node "
+                            f"'{section}'"
+                        )
                     check_value(specs[key], value, where=f"{f}: {section}.{key}")
 
 
@@ -279,7 +320,8 @@ def params_files_from_args(args: Iterable[str]) -> list[str]:
 
 
 def overrides_from_args(args: Iterable[str]) -> dict[str, Any]:
-    """The ``-p name:=value`` overrides of a ROS argument list, values parsed as YAML (as rcl does)."""
+    """The ``-p name:=value`` overrides of a ROS argument list, values parsed as YAML (as rcl
+    does)."""
     args = list(args)
     out: dict[str, Any] = {}
     for i, a in enumerate(args):
@@ -303,11 +345,12 @@ def yaml_text(value) -> str:
         s = repr(value)
         mant, _, exp = s.partition("e")
         if exp and "." not in mant:
-            s = f"{mant}.0e{exp}"         # PyYAML reads 1e-06 as a string, 1.0e-06 as a float
+            s = f"{mant}.0e{exp}"  # PyYAML reads 1e-06 as a string, 1.0e-06 as a float
         return s
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(yaml_text(v) for v in value) + "]"
     s = str(value)
-    # plain only when YAML surely reads it back as this string; otherwise double-quoted (JSON is YAML)
+    # plain only when YAML surely reads it back as this string; otherwise double-quoted (JSON is
+    # YAML)
     plain = re.fullmatch(r"[A-Za-z_][A-Za-z0-9_./-]*", s) and s.lower() not in _YAML_WORDS
     return s if plain else json.dumps(s)

@@ -1,6 +1,7 @@
 """QoS profiles of the dualarm graph: the one place they are chosen (docs/interfaces.md).
 
-* Data (state, reference, commands, disturbance, interaction, controller terms): reliable, volatile,
+* Data (state, reference, commands, disturbance, interaction, controller terms): reliable,
+volatile,
   keep-last :data:`DATA_DEPTH`. Reliable serves reliable and best-effort subscribers alike (what
   ``joint_state_broadcaster`` does). The depth is deep enough that in lockstep nothing is ever
   dropped even when a slow subscriber (the recorder) falls a whole second of sim time behind at
@@ -17,21 +18,45 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 #: History depth of every data topic (messages); 1000 = 1 s of sim time at dt = 1 ms.
 DATA_DEPTH = 1000
 
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DATA_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-START_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+DATA_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=DATA_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+EVENTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+START_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+DIAGNOSTICS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 def describe(profile: QoSProfile) -> str:
     """Short human text of a profile, e.g. ``reliable, volatile, keep_last 1000``."""
     rel = "reliable" if profile.reliability == ReliabilityPolicy.RELIABLE else "best effort"
-    dur = "transient local" if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"
-    hist = f"keep_last {profile.depth}" if profile.history == HistoryPolicy.KEEP_LAST else "keep_all"
+    dur = (
+        "transient local" if profile.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"
+    )
+    hist = (
+        f"keep_last {profile.depth}" if profile.history == HistoryPolicy.KEEP_LAST else "keep_all"
+    )
     return f"{rel}, {dur}, {hist}"

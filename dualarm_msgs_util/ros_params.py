@@ -22,7 +22,14 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
-from .params import ParamError, ParamSpec, check_value, overrides_from_args, params_files_from_args, resolve_node_params
+from .params import (
+    ParamError,
+    ParamSpec,
+    check_value,
+    overrides_from_args,
+    params_files_from_args,
+    resolve_node_params,
+)
 
 #: Exit code of a node stopped by a bad parameter.
 EXIT_BAD_PARAMS = 2
@@ -37,7 +44,7 @@ _TYPES = {
     "bool_array": ParameterType.PARAMETER_BOOL_ARRAY,
     "string_array": ParameterType.PARAMETER_STRING_ARRAY,
 }
-_INT_MIN, _INT_MAX = -(2 ** 63), 2 ** 63 - 1
+_INT_MIN, _INT_MAX = -(2**63), 2**63 - 1
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -46,23 +53,36 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     desc = spec.description
     if spec.range_text:
         desc = f"{desc} [{spec.range_text}]"
-    d = ParameterDescriptor(type=_TYPES[spec.kind], description=desc, read_only=True,
-                            additional_constraints=spec.range_text)
+    d = ParameterDescriptor(
+        type=_TYPES[spec.kind],
+        description=desc,
+        read_only=True,
+        additional_constraints=spec.range_text,
+    )
     if spec.min is not None or spec.max is not None:
         if spec.kind == "double":
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(spec.min) if spec.min is not None else -float("inf"),
-                to_value=float(spec.max) if spec.max is not None else float("inf"), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(
+                    from_value=float(spec.min) if spec.min is not None else -float("inf"),
+                    to_value=float(spec.max) if spec.max is not None else float("inf"),
+                    step=0.0,
+                )
+            ]
         elif spec.kind == "int":
-            d.integer_range = [IntegerRange(from_value=int(spec.min) if spec.min is not None else _INT_MIN,
-                                            to_value=int(spec.max) if spec.max is not None else _INT_MAX, step=0)]
+            d.integer_range = [
+                IntegerRange(
+                    from_value=int(spec.min) if spec.min is not None else _INT_MIN,
+                    to_value=int(spec.max) if spec.max is not None else _INT_MAX,
+                    step=0,
+                )
+            ]
     return d
 
 
 def ros_args_of(argv: Sequence[str]) -> list[str]:
     """The ROS arguments of a command line: everything from the first ``--ros-args`` on."""
     argv = list(argv)
-    return argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    return argv[argv.index("--ros-args") :] if "--ros-args" in argv else []
 
 
 def _plain(value: Any) -> Any:
@@ -71,18 +91,22 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def declare_from_schema(node: Node, schema: Sequence[ParamSpec], ros_args: Sequence[str]) -> dict[str, Any]:
+def declare_from_schema(
+    node: Node, schema: Sequence[ParamSpec], ros_args: Sequence[str]
+) -> dict[str, Any]:
     """Check, declare and read back every parameter of ``schema`` on ``node``.
 
     ``ros_args`` are the node's own ROS arguments (``--ros-args ... --params-file F -p k:=v``), the
-    source of the values rclpy applies. Returns ``{name: value}`` (arrays as lists). ParamError on a
+    source of the values rclpy applies. Returns ``{name: value}`` (arrays as lists). ParamError on
+    a
     bad value, naming file, key and value where the value came from a file.
     """
     name = node.get_name()
     files = params_files_from_args(ros_args)
     overrides = overrides_from_args(ros_args)
     known = {s.name for s in schema}
-    # -p applies to every node of a process; keep those this node has (rclpy ignores the others too).
+    # -p applies to every node of a process; keep those this node has (rclpy ignores the others
+    # too).
     own = {k: v for k, v in overrides.items() if k in known}
     resolve_node_params(files, name, schema, own)
     values: dict[str, Any] = {}
@@ -91,7 +115,9 @@ def declare_from_schema(node: Node, schema: Sequence[ParamSpec], ros_args: Seque
             p = node.declare_parameter(spec.name, _plain(spec.default), descriptor(spec))
         except (ParameterException, TypeError, ValueError) as exc:
             raise ParamError(f"{name}.{spec.name}: {exc}") from None
-        values[spec.name] = check_value(spec, _plain(p.value), where=f"parameter {name}.{spec.name}")
+        values[spec.name] = check_value(
+            spec, _plain(p.value), where=f"parameter {name}.{spec.name}"
+        )
     return values
 
 

@@ -2,8 +2,9 @@
 
 * :class:`GraphNode` declares the node's full schema (core + node-only parameters) from its own ROS
   arguments, validates it (``ros_params``), keeps the counters of rejected messages and publishes
-  them on ``/diagnostics``. Nodes are purely callback driven (no blocking waits), so several of them
-  can share one executor (``dualarm_sim.bringup.composed``).
+  them on ``/diagnostics``. Nodes are purely callback driven (no blocking waits), so several of
+  them
+  can share one executor (``dualarm_bringup.composed``).
 * :func:`run_nodes` spins nodes on one ``EventsExecutor`` with ``spin_once`` and a short timeout:
   a process blocked in ``EventsExecutor.spin()`` ignores SIGINT/SIGTERM (measured, ROS-NOTES), so
   the loop checks a flag set by our own handlers. On a signal, or when a node asks to stop, every
@@ -36,14 +37,24 @@ from rclpy.signals import SignalHandlerOptions
 
 from .conversions import MessageError, diagnostic_msg
 from .names import DIAGNOSTICS_TOPIC
-from .params import ParamError, ParamSpec, overrides_from_args, params_files_from_args, resolve_node_params
+from .params import (
+    ParamError,
+    ParamSpec,
+    overrides_from_args,
+    params_files_from_args,
+    resolve_node_params,
+)
 from .qos import DIAGNOSTICS_QOS
 from .ros_params import EXIT_BAD_PARAMS, declare_from_schema, fail, ros_args_of
 
 _PARAM_TYPES = {
-    "double": Parameter.Type.DOUBLE, "int": Parameter.Type.INTEGER, "bool": Parameter.Type.BOOL,
-    "string": Parameter.Type.STRING, "double_array": Parameter.Type.DOUBLE_ARRAY,
-    "int_array": Parameter.Type.INTEGER_ARRAY, "bool_array": Parameter.Type.BOOL_ARRAY,
+    "double": Parameter.Type.DOUBLE,
+    "int": Parameter.Type.INTEGER,
+    "bool": Parameter.Type.BOOL,
+    "string": Parameter.Type.STRING,
+    "double_array": Parameter.Type.DOUBLE_ARRAY,
+    "int_array": Parameter.Type.INTEGER_ARRAY,
+    "bool_array": Parameter.Type.BOOL_ARRAY,
     "string_array": Parameter.Type.STRING_ARRAY,
 }
 
@@ -58,7 +69,8 @@ EXIT_RUN_FAILED = 3
 
 
 def node_name_from_args(ros_args: Sequence[str], default: str) -> str:
-    """The node name a ``-r __node:=NAME`` (or ``--remap``) in ``ros_args`` gives, else ``default``."""
+    """The node name a ``-r __node:=NAME`` (or ``--remap``) in ``ros_args`` gives, else
+    ``default``."""
     args = list(ros_args)
     name = default
     for i, a in enumerate(args[:-1]):
@@ -67,7 +79,9 @@ def node_name_from_args(ros_args: Sequence[str], default: str) -> str:
     return name
 
 
-def precheck(ros_args: Sequence[str], node_name: str, schema: Sequence[ParamSpec]) -> dict[str, Any]:
+def precheck(
+    ros_args: Sequence[str], node_name: str, schema: Sequence[ParamSpec]
+) -> dict[str, Any]:
     """Resolve the node's params files and ``-p`` overrides before rclpy reads them (ParamError
     naming file, key and value); returns ``{name: value}`` for every parameter of ``schema``."""
     known = {s.name for s in schema}
@@ -75,26 +89,25 @@ def precheck(ros_args: Sequence[str], node_name: str, schema: Sequence[ParamSpec
     return resolve_node_params(params_files_from_args(ros_args), node_name, schema, own).values
 
 
-def node_schema(role: str) -> tuple[ParamSpec, ...]:
-    """Full schema of a node role: ``plant``, ``trajectory``, ``disturbance`` or ``controller``."""
-    from dualarm_sim.bringup.schemas import graph_schemas
-    from .names import CONTROLLER_NODES
-    return graph_schemas()[CONTROLLER_NODES[0] if role == "controller" else role]
-
-
 def typed_parameters(schema: Sequence[ParamSpec], values: dict[str, Any]) -> list[Parameter]:
-    """``values`` as rclpy Parameters of the schema's declared types (an empty list stays typed)."""
-    return [Parameter(s.name, _PARAM_TYPES[s.kind], values[s.name]) for s in schema if s.name in values]
+    """``values`` as rclpy Parameters of the schema's declared types (an empty list stays
+    typed)."""
+    return [
+        Parameter(s.name, _PARAM_TYPES[s.kind], values[s.name]) for s in schema if s.name in values
+    ]
 
 
 class GraphNode(Node):
-    """Base of the graph's nodes. Subclasses set ``ROLE`` and ``DEFAULT_NAME``.
+    """Base of the graph's nodes. Subclasses set ``SCHEMA`` (their full parameter schema, defined
+    in their own package's ``params``), ``ROLE`` and ``DEFAULT_NAME``.
 
     ``ros_args`` are this node's ROS arguments (``['--ros-args', '-r', '__node:=plant',
-    '--params-file', F, ...]``); they are passed as the node's own ``cli_args``, so several nodes in
+    '--params-file', F, ...]``); they are passed as the node's own ``cli_args``, so several nodes
+    in
     one process can have different files and overrides.
     """
 
+    SCHEMA: tuple[ParamSpec, ...] = ()
     ROLE = ""
     DEFAULT_NAME = ""
 
@@ -103,24 +116,31 @@ class GraphNode(Node):
         if ros_args and ros_args[0] != "--ros-args":
             ros_args = ["--ros-args"] + ros_args
         name = node_name_from_args(ros_args, self.DEFAULT_NAME)
-        self.schema = node_schema(self.ROLE)
+        self.schema = type(self).SCHEMA
         resolved = precheck(ros_args, name, self.schema)
         # Our resolution (files in order, ``/**`` then the node's section, then ``-p``) is the one
         # the in-process engine uses; rcl orders sections by first appearance across files, so a
         # ``-p`` override loses against a node section that follows an earlier ``/**`` section.
         # Passing the resolved values as overrides makes the node see exactly what was checked.
-        super().__init__(name, context=context, cli_args=ros_args or None, use_global_arguments=False,
-                         parameter_overrides=typed_parameters(self.schema, resolved))
+        super().__init__(
+            name,
+            context=context,
+            cli_args=ros_args or None,
+            use_global_arguments=False,
+            parameter_overrides=typed_parameters(self.schema, resolved),
+        )
         self.values = declare_from_schema(self, self.schema, ros_args)
         #: Set by the node when its process should stop: (exit code, message).
         self.exit_request: tuple[int, str] | None = None
         #: Rejected messages by "topic: reason".
         self.rejected: Counter = Counter()
+        self._resolved: dict[str, str] = {}
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
         self._last_reject_log = 0.0
         self._ready_pubs: set = set()
-        self._pending: dict = {}            # publisher -> message copies waiting for its subscribers to match
-        self._pending_t0: dict = {}         # publisher -> when its first message was queued (monotonic s)
+        # publisher -> message copies waiting for its subscribers to match
+        self._pending: dict = {}
+        self._pending_t0: dict = {}  # publisher -> when its first message was queued (monotonic s)
         self._pending_timer = None
         # Our writers' matched-subscriber counts go out on /diagnostics whenever they change (until
         # the final diagnostics): how the orchestrator's collector knows, before sim time starts,
@@ -128,9 +148,12 @@ class GraphNode(Node):
         # does not tell what the writers of other processes have matched.
         self._matched_sent: dict | None = None
         self._final_sent = False
-        self._match_watch = self.create_timer(MATCH_WATCH_S, self._watch_matches, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._match_watch = self.create_timer(
+            MATCH_WATCH_S, self._watch_matches, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
-    # -- publishing before everything is matched ------------------------------------------------------
+    # -- publishing before everything is matched
+    # ------------------------------------------------------
     #: Wall time a first message waits for its subscribers to match before it is sent anyway (s).
     MATCH_WAIT_S = 2.0
 
@@ -141,7 +164,8 @@ class GraphNode(Node):
         return pub.get_subscription_count() >= max(1, self.count_subscribers(pub.topic_name))
 
     def send(self, pub, msg) -> None:
-        """Publish ``msg`` once ``pub``'s subscribers are matched (checked until the first time they
+        """Publish ``msg`` once ``pub``'s subscribers are matched (checked until the first time
+        they
         are, then never again); until then that publisher's messages are queued in order, copied.
         Each publisher waits for its own subscribers only: a topic nobody listens to (the terms
         without a recorder) does not hold back another (the commands)."""
@@ -158,7 +182,9 @@ class GraphNode(Node):
             self._pending_t0[pub] = time.monotonic()
         queue.append(copy.deepcopy(msg))
         if self._pending_timer is None:
-            self._pending_timer = self.create_timer(0.001, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._pending_timer = self.create_timer(
+                0.001, self._flush_pending, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
 
     def _flush_pending(self) -> None:
         now = time.monotonic()
@@ -170,7 +196,9 @@ class GraphNode(Node):
                     self.get_logger().warning(
                         f"{pub.topic_name}: {pub.get_subscription_count()} of "
                         f"{self.count_subscribers(pub.topic_name)} subscribers matched after "
-                        f"{self.MATCH_WAIT_S:g} s; publishing anyway (the unmatched ones miss the first messages)")
+                        f"{self.MATCH_WAIT_S:g} s; publishing anyway (the unmatched ones miss "
+                        f"the first messages)"
+                    )
             self._ready_pubs.add(pub)
             for msg in self._pending.pop(pub):
                 pub.publish(msg)
@@ -180,25 +208,39 @@ class GraphNode(Node):
             self.destroy_timer(self._pending_timer)
             self._pending_timer = None
 
-    # -- rejected messages ---------------------------------------------------------------------------
+    # -- rejected messages
+    # ---------------------------------------------------------------------------
     def reject(self, topic: str, exc: Exception) -> None:
-        """Count a message that is not used, and log it (the first of each kind, then at most 1/s)."""
+        """Count a message that is not used, and log it (the first of each kind, then at most
+        1/s)."""
         reason = exc.reason if isinstance(exc, MessageError) else type(exc).__name__
+        # Counted under the fully qualified name (namespace and remaps applied), as a user sees it.
+        topic = self._resolved.get(topic) or self._resolved.setdefault(
+            topic, self.resolve_topic_name(topic)
+        )
         key = f"{topic}: {reason}"
         self.rejected[key] += 1
         now = time.monotonic()
         if self.rejected[key] == 1 or now - self._last_reject_log > 1.0:
             self._last_reject_log = now
-            self.get_logger().warning(f"rejected a message on {topic} ({reason}, {self.rejected[key]} so far): {exc}")
+            self.get_logger().warning(
+                f"rejected a message on {topic} ({reason}, {self.rejected[key]} so far): {exc}"
+            )
 
     def diagnostics(self) -> dict:
         """Key values of this node's status (subclasses add theirs)."""
-        return {"rejected": dict(self.rejected), "rejected_total": int(sum(self.rejected.values()))}
+        return {
+            "rejected": dict(self.rejected),
+            "rejected_total": int(sum(self.rejected.values())),
+        }
 
     def matched_counts(self) -> dict[str, int]:
         """{topic: subscriptions matched} of this node's publishers (ROS's own topics left out)."""
-        return {p.topic_name: p.get_subscription_count() for p in self.publishers
-                if p.topic_name not in ("/rosout", "/parameter_events")}
+        return {
+            p.topic_name: p.get_subscription_count()
+            for p in self.publishers
+            if p.topic_name not in ("/rosout", "/parameter_events")
+        }
 
     def _watch_matches(self) -> None:
         if self._final_sent:
@@ -213,7 +255,9 @@ class GraphNode(Node):
         values["matched"] = self._matched_sent = self.matched_counts()
         self._final_sent = self._final_sent or bool(final)
         level = 1 if values.get("rejected_total") else 0
-        self._diag_pub.publish(diagnostic_msg(self.get_name(), values, ns=ns, level=level, message=message))
+        self._diag_pub.publish(
+            diagnostic_msg(self.get_name(), values, ns=ns, level=level, message=message)
+        )
 
     def request_exit(self, code: int, message: str = "") -> None:
         """Ask the spin loop to stop this process with ``code``; an error message is logged."""
@@ -245,7 +289,7 @@ def install_stack_dump() -> None:
     faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True, chain=False)
 
 
-class _Stop:
+class StopFlag:
     """SIGINT/SIGTERM set a flag the spin loop checks (instead of rclpy's handler that shuts the
     context down before the publishers could drain)."""
 
@@ -258,7 +302,7 @@ class _Stop:
         install_stack_dump()
 
     def _handler(self, signum, _frame):
-        if self.signal is not None:      # second signal: leave at once
+        if self.signal is not None:  # second signal: leave at once
             raise KeyboardInterrupt
         self.signal = signum
 
@@ -267,14 +311,21 @@ def make_executor(context: Context | None = None):
     """The fastest executor available (EventsExecutor, ROS-NOTES), else SingleThreadedExecutor."""
     try:
         from rclpy.experimental import EventsExecutor
+
         return EventsExecutor(context=context)
     except ImportError:  # pragma: no cover - older rclpy
         from rclpy.executors import SingleThreadedExecutor
+
         return SingleThreadedExecutor(context=context)
 
 
-def run_nodes(nodes: Sequence[Node], executor, stop: _Stop | None = None,
-              done: Callable[[], bool] | None = None, poll_s: float = 0.1) -> int:
+def run_nodes(
+    nodes: Sequence[Node],
+    executor,
+    stop: StopFlag | None = None,
+    done: Callable[[], bool] | None = None,
+    poll_s: float = 0.1,
+) -> int:
     """Spin ``nodes`` until a signal, a node's exit request or ``done()``; returns the exit code
     (the first non-zero request wins).
 
@@ -340,10 +391,10 @@ def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> in
     ros_args = ros_args_of(argv[1:])
     name = node_name_from_args(ros_args, node_cls.DEFAULT_NAME)
     try:
-        precheck(ros_args, name, node_schema(node_cls.ROLE))
+        precheck(ros_args, name, node_cls.SCHEMA)
     except ParamError as exc:
         return fail(name, exc)
-    stop = _Stop()
+    stop = StopFlag()
     stop.install()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -354,7 +405,7 @@ def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> in
             node = node_cls(ros_args)
         except ParamError as exc:
             return fail(name, exc)
-        except (ValueError, RuntimeError) as exc:     # e.g. a task the trajectory refuses
+        except (ValueError, RuntimeError) as exc:  # e.g. a task the trajectory refuses
             return fail(name, exc, code=EXIT_BAD_PARAMS)
         executor = make_executor()
         executor.add_node(node)

@@ -1,6 +1,7 @@
 """``disturbance_node``: the disturbance torques (``dualarm_sim.disturbances``) as a ROS 2 node.
 
-    disturbance_node --ros-args --params-file params/robot.yaml --params-file params/disturbances.yaml \
+    disturbance_node --ros-args --params-file params/robot.yaml --params-file
+    params/disturbances.yaml \
                      --params-file params/scenarios/paper.yaml
 
 On each state s_k (``/joint_states``) it runs :meth:`DisturbanceGenerator.step` once (the elastic
@@ -17,19 +18,31 @@ import sys
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import JointStateWriter, MessageError, labelled_msg, read_joint_state, step_of
+from dualarm_msgs_util.conversions import (
+    JointStateWriter,
+    MessageError,
+    labelled_msg,
+    read_joint_state,
+    step_of,
+)
 from dualarm_msgs_util.layouts import DISTURBANCE_FIELDS
 from dualarm_msgs_util.names import (
-    DISTURBANCE_COMPONENTS_TOPIC, DISTURBANCE_NODE, DISTURBANCE_TORQUES_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC)
+    DISTURBANCE_COMPONENTS_TOPIC,
+    DISTURBANCE_NODE,
+    DISTURBANCE_TORQUES_TOPIC,
+    JOINT_NAMES,
+    JOINT_STATES_TOPIC,
+)
 from dualarm_msgs_util.qos import DATA_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
 
-from .disturbances import DisturbanceGenerator, DisturbanceParams
+from .disturbances import DISTURBANCE_NODE_SCHEMA, DisturbanceGenerator, DisturbanceParams
 
 
 class DisturbanceNode(GraphNode):
+    SCHEMA = DISTURBANCE_NODE_SCHEMA
     ROLE = "disturbance"
     DEFAULT_NAME = DISTURBANCE_NODE
 
@@ -38,12 +51,16 @@ class DisturbanceNode(GraphNode):
         v = self.values
         self.task = TaskParams.from_values(v)
         self.dt, self.n = self.task.dt, self.task.n_steps
-        self.gen = DisturbanceGenerator(RobotParams.from_values(v), self.task, DisturbanceParams.from_values(v))
+        self.gen = DisturbanceGenerator(
+            RobotParams.from_values(v), self.task, DisturbanceParams.from_values(v)
+        )
         self.gen.reset()
         self._w = JointStateWriter(JOINT_NAMES)
         self._comp_msg = None
         self.pub_torques = self.create_publisher(JointState, DISTURBANCE_TORQUES_TOPIC, DATA_QOS)
-        self.pub_components = self.create_publisher(Float64MultiArray, DISTURBANCE_COMPONENTS_TOPIC, DATA_QOS)
+        self.pub_components = self.create_publisher(
+            Float64MultiArray, DISTURBANCE_COMPONENTS_TOPIC, DATA_QOS
+        )
         self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS)
         self.last_k = -1
         self._last = None

@@ -1,11 +1,15 @@
-"""Disturbance torques (paper Section 3, Fig. 7; MODEL-NOTES §5-6): noise and the elastic element. No rclpy.
+"""Disturbance torques (paper Section 3, Fig. 7; MODEL-NOTES §5-6): noise and the elastic element.
+No rclpy.
 
 * Noise: normally distributed torque on every joint, a fresh sample per control step, standard
-  deviation ``noise_std_N_m``. The sample of step k comes from ``numpy.random.default_rng([seed, k])``
-  alone, so it does not depend on call order (an in-process run and a ROS node that skips or repeats
+  deviation ``noise_std_N_m``. The sample of step k comes from ``numpy.random.default_rng([seed,
+  k])``
+  alone, so it does not depend on call order (an in-process run and a ROS node that skips or
+  repeats
   a step give the same value for the same k).
 * Elastic element (Eq. 7): a spring of stiffness k catches link 1 of arm 1 at ``t >= onset``. It is
-  attached at P = base1 + c (cos q1, sin q1) (distance c from joint 1 along link 1) and anchored at a
+  attached at P = base1 + c (cos q1, sin q1) (distance c from joint 1 along link 1) and anchored
+  at a
   fixed world point A. Its natural length L0 is |A - P| at the first step with t_k >= onset (so it
   starts slack-free, with zero force). Extension x = |A - P| - L0; the force on P is
   k x (A - P)/|A - P| (tension only by default: zero when x < 0). The torque about joint 1 is the z
@@ -25,53 +29,114 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from dualarm_msgs_util.params import ParamSpec, resolve_node_params
-from dualarm_msgs_util.robot import RobotParams, TaskParams
+from dualarm_msgs_util.params import ParamSpec, merge_schemas, resolve_node_params
+from dualarm_msgs_util.robot import ROBOT_SCHEMA, TASK_SCHEMA, RobotParams, TaskParams
 from dualarm_msgs_util.timing import step_time
 
 DISTURBANCE_SCHEMA = (
-    ParamSpec("noise_enabled", "bool", True, "add Gaussian torque noise on every joint (paper Fig. 7a)"),
-    ParamSpec("noise_std_N_m", "double", 2.0, "standard deviation of the torque noise, every joint (N m)", min=0.0),
-    ParamSpec("noise_seed", "int", 0, "seed of the noise; step k draws from numpy.random.default_rng([seed, k])", min=0),
-    ParamSpec("elastic_enabled", "bool", True, "the elastic element of Eq. 7 catches link 1 of arm 1 at the onset time"),
-    ParamSpec("elastic_stiffness_N_per_m", "double", 1000.0, "stiffness k of the elastic element (N/m), paper Appendix", min=0.0),
-    ParamSpec("elastic_onset_s", "double", 2.2, "time the elastic element catches arm 1 (s), Eq. 7", min=0.0),
-    ParamSpec("elastic_attachment_m", "double", 0.45,
-              "distance c from arm1_joint1 along link 1 of arm 1 to the spring's attachment point (m); default L1/2",
-              min=0.0),
-    ParamSpec("elastic_anchor_m", "double_array", [1.35, 0.0],
-              "fixed world point (x, y) the spring is anchored to (m); default (d3, 0) with d3 = 1.35 m from the "
-              "paper Appendix", length=2),
-    ParamSpec("elastic_tension_only", "bool", True,
-              "the element pulls only (a rope-like catch): no force while shorter than its natural length"),
+    ParamSpec(
+        "noise_enabled", "bool", True, "add Gaussian torque noise on every joint (paper Fig. 7a)"
+    ),
+    ParamSpec(
+        "noise_std_N_m",
+        "double",
+        2.0,
+        "standard deviation of the torque noise, every joint (N m)",
+        min=0.0,
+    ),
+    ParamSpec(
+        "noise_seed",
+        "int",
+        0,
+        "seed of the noise; step k draws from numpy.random.default_rng([seed, k])",
+        min=0,
+    ),
+    ParamSpec(
+        "elastic_enabled",
+        "bool",
+        True,
+        "the elastic element of Eq. 7 catches link 1 of arm 1 at the onset time",
+    ),
+    ParamSpec(
+        "elastic_stiffness_N_per_m",
+        "double",
+        1000.0,
+        "stiffness k of the elastic element (N/m), paper Appendix",
+        min=0.0,
+    ),
+    ParamSpec(
+        "elastic_onset_s",
+        "double",
+        2.2,
+        "time the elastic element catches arm 1 (s), Eq. 7",
+        min=0.0,
+    ),
+    ParamSpec(
+        "elastic_attachment_m",
+        "double",
+        0.45,
+        "distance c from arm1_joint1 along link 1 of arm 1 to the spring's attachment point (m); "
+        "default L1/2",
+        min=0.0,
+    ),
+    ParamSpec(
+        "elastic_anchor_m",
+        "double_array",
+        [1.35, 0.0],
+        "fixed world point (x, y) the spring is anchored to (m); default (d3, 0) with d3 = 1.35 "
+        "m from the "
+        "paper Appendix",
+        length=2,
+    ),
+    ParamSpec(
+        "elastic_tension_only",
+        "bool",
+        True,
+        "the element pulls only (a rope-like catch): no force while shorter than its natural "
+        "length",
+    ),
 )
+
+#: Full schema of the disturbance node (it has no node-only parameters).
+DISTURBANCE_NODE_SCHEMA = merge_schemas(ROBOT_SCHEMA, TASK_SCHEMA, DISTURBANCE_SCHEMA)
 
 
 @dataclass(frozen=True)
 class DisturbanceParams:
     noise_enabled: bool
-    noise_std: float            # N m
+    noise_std: float  # N m
     seed: int
     elastic_enabled: bool
-    stiffness: float            # N/m
-    onset: float                # s
-    attachment: float           # m, c
+    stiffness: float  # N/m
+    onset: float  # s
+    attachment: float  # m, c
     anchor: tuple[float, float]  # m, world frame
     tension_only: bool
 
     @classmethod
     def from_values(cls, v: Mapping[str, Any]) -> "DisturbanceParams":
-        return cls(noise_enabled=bool(v["noise_enabled"]), noise_std=float(v["noise_std_N_m"]),
-                   seed=int(v["noise_seed"]), elastic_enabled=bool(v["elastic_enabled"]),
-                   stiffness=float(v["elastic_stiffness_N_per_m"]), onset=float(v["elastic_onset_s"]),
-                   attachment=float(v["elastic_attachment_m"]),
-                   anchor=tuple(float(x) for x in v["elastic_anchor_m"]),
-                   tension_only=bool(v["elastic_tension_only"]))
+        return cls(
+            noise_enabled=bool(v["noise_enabled"]),
+            noise_std=float(v["noise_std_N_m"]),
+            seed=int(v["noise_seed"]),
+            elastic_enabled=bool(v["elastic_enabled"]),
+            stiffness=float(v["elastic_stiffness_N_per_m"]),
+            onset=float(v["elastic_onset_s"]),
+            attachment=float(v["elastic_attachment_m"]),
+            anchor=tuple(float(x) for x in v["elastic_anchor_m"]),
+            tension_only=bool(v["elastic_tension_only"]),
+        )
 
     @classmethod
-    def from_files(cls, files: Sequence[str | Path], node: str = "disturbance",
-                   overrides: Mapping[str, Any] | None = None) -> "DisturbanceParams":
-        return cls.from_values(resolve_node_params(files, node, DISTURBANCE_SCHEMA, overrides).values)
+    def from_files(
+        cls,
+        files: Sequence[str | Path],
+        node: str = "disturbance",
+        overrides: Mapping[str, Any] | None = None,
+    ) -> "DisturbanceParams":
+        return cls.from_values(
+            resolve_node_params(files, node, DISTURBANCE_SCHEMA, overrides).values
+        )
 
     @classmethod
     def default(cls) -> "DisturbanceParams":
@@ -80,7 +145,8 @@ class DisturbanceParams:
 
 @dataclass(frozen=True)
 class DisturbanceOutput:
-    """Disturbance torques of one control step (4,) N m, JOINT_NAMES order; total = noise + elastic."""
+    """Disturbance torques of one control step (4,) N m, JOINT_NAMES order; total = noise +
+    elastic."""
 
     noise: np.ndarray
     elastic: np.ndarray
@@ -91,11 +157,11 @@ class DisturbanceOutput:
 class SpringState:
     """Geometry of the elastic element at one arm-1 shoulder angle."""
 
-    attachment: np.ndarray   # (2,) m, P
-    length: float            # m, |A - P|
-    extension: float         # m, |A - P| - L0 (may be negative)
-    tension: float           # N, force magnitude pulling P towards A (0 when slack, tension only)
-    torque: float            # N m, about arm1_joint1
+    attachment: np.ndarray  # (2,) m, P
+    length: float  # m, |A - P|
+    extension: float  # m, |A - P| - L0 (may be negative)
+    tension: float  # N, force magnitude pulling P towards A (0 when slack, tension only)
+    torque: float  # N m, about arm1_joint1
 
 
 def noise_sample(seed: int, k: int, std: float) -> np.ndarray:
@@ -106,7 +172,8 @@ def noise_sample(seed: int, k: int, std: float) -> np.ndarray:
 class DisturbanceGenerator:
     """Noise + elastic element. ``step(k, q, dq)`` once per control step k (t_k = k * task.dt)."""
 
-    #: Onset comparison tolerance in units of dt: an onset on the control grid (2.2 s = step 2200 at
+    # : Onset comparison tolerance in units of dt: an onset on the control grid (2.2 s = step 2200
+    # at
     #: 1 ms) starts at that step although 2200 * 0.001 is not exactly 2.2 in binary floating point.
     ONSET_TOL_STEPS = 1e-6
 
@@ -115,9 +182,9 @@ class DisturbanceGenerator:
         self.task = task
         self.params = params
         self.base1 = robot.base(0)
-        self.anchor = np.array(params.anchor, dtype=float)   # (2,) m
-        self.natural_length: float | None = None   # m, L0; set at the first step at/after the onset
-        self.onset_k: int | None = None             # the step L0 was taken at
+        self.anchor = np.array(params.anchor, dtype=float)  # (2,) m
+        self.natural_length: float | None = None  # m, L0; set at the first step at/after the onset
+        self.onset_k: int | None = None  # the step L0 was taken at
 
     def reset(self) -> None:
         """Forget the spring's natural length (a new run)."""
@@ -127,15 +194,19 @@ class DisturbanceGenerator:
     def active(self, k: int) -> bool:
         """Whether the elastic element acts at step k."""
         p = self.params
-        return p.elastic_enabled and step_time(k, self.task.dt) >= p.onset - self.ONSET_TOL_STEPS * self.task.dt
+        return (
+            p.elastic_enabled
+            and step_time(k, self.task.dt) >= p.onset - self.ONSET_TOL_STEPS * self.task.dt
+        )
 
     def spring(self, q1: float, natural_length: float) -> SpringState:
-        """Spring geometry and torque about arm1_joint1 at shoulder angle q1 (rad) for natural length L0 (m)."""
+        """Spring geometry and torque about arm1_joint1 at shoulder angle q1 (rad) for natural
+        length L0 (m)."""
         p = self.params
         c = p.attachment
-        rx, ry = c * math.cos(q1), c * math.sin(q1)             # P - base1
+        rx, ry = c * math.cos(q1), c * math.sin(q1)  # P - base1
         P = np.array([self.base1[0] + rx, self.base1[1] + ry])
-        dx, dy = self.anchor[0] - P[0], self.anchor[1] - P[1]        # A - P
+        dx, dy = self.anchor[0] - P[0], self.anchor[1] - P[1]  # A - P
         length = math.hypot(dx, dy)
         ext = length - natural_length
         tension = p.stiffness * ext
@@ -146,18 +217,27 @@ class DisturbanceGenerator:
             torque = rx * fy - ry * fx
         else:
             torque = 0.0
-        return SpringState(attachment=P, length=length, extension=ext, tension=tension, torque=torque)
+        return SpringState(
+            attachment=P, length=length, extension=ext, tension=tension, torque=torque
+        )
 
     def attachment_distance(self, q1: float) -> float:
         """|A - P| (m) at shoulder angle q1 (rad)."""
         c = self.params.attachment
-        return math.hypot(self.anchor[0] - self.base1[0] - c * math.cos(q1),
-                          self.anchor[1] - self.base1[1] - c * math.sin(q1))
+        return math.hypot(
+            self.anchor[0] - self.base1[0] - c * math.cos(q1),
+            self.anchor[1] - self.base1[1] - c * math.sin(q1),
+        )
 
     def step(self, k: int, q, dq) -> DisturbanceOutput:
-        """Disturbance torques (N m) of control step k at joint angles q (4,) rad, velocities dq (4,) rad/s."""
+        """Disturbance torques (N m) of control step k at joint angles q (4,) rad, velocities dq
+        (4,) rad/s."""
         p = self.params
-        noise = noise_sample(p.seed, k, p.noise_std) if p.noise_enabled and p.noise_std > 0.0 else np.zeros(4)
+        noise = (
+            noise_sample(p.seed, k, p.noise_std)
+            if p.noise_enabled and p.noise_std > 0.0
+            else np.zeros(4)
+        )
         elastic = np.zeros(4)
         if self.active(k):
             q1 = float(q[0])

@@ -11,7 +11,8 @@ angles q = (q1, q2) rad and velocities dq (rad/s)::
     B = diag(b1, b2)                                         N m s/rad (viscous joint friction)
 
 with (A1, A2, A3) = ``RobotParams.A(arm)``, tau (2,) N m the sum of control and disturbance torques
-and phi (2,) N the force the load exerts on the tip, in the world frame. The paper's contact terms are
+and phi (2,) N the force the load exerts on the tip, in the world frame. The paper's contact terms
+are
 J^T phi with phi_1 = (F1, -Fs1y) on arm 1 and phi_2 = (-F2, -Fs2y) on arm 2 (MODEL-NOTES).
 
 The functions taking ``robot`` are the readable reference form (numpy, (2,)/(2, 2) arrays).
@@ -27,7 +28,7 @@ import math
 import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams
-from dualarm_trajectory.kinematics import ELBOW_SIGN, SHOULDER_CENTRE, WorkspaceError, jacobian
+from dualarm_model.kinematics import ELBOW_SIGN, SHOULDER_CENTRE, WorkspaceError, jacobian
 
 _TWO_PI = 2.0 * math.pi
 
@@ -49,19 +50,24 @@ def bias(robot: RobotParams, arm: int, q, dq) -> np.ndarray:
 
 def damping(robot: RobotParams, arm: int) -> np.ndarray:
     """Viscous joint friction matrix B = diag(b) (2, 2) in N m s/rad."""
-    return np.diag(np.asarray(robot.b[2 * arm:2 * arm + 2], dtype=float))
+    return np.diag(np.asarray(robot.b[2 * arm : 2 * arm + 2], dtype=float))
 
 
 def forward_dynamics(robot: RobotParams, arm: int, q, dq, tau, phi) -> np.ndarray:
     """Joint accelerations ddq (2,) rad/s^2 of ``arm``.
 
-    q (2,) rad, dq (2,) rad/s, tau (2,) N m (control + disturbance torque), phi (2,) N the force the
+    q (2,) rad, dq (2,) rad/s, tau (2,) N m (control + disturbance torque), phi (2,) N the force
+    the
     load exerts on the tip (world frame); it enters as J(q)^T phi.
     """
     q = np.asarray(q, dtype=float)
     dq = np.asarray(dq, dtype=float)
-    rhs = (np.asarray(tau, dtype=float) + jacobian(robot, arm, q).T @ np.asarray(phi, dtype=float)
-           - bias(robot, arm, q, dq) - damping(robot, arm) @ dq)
+    rhs = (
+        np.asarray(tau, dtype=float)
+        + jacobian(robot, arm, q).T @ np.asarray(phi, dtype=float)
+        - bias(robot, arm, q, dq)
+        - damping(robot, arm) @ dq
+    )
     return np.linalg.solve(mass_matrix(robot, arm, q), rhs)
 
 
@@ -74,7 +80,8 @@ def kinetic_energy(robot: RobotParams, arm: int, q, dq) -> float:
 class ArmModel:
     """One arm's model in plain float arithmetic (same equations as the functions above).
 
-    Used by the plant's RK4 loop. All arguments are floats; angles rad, velocities rad/s, torques N m,
+    Used by the plant's RK4 loop. All arguments are floats; angles rad, velocities rad/s, torques
+    N m,
     forces N, positions m.
     """
 
@@ -109,7 +116,7 @@ class ArmModel:
     def ik(self, x, y):
         """Joint angles (q1, q2) rad putting the tip at (x, y) m, on the arm's elbow branch.
 
-        Same branch and shoulder range as ``dualarm_trajectory.kinematics.ik``; raises WorkspaceError.
+        Same branch and shoulder range as ``dualarm_model.kinematics.ik``; raises WorkspaceError.
         """
         L1, L2 = self.L1, self.L2
         rx, ry = x - self.bx, y - self.by
@@ -127,8 +134,10 @@ class ArmModel:
     def constrained_terms(self, q1, q2, vx, vy, t1, t2):
         """Pieces of the closed-chain reduced form for a tip moving with the load at (vx, vy) m/s.
 
-        Returns (w1, w2, l11, l12, l22, h1, h2): joint velocities dq = J^-1 v (rad/s), the task-space
-        inertia Lambda = J^-T M J^-1 (kg, symmetric) and h = Lambda Jdot dq + J^-T (tau - C - B dq) (N),
+        Returns (w1, w2, l11, l12, l22, h1, h2): joint velocities dq = J^-1 v (rad/s), the
+        task-space
+        inertia Lambda = J^-T M J^-1 (kg, symmetric) and h = Lambda Jdot dq + J^-T (tau - C - B
+        dq) (N),
         so that the arm's tip force on the load obeys  Lambda p'' - h = phi  (phi: load on tip).
         """
         L1, L2, A2, A3 = self.L1, self.L2, self.A2, self.A3
@@ -137,8 +146,8 @@ class ArmModel:
         s2, c2 = math.sin(q2), math.cos(q2)
         j11, j12 = -L1 * s1 - L2 * s12, -L2 * s12
         j21, j22 = L1 * c1 + L2 * c12, L2 * c12
-        det = j11 * j22 - j12 * j21          # = L1 L2 sin q2
-        k11, k12, k21, k22 = j22 / det, -j12 / det, -j21 / det, j11 / det   # K = J^-1
+        det = j11 * j22 - j12 * j21  # = L1 L2 sin q2
+        k11, k12, k21, k22 = j22 / det, -j12 / det, -j21 / det, j11 / det  # K = J^-1
         w1 = k11 * vx + k12 * vy
         w2 = k21 * vx + k22 * vy
         w12 = w1 + w2

@@ -5,10 +5,11 @@ One interface for every interaction model (``make_plant``):
 * free phase (before the grasp, and after a release): two independent arms, Eqs. 3-6 with F = 0;
   the load rests at ``task.load_initial`` (or stays where it was let go);
 * ``paper`` (:class:`PaperPlant`): while grasped, the tip forces follow the minimum-grip law
-  (``dualarm_trajectory.load_reference.min_grip_forces``) of the load's *reference* acceleration;
+  (``dualarm_model.load_reference.min_grip_forces``) of the load's *reference* acceleration;
   each arm is integrated on its own, the tips are not tied to the load; the grasp mismatch
   (tip1.x - tip2.x - d1, tip1.y - tip2.y) is that model's inconsistency and is reported;
-* ``closed_chain`` (:class:`ClosedChainPlant`): while grasped, the tips are rigidly on the load faces
+* ``closed_chain`` (:class:`ClosedChainPlant`): while grasped, the tips are rigidly on the load
+faces
   (tip1 = p + (d1/2, 0), tip2 = p - (d1/2, 0)), the load translates only; the state is (p, dp) and
   the contact forces come out of the reduced dynamics (MODEL-NOTES §2). At engagement the state is
   projected onto the constraint by an inelastic impact. Every step checks F_i >= 0 and Eqs. 12-13.
@@ -27,8 +28,8 @@ import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.timing import step_time
-from dualarm_trajectory.kinematics import fk, jacobian
-from dualarm_trajectory.load_reference import LoadReference, min_grip_forces
+from dualarm_model.kinematics import fk, jacobian
+from dualarm_model.load_reference import LoadReference, min_grip_forces
 
 from .dynamics import ArmModel, mass_matrix
 from .params import PlantParams
@@ -38,9 +39,11 @@ INF = math.inf
 
 @dataclass(frozen=True)
 class PlantState:
-    """Plant state at t_k = k dt. q, dq (4,) rad, rad/s in joint order; load_pos, load_vel (2,) m, m/s.
+    """Plant state at t_k = k dt. q, dq (4,) rad, rad/s in joint order; load_pos, load_vel (2,) m,
+    m/s.
 
-    ``grasped``: the load is held (forces act); ``released``: it was let go after a slip (it has left
+    ``grasped``: the load is held (forces act); ``released``: it was let go after a slip (it has
+    left
     the plane; its position is frozen where it was released).
     """
 
@@ -56,9 +59,12 @@ class PlantState:
 
 @dataclass(frozen=True)
 class Interaction:
-    """Contact forces at one state and torque (N): F1, F2 squeeze (>= 0 when pushing), Fs1y, Fs2y in-plane
-    friction on the load; friction_margin = min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) (N, +inf when not
-    grasped); mismatch (2,) m = (tip1.x - tip2.x - d1, tip1.y - tip2.y), geometric, at every state."""
+    """Contact forces at one state and torque (N): F1, F2 squeeze (>= 0 when pushing), Fs1y, Fs2y
+    in-plane
+    friction on the load; friction_margin = min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) (N, +inf
+    when not
+    grasped); mismatch (2,) m = (tip1.x - tip2.x - d1, tip1.y - tip2.y), geometric, at every
+    state."""
 
     F1: float
     F2: float
@@ -70,7 +76,8 @@ class Interaction:
 
 @dataclass(frozen=True)
 class Event:
-    """Something the plant did at sim time t (s): kind "grasp_engaged" | "slip" | "slip_end" | "release"."""
+    """Something the plant did at sim time t (s): kind "grasp_engaged" | "slip" | "slip_end" |
+    "release"."""
 
     t: float
     kind: str
@@ -79,8 +86,12 @@ class Event:
 
 def _tau4(tau_c, tau_d) -> tuple[float, float, float, float]:
     c, d = tau_c, tau_d
-    return (float(c[0]) + float(d[0]), float(c[1]) + float(d[1]),
-            float(c[2]) + float(d[2]), float(c[3]) + float(d[3]))
+    return (
+        float(c[0]) + float(d[0]),
+        float(c[1]) + float(d[1]),
+        float(c[2]) + float(d[2]),
+        float(c[3]) + float(d[3]),
+    )
 
 
 def _rk4_step(f, x, h, t):
@@ -91,7 +102,9 @@ def _rk4_step(f, x, h, t):
     k3 = f(t + h2, tuple(a + h2 * b for a, b in zip(x, k2)))
     k4 = f(t + h, tuple(a + h * b for a, b in zip(x, k3)))
     h6 = h / 6.0
-    return tuple(a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
+    return tuple(
+        a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)
+    )
 
 
 class Plant:
@@ -124,8 +137,8 @@ class Plant:
         self._load = (float(self.task.load_initial[0]), float(self.task.load_initial[1]), 0.0, 0.0)
         self._grasped = False
         self._released = False
-        self._engaged = False      # the grasp has engaged once (no re-grasp after a release)
-        self._holding = True       # friction condition currently met (slip onset detection)
+        self._engaged = False  # the grasp has engaged once (no re-grasp after a release)
+        self._holding = True  # friction condition currently met (slip onset detection)
         self._cache_key = None
         self._cache_val = None
         return self.state
@@ -138,16 +151,26 @@ class Plant:
     def state(self) -> PlantState:
         x = self._x
         lp = self._load_now()
-        return PlantState(t=self.t, k=self._k, q=np.array(x[0:4]), dq=np.array(x[4:8]),
-                          load_pos=np.array(lp[0:2]), load_vel=np.array(lp[2:4]),
-                          grasped=self._grasped, released=self._released)
+        return PlantState(
+            t=self.t,
+            k=self._k,
+            q=np.array(x[0:4]),
+            dq=np.array(x[4:8]),
+            load_pos=np.array(lp[0:2]),
+            load_vel=np.array(lp[2:4]),
+            grasped=self._grasped,
+            released=self._released,
+        )
 
     def set_state(self, state: PlantState) -> None:
-        """Put the plant in ``state`` (tests, restarts). A grasped state counts as already engaged."""
+        """Put the plant in ``state`` (tests, restarts). A grasped state counts as already
+        engaged."""
         self._k = int(state.k)
         q, dq = np.asarray(state.q, dtype=float), np.asarray(state.dq, dtype=float)
         self._x = tuple(float(v) for v in q) + tuple(float(v) for v in dq)
-        self._load = tuple(float(v) for v in state.load_pos) + tuple(float(v) for v in state.load_vel)
+        self._load = tuple(float(v) for v in state.load_pos) + tuple(
+            float(v) for v in state.load_vel
+        )
         self._grasped, self._released = bool(state.grasped), bool(state.released)
         self._engaged = self._grasped or self._released
         self._holding = True
@@ -169,7 +192,8 @@ class Plant:
 
     # --- interaction ---------------------------------------------------------------------------
     def interaction(self, tau_c, tau_d) -> Interaction:
-        """Contact forces at the current state under control torque ``tau_c`` and disturbance ``tau_d``
+        """Contact forces at the current state under control torque ``tau_c`` and disturbance
+        ``tau_d``
         (4,) N m. Does not change the state."""
         tau = _tau4(tau_c, tau_d)
         return self._interaction(tau)
@@ -184,12 +208,15 @@ class Plant:
         else:
             F1 = F2 = Fs1y = Fs2y = 0.0
             margin = INF
-        out = Interaction(F1=F1, F2=F2, Fs1y=Fs1y, Fs2y=Fs2y, friction_margin=margin, mismatch=self.mismatch())
+        out = Interaction(
+            F1=F1, F2=F2, Fs1y=Fs1y, Fs2y=Fs2y, friction_margin=margin, mismatch=self.mismatch()
+        )
         self._cache_key, self._cache_val = key, out
         return out
 
     def friction_margin(self, F1, F2, Fs1y, Fs2y) -> float:
-        """min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) in N (Eqs. 12-13; negative: the grasp cannot hold)."""
+        """min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) in N (Eqs. 12-13; negative: the grasp cannot
+        hold)."""
         mu, hz = self.robot.mu, self._half_mg
         return min(mu * F1 - math.hypot(Fs1y, hz), mu * F2 - math.hypot(Fs2y, hz))
 
@@ -197,8 +224,10 @@ class Plant:
     def step(self, tau_c, tau_d) -> list[Event]:
         """Advance one control period dt with ``tau_c + tau_d`` (4,) N m held (ZOH).
 
-        Checks the grasp at the current state first (the forces that :meth:`interaction` reports for
-        these torques), applies the slip policy, integrates, and engages the grasp at the end of the
+        Checks the grasp at the current state first (the forces that :meth:`interaction` reports
+        for
+        these torques), applies the slip policy, integrates, and engages the grasp at the end of
+        the
         step that reaches t_grasp. Returns the events of this step.
         """
         tau = _tau4(tau_c, tau_d)
@@ -224,9 +253,15 @@ class Plant:
         slipping = it.friction_margin < -tol
         if slipping and self._holding:
             self._holding = False
-            detail = {"F1_N": it.F1, "F2_N": it.F2, "Fs1y_N": it.Fs1y, "Fs2y_N": it.Fs2y,
-                      "friction_margin_N": it.friction_margin,
-                      "separation": bool(it.F1 < 0.0 or it.F2 < 0.0), "policy": self.params.slip_policy}
+            detail = {
+                "F1_N": it.F1,
+                "F2_N": it.F2,
+                "Fs1y_N": it.Fs1y,
+                "Fs2y_N": it.Fs2y,
+                "friction_margin_N": it.friction_margin,
+                "separation": bool(it.F1 < 0.0 or it.F2 < 0.0),
+                "policy": self.params.slip_policy,
+            }
             events.append(Event(self.t, "slip", detail))
             if self.params.slip_policy == "release":
                 lp = self._load_now()
@@ -234,9 +269,17 @@ class Plant:
                 self._grasped = False
                 self._released = True
                 self._cache_key = None
-                events.append(Event(self.t, "release", {"load_pos_m": [lp[0], lp[1]],
-                                                        "load_vel_m_s": [lp[2], lp[3]],
-                                                        "friction_margin_N": it.friction_margin}))
+                events.append(
+                    Event(
+                        self.t,
+                        "release",
+                        {
+                            "load_pos_m": [lp[0], lp[1]],
+                            "load_vel_m_s": [lp[2], lp[3]],
+                            "friction_margin_N": it.friction_margin,
+                        },
+                    )
+                )
         elif not slipping and not self._holding:
             self._holding = True
             events.append(Event(self.t, "slip_end", {"friction_margin_N": it.friction_margin}))
@@ -268,7 +311,8 @@ class Plant:
 
 
 class PaperPlant(Plant):
-    """Paper model: minimum-grip tip forces from the load's reference acceleration, arms separate."""
+    """Paper model: minimum-grip tip forces from the load's reference acceleration, arms
+    separate."""
 
     model = "paper"
 
@@ -279,12 +323,14 @@ class PaperPlant(Plant):
         super().__init__(robot, task, params)
 
     def _grip(self, t: float):
-        """(F1, F2, Fs1y, Fs2y) N of the minimum-grip law at the reference acceleration at time t."""
+        """(F1, F2, Fs1y, Fs2y) N of the minimum-grip law at the reference acceleration at time
+        t."""
         g = min_grip_forces(self.robot, self.reference.acceleration(t))
         return g.F1, g.F2, g.Fs1y, g.Fs2y
 
     def _phi_at(self, t: float):
-        """Load forces on the tips (phi_1x, phi_1y, phi_2x, phi_2y) N at time t (cached for the last t)."""
+        """Load forces on the tips (phi_1x, phi_1y, phi_2x, phi_2y) N at time t (cached for the
+        last t)."""
         if t != self._phi_t:
             F1, F2, Fs1y, Fs2y = self._grip(t)
             self._phi_t, self._phi = t, (F1, -Fs1y, -F2, -Fs2y)
@@ -326,7 +372,8 @@ class PaperPlant(Plant):
         self._x = x
 
     def _root_ax(self, ta: float, tb: float) -> float:
-        """Time in (ta, tb) s where the reference x-acceleration is zero (bisection to rounding)."""
+        """Time in (ta, tb) s where the reference x-acceleration is zero (bisection to
+        rounding)."""
         ax = lambda t: self.reference.acceleration(t)[0]  # noqa: E731
         fa = ax(ta)
         for _ in range(200):
@@ -344,27 +391,39 @@ class PaperPlant(Plant):
 
     def _engage(self) -> Event:
         mm = self.mismatch()
-        return Event(self.t, "grasp_engaged", {"model": self.model, "impulse_N_s": [[0.0, 0.0], [0.0, 0.0]],
-                                                "impulse_norm_N_s": 0.0, "position_correction_m": 0.0,
-                                                "mismatch_m": [float(mm[0]), float(mm[1])]})
+        return Event(
+            self.t,
+            "grasp_engaged",
+            {
+                "model": self.model,
+                "impulse_N_s": [[0.0, 0.0], [0.0, 0.0]],
+                "impulse_norm_N_s": 0.0,
+                "position_correction_m": 0.0,
+                "mismatch_m": [float(mm[0]), float(mm[1])],
+            },
+        )
 
 
 class ClosedChainPlant(Plant):
-    """Closed-chain model: tips rigidly on the load faces while grasped; state (p, dp), q from IK."""
+    """Closed-chain model: tips rigidly on the load faces while grasped; state (p, dp), q from
+    IK."""
 
     model = "closed_chain"
 
     def reset(self) -> PlantState:
-        self._p = None     # (px, py, vx, vy) while grasped
+        self._p = None  # (px, py, vx, vy) while grasped
         return super().reset()
 
     def set_state(self, state: PlantState) -> None:
-        """As :meth:`Plant.set_state`; a grasped state is defined by load_pos and load_vel: q and dq are
+        """As :meth:`Plant.set_state`; a grasped state is defined by load_pos and load_vel: q and
+        dq are
         recomputed from them (IK of the faces, dq = J^-1 dp), the given q, dq are ignored."""
         super().set_state(state)
         self._p = None
         if self._grasped:
-            self._p = tuple(float(v) for v in state.load_pos) + tuple(float(v) for v in state.load_vel)
+            self._p = tuple(float(v) for v in state.load_pos) + tuple(
+                float(v) for v in state.load_vel
+            )
             self._sync_joints()
 
     def _load_now(self):
@@ -416,8 +475,10 @@ class ClosedChainPlant(Plant):
         self._sync_joints()
 
     def _engage(self) -> Event:
-        """Project onto the constraint: the load stays where it rests, q_i = IK of its faces, and an
-        inelastic impact (generalized momentum conserved) gives dp+ = (M I + sum Lambda_i)^-1 (M dp- +
+        """Project onto the constraint: the load stays where it rests, q_i = IK of its faces, and
+        an
+        inelastic impact (generalized momentum conserved) gives dp+ = (M I + sum Lambda_i)^-1 (M
+        dp- +
         sum J_i^-T M_i dq_i-)."""
         robot = self.robot
         px, py, lvx, lvy = self._load
@@ -425,7 +486,10 @@ class ClosedChainPlant(Plant):
         tips_before = self.tips()
         x = self._x
         dq_minus = (np.array(x[4:6]), np.array(x[6:8]))
-        q_new = (np.array(self.arms[0].ik(px + half, py)), np.array(self.arms[1].ik(px - half, py)))
+        q_new = (
+            np.array(self.arms[0].ik(px + half, py)),
+            np.array(self.arms[1].ik(px - half, py)),
+        )
         M = robot.load_mass
         A = M * np.eye(2)
         b = M * np.array([lvx, lvy])
@@ -439,28 +503,41 @@ class ClosedChainPlant(Plant):
             Jinv.append(Ki)
             Ms.append(Mi)
         dp = np.linalg.solve(A, b)
-        ke_before = 0.5 * M * (lvx * lvx + lvy * lvy) + sum(0.5 * dq_minus[i] @ mass_matrix(robot, i, q_new[i]) @ dq_minus[i]
-                                                          for i in range(2))
+        ke_before = 0.5 * M * (lvx * lvx + lvy * lvy) + sum(
+            0.5 * dq_minus[i] @ mass_matrix(robot, i, q_new[i]) @ dq_minus[i] for i in range(2)
+        )
         impulses = []
         for i in range(2):
             dq_plus = Jinv[i] @ dp
-            impulses.append(Jinv[i].T @ Ms[i] @ (dq_plus - dq_minus[i]))   # impulse of the load on tip i
+            impulses.append(
+                Jinv[i].T @ Ms[i] @ (dq_plus - dq_minus[i])
+            )  # impulse of the load on tip i
         self._p = (px, py, float(dp[0]), float(dp[1]))
         self._sync_joints()
         ke_after = 0.5 * float(dp @ A @ dp)
         faces = np.array([[px + half, py], [px - half, py]])
         corr = faces - tips_before
-        return Event(self.t, "grasp_engaged", {
-            "model": self.model,
-            "impulse_N_s": [[float(v) for v in impulses[0]], [float(v) for v in impulses[1]]],
-            "impulse_norm_N_s": float(max(np.linalg.norm(impulses[0]), np.linalg.norm(impulses[1]))),
-            "load_impulse_N_s": [float(M * dp[0] - M * lvx), float(M * dp[1] - M * lvy)],
-            "position_correction_m": float(max(np.linalg.norm(corr[0]), np.linalg.norm(corr[1]))),
-            "tip_correction_m": [[float(v) for v in corr[0]], [float(v) for v in corr[1]]],
-            "joint_correction_rad": [float(v) for v in np.concatenate(q_new) - np.array(x[0:4])],
-            "load_vel_m_s": [float(dp[0]), float(dp[1])],
-            "energy_loss_J": float(ke_before - ke_after),
-        })
+        return Event(
+            self.t,
+            "grasp_engaged",
+            {
+                "model": self.model,
+                "impulse_N_s": [[float(v) for v in impulses[0]], [float(v) for v in impulses[1]]],
+                "impulse_norm_N_s": float(
+                    max(np.linalg.norm(impulses[0]), np.linalg.norm(impulses[1]))
+                ),
+                "load_impulse_N_s": [float(M * dp[0] - M * lvx), float(M * dp[1] - M * lvy)],
+                "position_correction_m": float(
+                    max(np.linalg.norm(corr[0]), np.linalg.norm(corr[1]))
+                ),
+                "tip_correction_m": [[float(v) for v in corr[0]], [float(v) for v in corr[1]]],
+                "joint_correction_rad": [
+                    float(v) for v in np.concatenate(q_new) - np.array(x[0:4])
+                ],
+                "load_vel_m_s": [float(dp[0]), float(dp[1])],
+                "energy_loss_J": float(ke_before - ke_after),
+            },
+        )
 
 
 def make_plant(robot: RobotParams, task: TaskParams, params: PlantParams) -> Plant:

@@ -15,7 +15,8 @@ Timing (parameter ``timing_mode``, docs/interfaces.md):
   bit for bit. Missing answers: the state is published again after ``resend_after_s`` (answers are
   idempotent by stamp), and after ``lockstep_timeout_s`` the run ends with an error naming them.
 * ``realtime``: a wall-clock timer at dt integrates the last period with the latest command of each
-  joint (zero-order hold), then publishes the new state. A command (or disturbance) answering a state
+  joint (zero-order hold), then publishes the new state. A command (or disturbance) answering a
+  state
   more than ``watchdog_periods`` old is replaced by zero torque, with an event. The achieved period
   (mean/max), missed deadlines and late commands are reported in the ``run_complete`` event.
 
@@ -35,17 +36,32 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
 
 from dualarm_msgs_util.conversions import (
-    JointStateWriter, MessageError, clock_msg, event_msg, labelled_msg, read_joint_state, step_of)
+    JointStateWriter,
+    MessageError,
+    clock_msg,
+    event_msg,
+    labelled_msg,
+    read_joint_state,
+    step_of,
+)
 from dualarm_msgs_util.layouts import INTERACTION_FIELDS
 from dualarm_msgs_util.names import (
-    CLOCK_TOPIC, DISTURBANCE_TORQUES_TOPIC, EVENTS_TOPIC, INTERACTION_TOPIC, JOINT_NAMES, JOINT_STATES_TOPIC,
-    PLANT_NODE, START_TOPIC, command_topic)
+    CLOCK_TOPIC,
+    DISTURBANCE_TORQUES_TOPIC,
+    EVENTS_TOPIC,
+    INTERACTION_TOPIC,
+    JOINT_NAMES,
+    JOINT_STATES_TOPIC,
+    PLANT_NODE,
+    START_TOPIC,
+    command_topic,
+)
 from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, EVENTS_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_RUN_FAILED, GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
 
-from .params import PlantParams
+from .params import PLANT_NODE_SCHEMA, PlantParams
 from .plant import make_plant
 
 #: Names of the sources the plant waits for in lockstep: the four joints and the disturbance.
@@ -53,6 +69,7 @@ SOURCES = tuple(JOINT_NAMES) + ("disturbance",)
 
 
 class PlantNode(GraphNode):
+    SCHEMA = PLANT_NODE_SCHEMA
     ROLE = "plant"
     DEFAULT_NAME = PLANT_NODE
 
@@ -68,7 +85,7 @@ class PlantNode(GraphNode):
         self.timeout_s = v["lockstep_timeout_s"]
         self.resend_s = v["resend_after_s"]
         self.watchdog_periods = v["watchdog_periods"]
-        self.period_s = self.dt / v["real_time_factor"]     # realtime: wall period of a step
+        self.period_s = self.dt / v["real_time_factor"]  # realtime: wall period of a step
         self.match_timeout_s = v["match_timeout_s"]
         self.clock_every = max(1, int(round(v["clock_period_s"] / self.dt)))
 
@@ -80,15 +97,25 @@ class PlantNode(GraphNode):
         self._inter_msg = None
         self.subs = []
         for j, joint in enumerate(JOINT_NAMES):
-            self.subs.append(self.create_subscription(
-                JointState, command_topic(joint), lambda m, j=j: self._on_command(j, m), DATA_QOS))
-        self.subs.append(self.create_subscription(JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS))
+            self.subs.append(
+                self.create_subscription(
+                    JointState,
+                    command_topic(joint),
+                    lambda m, j=j: self._on_command(j, m),
+                    DATA_QOS,
+                )
+            )
+        self.subs.append(
+            self.create_subscription(
+                JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS
+            )
+        )
         self.create_subscription(Empty, START_TOPIC, self._on_start, START_QOS)
 
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.k: int | None = None          # step whose state is published and being answered
+        self.k: int | None = None  # step whose state is published and being answered
         self.finished = False
-        self.applied = np.zeros(4)         # control torque over the period that ended at t_k
+        self.applied = np.zeros(4)  # control torque over the period that ended at t_k
         self.stats = {"resends": 0, "stale": 0, "duplicates": 0, "events": 0}
         self._match_timer = None
         self._match_t0 = 0.0
@@ -100,7 +127,7 @@ class PlantNode(GraphNode):
         self._loop_t0 = 0.0
         self._loop_wall = None
         # realtime
-        self._latest_u = [(-1, 0.0)] * 4           # (k answered, torque)
+        self._latest_u = [(-1, 0.0)] * 4  # (k answered, torque)
         self._latest_d = (-1, np.zeros(4))
         self._tripped = [False] * 5
         self._late = [0] * 5
@@ -112,16 +139,26 @@ class PlantNode(GraphNode):
 
         self.get_logger().info(
             f"plant model {self.plant.model}, {self.mode}, dt {self.dt:g} s, {self.n} steps; "
-            + ("waiting for the start trigger on " + START_TOPIC if v["start_on_trigger"] else "starting"))
+            + (
+                "waiting for the start trigger on " + START_TOPIC
+                if v["start_on_trigger"]
+                else "starting"
+            )
+        )
         if v["start_on_trigger"]:
             self._started = False
         else:
             self._started = True
             self._begin()
         if self.mode == "lockstep":
-            self.create_timer(min(0.05, self.resend_s / 4, self.timeout_s / 4), self._lockstep_watch, clock=self.steady)
+            self.create_timer(
+                min(0.05, self.resend_s / 4, self.timeout_s / 4),
+                self._lockstep_watch,
+                clock=self.steady,
+            )
 
-    # -- start ---------------------------------------------------------------------------------------
+    # -- start
+    # ---------------------------------------------------------------------------------------
     def _on_start(self, _msg) -> None:
         if self._started:
             return
@@ -130,16 +167,21 @@ class PlantNode(GraphNode):
         self._match_timer = self.create_timer(0.005, self._wait_matched, clock=self.steady)
 
     def _unmatched(self) -> list[str]:
-        """Endpoints this node sees in the graph that its own publishers/subscriptions have not matched."""
+        """Endpoints this node sees in the graph that its own publishers/subscriptions have not
+        matched."""
         out = []
         for pub in (self.pub_js, self.pub_inter, self.pub_events):
             seen = self.count_subscribers(pub.topic_name)
             if pub.get_subscription_count() < seen:
-                out.append(f"{pub.topic_name}: {pub.get_subscription_count()}/{seen} subscribers matched")
+                out.append(
+                    f"{pub.topic_name}: {pub.get_subscription_count()}/{seen} subscribers matched"
+                )
         for sub in self.subs:
             seen = self.count_publishers(sub.topic_name)
             if sub.get_publisher_count() < seen:
-                out.append(f"{sub.topic_name}: {sub.get_publisher_count()}/{seen} publishers matched")
+                out.append(
+                    f"{sub.topic_name}: {sub.get_publisher_count()}/{seen} publishers matched"
+                )
         return out
 
     def _wait_matched(self) -> None:
@@ -159,11 +201,14 @@ class PlantNode(GraphNode):
         self._publish_state()
         if self.mode == "realtime":
             # The wall clock starts once every source has answered s_0 (as a robot is enabled once
-            # its controllers are up): start-up latency is not a missed deadline or a watchdog trip.
-            self._rt_wait_timer = self.create_timer(min(0.05, self.resend_s / 4), self._rt_first_watch,
-                                                    clock=self.steady)
+            # its controllers are up): start-up latency is not a missed deadline or a watchdog
+            # trip.
+            self._rt_wait_timer = self.create_timer(
+                min(0.05, self.resend_s / 4), self._rt_first_watch, clock=self.steady
+            )
 
-    # -- publishing ----------------------------------------------------------------------------------
+    # -- publishing
+    # ----------------------------------------------------------------------------------
     def _publish_state(self) -> None:
         s = self.plant.state
         ns = stamp_ns(self.k, self.dt)
@@ -173,8 +218,19 @@ class PlantNode(GraphNode):
         self._step_t0 = self._last_send = time.monotonic()
 
     def _publish_interaction(self, k: int, inter, s) -> None:
-        vals = [step_time(k, self.dt), inter.F1, inter.F2, inter.Fs1y, inter.Fs2y, inter.friction_margin,
-                inter.mismatch[0], inter.mismatch[1], 1.0 if s.grasped else 0.0, s.load_pos[0], s.load_pos[1]]
+        vals = [
+            step_time(k, self.dt),
+            inter.F1,
+            inter.F2,
+            inter.Fs1y,
+            inter.Fs2y,
+            inter.friction_margin,
+            inter.mismatch[0],
+            inter.mismatch[1],
+            1.0 if s.grasped else 0.0,
+            s.load_pos[0],
+            s.load_pos[1],
+        ]
         self._inter_msg = labelled_msg(INTERACTION_FIELDS, vals, self._inter_msg)
         self.pub_inter.publish(self._inter_msg)
 
@@ -186,7 +242,8 @@ class PlantNode(GraphNode):
         for ev in events:
             self._event(ev.t, ev.kind, ev.detail)
 
-    # -- receiving -----------------------------------------------------------------------------------
+    # -- receiving
+    # -----------------------------------------------------------------------------------
     def _check(self, topic: str, msg: JointState, names) -> tuple[int, np.ndarray] | None:
         try:
             k = step_of(msg.header.stamp, self.dt)
@@ -206,7 +263,10 @@ class PlantNode(GraphNode):
                 self._latest_u[j] = (k, float(effort[0]))
                 self._rt_maybe_start()
             elif self.k is not None and k > self.k:
-                self.reject(command_topic(JOINT_NAMES[j]), MessageError("future", f"stamp of step {k} > {self.k}"))
+                self.reject(
+                    command_topic(JOINT_NAMES[j]),
+                    MessageError("future", f"stamp of step {k} > {self.k}"),
+                )
             return
         if not self._accept(command_topic(JOINT_NAMES[j]), k, self._u[j]):
             return
@@ -223,7 +283,10 @@ class PlantNode(GraphNode):
                 self._latest_d = (k, effort)
                 self._rt_maybe_start()
             elif self.k is not None and k > self.k:
-                self.reject(DISTURBANCE_TORQUES_TOPIC, MessageError("future", f"stamp of step {k} > {self.k}"))
+                self.reject(
+                    DISTURBANCE_TORQUES_TOPIC,
+                    MessageError("future", f"stamp of step {k} > {self.k}"),
+                )
             return
         if not self._accept(DISTURBANCE_TORQUES_TOPIC, k, self._d):
             return
@@ -233,17 +296,21 @@ class PlantNode(GraphNode):
     def _accept(self, topic: str, k: int, current) -> bool:
         """Lockstep: is an answer stamped step k the one the plant waits for?"""
         if self.k is None or self.finished or k < self.k:
-            self.stats["stale"] += 1          # an answer to an old state (e.g. after a resend)
+            self.stats["stale"] += 1  # an answer to an old state (e.g. after a resend)
             return False
         if k > self.k:
-            self.reject(topic, MessageError("future", f"answer for step {k} while the plant is at step {self.k}"))
+            self.reject(
+                topic,
+                MessageError("future", f"answer for step {k} while the plant is at step {self.k}"),
+            )
             return False
         if current is not None:
-            self.stats["duplicates"] += 1     # the same answer twice (a resend crossed it)
+            self.stats["duplicates"] += 1  # the same answer twice (a resend crossed it)
             return False
         return True
 
-    # -- lockstep ------------------------------------------------------------------------------------
+    # -- lockstep
+    # ------------------------------------------------------------------------------------
     def _try_step(self) -> None:
         if self._d is None or any(u is None for u in self._u):
             return
@@ -268,7 +335,11 @@ class PlantNode(GraphNode):
             self._finish()
 
     def _missing(self) -> list[str]:
-        out = [f"{command_topic(j)} ({j}_controller)" for j, u in zip(JOINT_NAMES, self._u) if u is None]
+        out = [
+            f"{command_topic(j)} ({j}_controller)"
+            for j, u in zip(JOINT_NAMES, self._u)
+            if u is None
+        ]
         if self._d is None:
             out.append(f"{DISTURBANCE_TORQUES_TOPIC} (disturbance)")
         return out
@@ -279,16 +350,24 @@ class PlantNode(GraphNode):
         waited = time.monotonic() - self._step_t0
         if waited > self.timeout_s:
             missing = self._missing()
-            self._time_out(missing, f"lockstep timeout: step {self.k} (t = {step_time(self.k, self.dt):.6g} s) "
-                                    f"waited {waited:.1f} s for {', '.join(missing)}")
+            self._time_out(
+                missing,
+                f"lockstep timeout: step {self.k} (t = {step_time(self.k, self.dt):.6g} s) "
+                f"waited {waited:.1f} s for {', '.join(missing)}",
+            )
         elif time.monotonic() - self._last_send > self.resend_s:
-            self.get_logger().warning(f"step {self.k}: no answer yet from {', '.join(self._missing())}; "
-                                      "publishing the state again")
+            self.get_logger().warning(
+                f"step {self.k}: no answer yet from {', '.join(self._missing())}; "
+                "publishing the state again"
+            )
             self._resend_state()
 
     def _time_out(self, missing: list[str], msg: str) -> None:
-        """End the run: a ``lockstep_timeout`` event naming what is missing, final diagnostics, exit 3."""
-        self._event(step_time(self.k, self.dt), "lockstep_timeout", {"step": self.k, "missing": missing})
+        """End the run: a ``lockstep_timeout`` event naming what is missing, final diagnostics,
+        exit 3."""
+        self._event(
+            step_time(self.k, self.dt), "lockstep_timeout", {"step": self.k, "missing": missing}
+        )
         self.publish_diagnostics(stamp_ns(self.k, self.dt), message=msg, final=True)
         self.request_exit(EXIT_RUN_FAILED, msg)
 
@@ -300,28 +379,43 @@ class PlantNode(GraphNode):
         self.pub_js.publish(self._js.make(stamp_ns(self.k, self.dt), s.q, s.dq, self.applied))
         self._last_send = time.monotonic()
 
-    # -- realtime ------------------------------------------------------------------------------------
+    # -- realtime
+    # ------------------------------------------------------------------------------------
     def _held(self, idx: int, k_ans: int, value):
         """Zero-order hold with the watchdog: value, or zero when it answers a state too old."""
         age = self.k - k_ans
         if age >= 1:
-            self._late[idx] += 1          # the answer to s_k was not there at the deadline
+            self._late[idx] += 1  # the answer to s_k was not there at the deadline
         name = JOINT_NAMES[idx] if idx < 4 else "disturbance"
         if age > self.watchdog_periods:
             if not self._tripped[idx]:
                 self._tripped[idx] = True
                 self._trips[idx] += 1
-                self._event(step_time(self.k, self.dt), "watchdog",
-                            {"source": name, "age_periods": age if k_ans >= 0 else None,
-                             "limit_periods": self.watchdog_periods})
+                self._event(
+                    step_time(self.k, self.dt),
+                    "watchdog",
+                    {
+                        "source": name,
+                        "age_periods": age if k_ans >= 0 else None,
+                        "limit_periods": self.watchdog_periods,
+                    },
+                )
             return 0.0 if idx < 4 else np.zeros(4)
         if self._tripped[idx]:
             self._tripped[idx] = False
-            self._event(step_time(self.k, self.dt), "watchdog_recovered", {"source": name, "age_periods": age})
+            self._event(
+                step_time(self.k, self.dt),
+                "watchdog_recovered",
+                {"source": name, "age_periods": age},
+            )
         return value
 
     def _rt_missing(self) -> list[str]:
-        out = [f"{command_topic(j)} ({j}_controller)" for j, (k, _u) in zip(JOINT_NAMES, self._latest_u) if k < 0]
+        out = [
+            f"{command_topic(j)} ({j}_controller)"
+            for j, (k, _u) in zip(JOINT_NAMES, self._latest_u)
+            if k < 0
+        ]
         if self._latest_d[0] < 0:
             out.append(f"{DISTURBANCE_TORQUES_TOPIC} (disturbance)")
         return out
@@ -341,8 +435,11 @@ class PlantNode(GraphNode):
         waited = time.monotonic() - self._step_t0
         if waited > self.timeout_s:
             missing = self._rt_missing()
-            self._time_out(missing, f"realtime start: no answer to the state at t = 0 within {waited:.1f} s "
-                                    f"from {', '.join(missing)}")
+            self._time_out(
+                missing,
+                f"realtime start: no answer to the state at t = 0 within {waited:.1f} s "
+                f"from {', '.join(missing)}",
+            )
         elif time.monotonic() - self._last_send > self.resend_s:
             self._resend_state()
 
@@ -354,30 +451,48 @@ class PlantNode(GraphNode):
         d = np.asarray(self._held(4, *self._latest_d), dtype=float)
         self._advance(u, d)
 
-    # -- end -----------------------------------------------------------------------------------------
+    # -- end
+    # -----------------------------------------------------------------------------------------
     def _finish(self) -> None:
         self.finished = True
         self._loop_wall = time.monotonic() - self._loop_t0
         if self._rt_timer is not None:
             self._rt_timer.cancel()
-        detail = {"steps": self.n, "timing_mode": self.mode, "loop_wall_s": self._loop_wall,
-                  **self.stats, "rejected": dict(self.rejected)}
+        detail = {
+            "steps": self.n,
+            "timing_mode": self.mode,
+            "loop_wall_s": self._loop_wall,
+            **self.stats,
+            "rejected": dict(self.rejected),
+        }
         if self.mode == "realtime":
             p = np.array(self._periods) if self._periods else np.zeros(1)
-            detail.update({
-                "period_target_s": self.period_s, "period_mean_s": float(p.mean()), "period_max_s": float(p.max()),
-                # a tick that came more than half a period late lost (at least) one deadline
-                "missed_deadlines": int(np.count_nonzero(p > 1.5 * self.period_s)),
-                "late_answers": dict(zip(SOURCES, self._late)),
-                "watchdog_trips": dict(zip(SOURCES, self._trips)),
-                "sim_over_wall": float(self.n * self.dt / self._loop_wall) if self._loop_wall else None,
-            })
+            detail.update(
+                {
+                    "period_target_s": self.period_s,
+                    "period_mean_s": float(p.mean()),
+                    "period_max_s": float(p.max()),
+                    # a tick that came more than half a period late lost (at least) one deadline
+                    "missed_deadlines": int(np.count_nonzero(p > 1.5 * self.period_s)),
+                    "late_answers": dict(zip(SOURCES, self._late)),
+                    "watchdog_trips": dict(zip(SOURCES, self._trips)),
+                    "sim_over_wall": float(self.n * self.dt / self._loop_wall)
+                    if self._loop_wall
+                    else None,
+                }
+            )
         self._event(step_time(self.n, self.dt), "run_complete", detail)
         self.publish_diagnostics(stamp_ns(self.n, self.dt), message="run complete", final=True)
-        self.get_logger().info(f"run complete: {self.n} steps in {self._loop_wall:.3f} s wall"
-                               + (f", period mean {detail['period_mean_s'] * 1e3:.3f} ms max "
-                                  f"{detail['period_max_s'] * 1e3:.3f} ms, {detail['missed_deadlines']} missed deadlines"
-                                  if self.mode == "realtime" else ""))
+        self.get_logger().info(
+            f"run complete: {self.n} steps in {self._loop_wall:.3f} s wall"
+            + (
+                f", period mean {detail['period_mean_s'] * 1e3:.3f} ms max "
+                f"{detail['period_max_s'] * 1e3:.3f} ms, {detail['missed_deadlines']} missed "
+                f"deadlines"
+                if self.mode == "realtime"
+                else ""
+            )
+        )
 
     def diagnostics(self) -> dict:
         d = super().diagnostics()

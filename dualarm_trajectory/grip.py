@@ -25,8 +25,8 @@ import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
-from .kinematics import jacobian
-from .load_reference import min_grip_forces
+from dualarm_model.kinematics import jacobian
+from dualarm_model.load_reference import min_grip_forces
 from .params import TrajectoryParams
 
 
@@ -38,7 +38,8 @@ def grip_squeeze(robot: RobotParams, load_acc, safety_factor: float = 1.0) -> fl
 
 
 def grip_tip_forces(squeeze: float) -> np.ndarray:
-    """Forces (2, 2) N the tips exert on the load for squeeze f: rows h_1 = (-f, 0), h_2 = (+f, 0)."""
+    """Forces (2, 2) N the tips exert on the load for squeeze f: rows h_1 = (-f, 0), h_2 = (+f,
+    0)."""
     return np.array([[-squeeze, 0.0], [squeeze, 0.0]])
 
 
@@ -49,7 +50,7 @@ def grip_torques(robot: RobotParams, q, squeeze: float) -> np.ndarray:
     h = grip_tip_forces(squeeze)
     tau = np.empty(4)
     for arm in (0, 1):
-        tau[2 * arm:2 * arm + 2] = jacobian(robot, arm, q[2 * arm:2 * arm + 2]).T @ h[arm]
+        tau[2 * arm : 2 * arm + 2] = jacobian(robot, arm, q[2 * arm : 2 * arm + 2]).T @ h[arm]
     return tau
 
 
@@ -63,13 +64,15 @@ class GripFeedForward:
         self.factor = float(params.grip_safety_factor)
 
     def squeeze(self, t: float, load_acc) -> float:
-        """Commanded squeeze f (N) at time t (s) for the load's reference acceleration (2,) m/s^2."""
+        """Commanded squeeze f (N) at time t (s) for the load's reference acceleration (2,)
+        m/s^2."""
         if not self.enabled or t < self.t_grasp:
             return 0.0
         return grip_squeeze(self.robot, load_acc, self.factor)
 
     def torques(self, t: float, q_ref, load_acc) -> np.ndarray:
-        """Feed-forward torques (4,) N m at time t (s), evaluated at the joint references ``q_ref`` (4,) rad."""
+        """Feed-forward torques (4,) N m at time t (s), evaluated at the joint references
+        ``q_ref`` (4,) rad."""
         f = self.squeeze(t, load_acc)
         if f == 0.0:
             return np.zeros(4)

@@ -23,19 +23,30 @@ import numpy as np
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
 from .grip import GripFeedForward
-from .kinematics import WorkspaceError, fk, ik, jacobian, jacobian_dot
-from .load_reference import LoadReference
+from dualarm_model.kinematics import WorkspaceError, fk, ik, jacobian, jacobian_dot
+from dualarm_model.load_reference import LoadReference
 from .params import TrajectoryParams
 
 PHASES = ("approach", "transport")
 
 
 class TrajectoryError(ValueError):
-    """A reference the arms cannot follow. ``time`` (s), ``point`` (2,) m tip target, ``arm`` (0/1),
+    """A reference the arms cannot follow. ``time`` (s), ``point`` (2,) m tip target, ``arm``
+    (0/1),
     ``margin`` (m for the workspace, |sin(elbow)| for a singularity), ``required`` (the parameter),
     ``kind`` ("workspace" | "singularity")."""
 
-    def __init__(self, message: str, *, time: float, point, arm: int, margin: float, required: float, kind: str):
+    def __init__(
+        self,
+        message: str,
+        *,
+        time: float,
+        point,
+        arm: int,
+        margin: float,
+        required: float,
+        kind: str,
+    ):
         super().__init__(message)
         self.time = float(time)
         self.point = np.array(point, dtype=float)
@@ -47,34 +58,36 @@ class TrajectoryError(ValueError):
 
 @dataclass(frozen=True)
 class Reference:
-    """Reference at one time. Joint arrays (4,) in JOINT_NAMES order; tip arrays (2, 2), row = arm."""
+    """Reference at one time. Joint arrays (4,) in JOINT_NAMES order; tip arrays (2, 2), row =
+    arm."""
 
-    q: np.ndarray          # rad
-    dq: np.ndarray         # rad/s
-    ddq: np.ndarray        # rad/s^2
-    tau_ff: np.ndarray     # N m, grip feed-forward (zero in the approach or when disabled)
-    load_pos: np.ndarray   # (2,) m, load centre reference (load_initial during the approach)
-    load_vel: np.ndarray   # (2,) m/s
-    load_acc: np.ndarray   # (2,) m/s^2
-    tips: np.ndarray       # (2, 2) m, tip targets
-    phase: str             # "approach" | "transport"
-    t: float = 0.0         # s
-    tip_vel: np.ndarray | None = None   # (2, 2) m/s
-    tip_acc: np.ndarray | None = None   # (2, 2) m/s^2
-    squeeze: float = 0.0   # N, grip feed-forward squeeze f
+    q: np.ndarray  # rad
+    dq: np.ndarray  # rad/s
+    ddq: np.ndarray  # rad/s^2
+    tau_ff: np.ndarray  # N m, grip feed-forward (zero in the approach or when disabled)
+    load_pos: np.ndarray  # (2,) m, load centre reference (load_initial during the approach)
+    load_vel: np.ndarray  # (2,) m/s
+    load_acc: np.ndarray  # (2,) m/s^2
+    tips: np.ndarray  # (2, 2) m, tip targets
+    phase: str  # "approach" | "transport"
+    t: float = 0.0  # s
+    tip_vel: np.ndarray | None = None  # (2, 2) m/s
+    tip_acc: np.ndarray | None = None  # (2, 2) m/s^2
+    squeeze: float = 0.0  # N, grip feed-forward squeeze f
 
 
 @dataclass(frozen=True)
 class CheckReport:
-    """What ``check()`` saw over the run: smallest margins (per arm) and where, largest joint speeds."""
+    """What ``check()`` saw over the run: smallest margins (per arm) and where, largest joint
+    speeds."""
 
-    times: int                               # samples checked
-    min_singularity_margin: tuple[float, float]   # min |sin(elbow)| of arm 1, arm 2
+    times: int  # samples checked
+    min_singularity_margin: tuple[float, float]  # min |sin(elbow)| of arm 1, arm 2
     t_min_singularity_margin: tuple[float, float]  # s
-    min_workspace_margin: tuple[float, float]     # m
-    t_min_workspace_margin: tuple[float, float]    # s
-    max_abs_dq: np.ndarray                   # (4,) rad/s
-    max_abs_ddq: np.ndarray                  # (4,) rad/s^2
+    min_workspace_margin: tuple[float, float]  # m
+    t_min_workspace_margin: tuple[float, float]  # s
+    max_abs_dq: np.ndarray  # (4,) rad/s
+    max_abs_ddq: np.ndarray  # (4,) rad/s^2
 
 
 def _profile(name: str, tau: float) -> tuple[float, float, float]:
@@ -85,13 +98,17 @@ def _profile(name: str, tau: float) -> tuple[float, float, float]:
         return 1.0, 0.0, 0.0
     u = 1.0 - tau
     if name == "quintic":
-        return (tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau),
-                30.0 * tau * tau * u * u,
-                60.0 * tau * u * (1.0 - 2.0 * tau))
+        return (
+            tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau),
+            30.0 * tau * tau * u * u,
+            60.0 * tau * u * (1.0 - 2.0 * tau),
+        )
     if name == "septic":
-        return (tau ** 4 * (35.0 - 84.0 * tau + 70.0 * tau * tau - 20.0 * tau ** 3),
-                140.0 * tau ** 3 * u ** 3,
-                420.0 * tau * tau * u * u * (1.0 - 2.0 * tau))
+        return (
+            tau**4 * (35.0 - 84.0 * tau + 70.0 * tau * tau - 20.0 * tau**3),
+            140.0 * tau**3 * u**3,
+            420.0 * tau * tau * u * u * (1.0 - 2.0 * tau),
+        )
     raise ValueError(f"unknown approach profile {name!r}")
 
 
@@ -121,9 +138,11 @@ class TrajectoryGenerator:
         self._half = half
         _profile(params.approach_profile, 0.5)  # fail early on a bad name
 
-    # -- tip space ---------------------------------------------------------------------------------
+    # -- tip space
+    # ---------------------------------------------------------------------------------
     def tip_targets(self, t: float):
-        """Tip positions, velocities, accelerations (each (2, 2), row = arm), load pos/vel/acc (2,), phase."""
+        """Tip positions, velocities, accelerations (each (2, 2), row = arm), load pos/vel/acc
+        (2,), phase."""
         lr = self.load_ref
         if t < self.t_grasp:
             T = self.t_grasp
@@ -138,18 +157,29 @@ class TrajectoryGenerator:
         tips = np.array([p + self._half, p - self._half])
         return tips, np.array([v, v]), np.array([a, a]), p, v, a, "transport"
 
-    # -- joint space -------------------------------------------------------------------------------
+    # -- joint space
+    # -------------------------------------------------------------------------------
     def _arm_joints(self, t: float, arm: int, p, v, a):
         try:
             q = ik(self.robot, arm, p)
         except WorkspaceError as exc:
-            raise TrajectoryError(f"t = {t:.6g} s: {exc}", time=t, point=p, arm=arm,
-                                  margin=self._workspace_margin(arm, p), required=self.params.workspace_margin,
-                                  kind="workspace") from None
+            raise TrajectoryError(
+                f"t = {t:.6g} s: {exc}",
+                time=t,
+                point=p,
+                arm=arm,
+                margin=self._workspace_margin(arm, p),
+                required=self.params.workspace_margin,
+                kind="workspace",
+            ) from None
         J = jacobian(self.robot, arm, q)
         dq = _solve2(J, v[0], v[1])
         Jd = jacobian_dot(self.robot, arm, q, dq)
-        ddq = _solve2(J, a[0] - Jd[0, 0] * dq[0] - Jd[0, 1] * dq[1], a[1] - Jd[1, 0] * dq[0] - Jd[1, 1] * dq[1])
+        ddq = _solve2(
+            J,
+            a[0] - Jd[0, 0] * dq[0] - Jd[0, 1] * dq[1],
+            a[1] - Jd[1, 0] * dq[0] - Jd[1, 1] * dq[1],
+        )
         return q, dq, ddq
 
     def sample(self, t: float) -> Reference:
@@ -161,15 +191,29 @@ class TrajectoryGenerator:
         for arm in (0, 1):
             qa, dqa, ddqa = self._arm_joints(t, arm, tips[arm], vel[arm], acc[arm])
             j = 2 * arm
-            q[j:j + 2] = qa
+            q[j : j + 2] = qa
             dq[j], dq[j + 1] = dqa
             ddq[j], ddq[j + 1] = ddqa
         f = self.grip.squeeze(t, la)
         tau_ff = self.grip.torques(t, q, la) if f != 0.0 else np.zeros(4)
-        return Reference(q=q, dq=dq, ddq=ddq, tau_ff=tau_ff, load_pos=lp, load_vel=lv, load_acc=la,
-                         tips=tips, phase=phase, t=float(t), tip_vel=vel, tip_acc=acc, squeeze=f)
+        return Reference(
+            q=q,
+            dq=dq,
+            ddq=ddq,
+            tau_ff=tau_ff,
+            load_pos=lp,
+            load_vel=lv,
+            load_acc=la,
+            tips=tips,
+            phase=phase,
+            t=float(t),
+            tip_vel=vel,
+            tip_acc=acc,
+            squeeze=f,
+        )
 
-    # -- pre-run check -----------------------------------------------------------------------------
+    # -- pre-run check
+    # -----------------------------------------------------------------------------
     def _workspace_margin(self, arm: int, p) -> float:
         """Distance (m) of ``p`` from the boundary of the arm's reach annulus; negative outside."""
         L1, L2 = float(self.robot.L[2 * arm]), float(self.robot.L[2 * arm + 1])
@@ -182,12 +226,16 @@ class TrajectoryGenerator:
         t_end = float(self.task.t_end)
         n = int(math.floor(t_end / self.params.check_step + 1e-9))
         ts = np.arange(n + 1) * self.params.check_step
-        ts = np.union1d(ts[ts <= t_end], [self.t_grasp, t_end] if self.t_grasp <= t_end else [t_end])
+        ts = np.union1d(
+            ts[ts <= t_end], [self.t_grasp, t_end] if self.t_grasp <= t_end else [t_end]
+        )
         return ts
 
     def check(self) -> CheckReport:
-        """Sample the whole run; raise TrajectoryError (time, point, margin) at the first sample whose
-        tip target is closer to the reach boundary than ``workspace_margin`` or whose elbow is closer
+        """Sample the whole run; raise TrajectoryError (time, point, margin) at the first sample
+        whose
+        tip target is closer to the reach boundary than ``workspace_margin`` or whose elbow is
+        closer
         to a singularity than ``singularity_margin``. Returns what it saw."""
         pr = self.params
         ts = self.check_times()
@@ -205,25 +253,46 @@ class TrajectoryGenerator:
                 w = self._workspace_margin(arm, p)
                 if w < pr.workspace_margin:
                     raise TrajectoryError(
-                        f"arm {arm + 1} at t = {t:.6g} s: tip target ({p[0]:.6g}, {p[1]:.6g}) m is "
-                        f"{w:.6g} m from the boundary of its reach (margin required: {pr.workspace_margin:.6g} m; "
-                        f"negative = out of reach)", time=t, point=p, arm=arm, margin=w,
-                        required=pr.workspace_margin, kind="workspace")
+                        f"arm {arm + 1} at t = {t:.6g} s: tip target ({p[0]:.6g}, {p[1]:.6g}) m "
+                        f"is "
+                        f"{w:.6g} m from the boundary of its reach (margin required: "
+                        f"{pr.workspace_margin:.6g} m; "
+                        f"negative = out of reach)",
+                        time=t,
+                        point=p,
+                        arm=arm,
+                        margin=w,
+                        required=pr.workspace_margin,
+                        kind="workspace",
+                    )
                 q, dq, ddq = self._arm_joints(t, arm, p, vel[arm], acc[arm])
                 s = abs(math.sin(q[1]))
                 if s < pr.singularity_margin:
                     raise TrajectoryError(
-                        f"arm {arm + 1} at t = {t:.6g} s: tip target ({p[0]:.6g}, {p[1]:.6g}) m needs elbow "
+                        f"arm {arm + 1} at t = {t:.6g} s: tip target ({p[0]:.6g}, {p[1]:.6g}) m "
+                        f"needs elbow "
                         f"angle {q[1]:.6g} rad, singularity margin |sin(elbow)| = {s:.6g} < "
-                        f"{pr.singularity_margin:.6g} required", time=t, point=p, arm=arm, margin=s,
-                        required=pr.singularity_margin, kind="singularity")
+                        f"{pr.singularity_margin:.6g} required",
+                        time=t,
+                        point=p,
+                        arm=arm,
+                        margin=s,
+                        required=pr.singularity_margin,
+                        kind="singularity",
+                    )
                 if s < min_s[arm]:
                     min_s[arm], t_s[arm] = s, t
                 if w < min_w[arm]:
                     min_w[arm], t_w[arm] = w, t
                 j = 2 * arm
-                max_dq[j:j + 2] = np.maximum(max_dq[j:j + 2], np.abs(dq))
-                max_ddq[j:j + 2] = np.maximum(max_ddq[j:j + 2], np.abs(ddq))
-        return CheckReport(times=len(ts), min_singularity_margin=tuple(min_s), t_min_singularity_margin=tuple(t_s),
-                           min_workspace_margin=tuple(min_w), t_min_workspace_margin=tuple(t_w),
-                           max_abs_dq=max_dq, max_abs_ddq=max_ddq)
+                max_dq[j : j + 2] = np.maximum(max_dq[j : j + 2], np.abs(dq))
+                max_ddq[j : j + 2] = np.maximum(max_ddq[j : j + 2], np.abs(ddq))
+        return CheckReport(
+            times=len(ts),
+            min_singularity_margin=tuple(min_s),
+            t_min_singularity_margin=tuple(t_s),
+            min_workspace_margin=tuple(min_w),
+            t_min_workspace_margin=tuple(t_w),
+            max_abs_dq=max_dq,
+            max_abs_ddq=max_ddq,
+        )

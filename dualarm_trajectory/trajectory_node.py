@@ -1,6 +1,7 @@
 """``trajectory_node``: the joint references (``dualarm_trajectory.reference``) as a ROS 2 node.
 
-    trajectory_node --ros-args --params-file params/robot.yaml --params-file params/trajectory.yaml \
+    trajectory_node --ros-args --params-file params/robot.yaml --params-file
+    params/trajectory.yaml \
                     --params-file params/scenarios/paper.yaml
 
 Publishes ``/reference/joint_states`` (position q_ref rad, velocity dq_ref rad/s, effort = grip
@@ -21,17 +22,23 @@ import sys
 from sensor_msgs.msg import JointState
 
 from dualarm_msgs_util.conversions import JointStateWriter, MessageError, step_of
-from dualarm_msgs_util.names import JOINT_NAMES, JOINT_STATES_TOPIC, REFERENCE_TOPIC, TRAJECTORY_NODE
+from dualarm_msgs_util.names import (
+    JOINT_NAMES,
+    JOINT_STATES_TOPIC,
+    REFERENCE_TOPIC,
+    TRAJECTORY_NODE,
+)
 from dualarm_msgs_util.qos import DATA_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
 
-from .params import TrajectoryParams
+from .params import TRAJECTORY_NODE_SCHEMA, TrajectoryParams
 from .reference import TrajectoryGenerator
 
 
 class TrajectoryNode(GraphNode):
+    SCHEMA = TRAJECTORY_NODE_SCHEMA
     ROLE = "trajectory"
     DEFAULT_NAME = TRAJECTORY_NODE
 
@@ -39,14 +46,16 @@ class TrajectoryNode(GraphNode):
         super().__init__(ros_args, context=context)
         v = self.values
         self.task = TaskParams.from_values(v)
-        self.gen = TrajectoryGenerator(RobotParams.from_values(v), self.task, TrajectoryParams.from_values(v))
+        self.gen = TrajectoryGenerator(
+            RobotParams.from_values(v), self.task, TrajectoryParams.from_values(v)
+        )
         self.gen.check()
         self.dt, self.n = self.task.dt, self.task.n_steps
         self.lookahead = v["lookahead_steps"]
         self._w = JointStateWriter(JOINT_NAMES)
         self.pub = self.create_publisher(JointState, REFERENCE_TOPIC, DATA_QOS)
         self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS)
-        self.sent_upto = -1          # highest step whose reference was published
+        self.sent_upto = -1  # highest step whose reference was published
         self.last_state = -1
         self.published = 0
 
@@ -64,12 +73,15 @@ class TrajectoryNode(GraphNode):
             self.reject(JOINT_STATES_TOPIC, exc)
             return
         if k > self.n:
-            self.reject(JOINT_STATES_TOPIC, MessageError("stamp", f"step {k} is beyond t_end (step {self.n})"))
+            self.reject(
+                JOINT_STATES_TOPIC,
+                MessageError("stamp", f"step {k} is beyond t_end (step {self.n})"),
+            )
             return
         if k <= self.last_state:
-            first = k                                  # a resend: send k .. again
+            first = k  # a resend: send k .. again
         elif self.sent_upto - k > self.lookahead // 2:
-            first = None                               # enough references are out
+            first = None  # enough references are out
         else:
             first = max(k, self.sent_upto + 1)
         if first is not None:
@@ -78,7 +90,9 @@ class TrajectoryNode(GraphNode):
                 self.publish_reference(kk)
             self.sent_upto = max(self.sent_upto, last)
         if k == self.n and self.last_state < self.n:
-            self.publish_diagnostics(stamp_ns(k, self.dt), message="reference complete", final=True)
+            self.publish_diagnostics(
+                stamp_ns(k, self.dt), message="reference complete", final=True
+            )
         self.last_state = max(self.last_state, k)
 
     def diagnostics(self) -> dict:

@@ -27,24 +27,40 @@ import pytest
 
 from dualarm_msgs_util.dds import TRANSPORT, graph_env
 
-# rclpy contexts inside the pytest process use the graph's transport too (read at participant creation).
+# rclpy contexts inside the pytest process use the graph's transport too (read at participant
+# creation).
 os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
 SESSION_VAR = "DUALARM_TEST_SESSION"
 SESSION_ID = str(os.getpid())
-os.environ[SESSION_VAR] = SESSION_ID     # inherited by every process a test starts
+os.environ[SESSION_VAR] = SESSION_ID  # inherited by every process a test starts
 
 #: What identifies a process of the project in its command line (console scripts and modules).
-OUR_PROGRAMS = ("plant_node", "trajectory_node", "fuzzy_controller_node", "disturbance_node", "effort_bridge_node",
-                "stamp_relay_node", "dualarm_fuzzy_control.stamp_relay_node",
-                "dualarm-record", "dualarm-run", "dualarm_sim.bringup.collector", "dualarm_sim.bringup.composed",
-                "dualarm_sim.bringup.record_node", "dualarm_sim.plant_node", "dualarm_sim.disturbance_node",
-                "dualarm_trajectory.trajectory_node", "dualarm_fuzzy_control.fuzzy_controller_node",
-                "dualarm_fuzzy_control.effort_bridge_node", "ros_probe.py")
+OUR_PROGRAMS = (
+    "plant_node",
+    "trajectory_node",
+    "fuzzy_controller_node",
+    "disturbance_node",
+    "effort_bridge_node",
+    "stamp_relay_node",
+    "dualarm_hardware.stamp_relay_node",
+    "dualarm-record",
+    "dualarm-run",
+    "dualarm_bringup.collector",
+    "dualarm_bringup.composed",
+    "dualarm_bringup.record_node",
+    "dualarm_sim.plant_node",
+    "dualarm_sim.disturbance_node",
+    "dualarm_trajectory.trajectory_node",
+    "dualarm_fuzzy_control.fuzzy_controller_node",
+    "dualarm_hardware.effort_bridge_node",
+    "ros_probe.py",
+)
 
-# ---- domain ids --------------------------------------------------------------------------------------
+# ---- domain ids
+# --------------------------------------------------------------------------------------
 #: Domains 1..99 (the orchestrator's default range is 100..199, other test files use 150..200).
 _DOMAIN_LO, _DOMAIN_N = 1, 99
 _domains = itertools.count()
@@ -66,14 +82,15 @@ def ros_domain() -> int:
 @pytest.fixture
 def ros_env(ros_domain) -> dict:
     """Environment of an isolated DDS graph: a domain id of its own, localhost discovery only."""
-    env = graph_env(ros_domain)       # the orchestrator's: domain, localhost discovery, transport
+    env = graph_env(ros_domain)  # the orchestrator's: domain, localhost discovery, transport
     env["PYTHONUNBUFFERED"] = "1"
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
     return env
 
 
 def stop_process(p: subprocess.Popen, int_timeout: float = 5.0) -> str:
-    """SIGINT (to the process group when it leads one), wait, then SIGKILL. Returns how it ended."""
+    """SIGINT (to the process group when it leads one), wait, then SIGKILL. Returns how it
+    ended."""
     if p.poll() is not None:
         return f"exited {p.returncode}"
     own_group = False
@@ -81,6 +98,7 @@ def stop_process(p: subprocess.Popen, int_timeout: float = 5.0) -> str:
         own_group = os.getpgid(p.pid) == p.pid
     except ProcessLookupError:
         pass
+
     def sig(s):
         try:
             if own_group:
@@ -89,6 +107,7 @@ def stop_process(p: subprocess.Popen, int_timeout: float = 5.0) -> str:
                 p.send_signal(s)
         except ProcessLookupError:
             pass
+
     sig(signal.SIGINT)
     try:
         p.wait(int_timeout)
@@ -118,7 +137,9 @@ def procs():
     assert not leftovers, f"processes left running at teardown: {leftovers}"
 
 
-# ---- processes of ours, from /proc ------------------------------------------------------------------
+# ---- processes of ours, from /proc
+# ------------------------------------------------------------------
+
 
 def _read(path: str) -> bytes:
     try:
@@ -173,7 +194,7 @@ def no_process_left_behind():
     yield
     deadline = time.monotonic() + 5.0
     left = our_processes()
-    while left and time.monotonic() < deadline:      # a process in its bounded shutdown
+    while left and time.monotonic() < deadline:  # a process in its bounded shutdown
         time.sleep(0.1)
         left = our_processes()
     for pid in left:
@@ -182,7 +203,8 @@ def no_process_left_behind():
         except ProcessLookupError:
             pass
     assert not left, "processes of this test session still alive after it: " + "; ".join(
-        f"{pid}: {cmd}" for pid, cmd in left.items())
+        f"{pid}: {cmd}" for pid, cmd in left.items()
+    )
 
 
 # Integration tests over real DDS on a shared 2-core machine fail now and then for reasons outside
@@ -193,14 +215,24 @@ ROS_RERUNS = 2
 
 
 #: Test modules that start rclpy processes (every test in them may get the reruns).
-PROCESS_MODULES = {"test_ros_graph", "test_nodes", "test_realtime", "test_record", "test_hardware_swap",
-                   "test_stamp_relay", "test_ament_layout"}
+PROCESS_MODULES = {
+    "test_ros_graph",
+    "test_nodes",
+    "test_realtime",
+    "test_record",
+    "test_hardware_swap",
+    "test_stamp_relay",
+    "test_ament_layout",
+}
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        uses_ros = (item.get_closest_marker("ros") is not None or item.module.__name__.split(".")[-1] in PROCESS_MODULES
-                    or {"procs", "ros_env", "ros_domain"} & set(getattr(item, "fixturenames", ())))
+        uses_ros = (
+            item.get_closest_marker("ros") is not None
+            or item.module.__name__.split(".")[-1] in PROCESS_MODULES
+            or {"procs", "ros_env", "ros_domain"} & set(getattr(item, "fixturenames", ()))
+        )
         if uses_ros and item.get_closest_marker("flaky") is None:
             item.add_marker(pytest.mark.flaky(reruns=ROS_RERUNS, reruns_delay=1))
 
@@ -220,15 +252,21 @@ def pytest_runtest_makereport(item, call):
     tmp = getattr(item, "funcargs", {}).get("tmp_path")
     if tmp is None:
         return
-    logs = sorted(Path(tmp).rglob("*.log"), key=lambda p: p.stat().st_mtime, reverse=True)[:LOG_FILES_SHOWN]
+    logs = sorted(Path(tmp).rglob("*.log"), key=lambda p: p.stat().st_mtime, reverse=True)[
+        :LOG_FILES_SHOWN
+    ]
     for path in sorted(logs):
         try:
             lines = path.read_text(errors="replace").splitlines()
         except OSError:
             continue
         if lines:
-            report.sections.append((f"log {path.relative_to(tmp)} (last {LOG_TAIL_LINES} lines)",
-                                    "\n".join(lines[-LOG_TAIL_LINES:])))
+            report.sections.append(
+                (
+                    f"log {path.relative_to(tmp)} (last {LOG_TAIL_LINES} lines)",
+                    "\n".join(lines[-LOG_TAIL_LINES:]),
+                )
+            )
 
 
 # Why a test was rerun, in the summary: a flake that a rerun hides is still worth a look.

@@ -1,4 +1,5 @@
-"""A test-side rclpy process: publishes what it is told on stdin, prints what it receives on stdout.
+"""A test-side rclpy process: publishes what it is told on stdin, prints what it receives on
+stdout.
 
     python tests/ros_probe.py --sub /joint_states:sensor_msgs/msg/JointState \
                               --pub /reference/joint_states:sensor_msgs/msg/JointState ...
@@ -18,7 +19,8 @@ stdin (commands)
     {"op": "quit"}                                           exit 0
 stdout (events)
     {"op": "up"} once every endpoint exists
-    {"op": "msg", "topic": t, "msg": {...}} for each message received (every field, arrays as lists)
+    {"op": "msg", "topic": t, "msg": {...}} for each message received (every field, arrays as
+    lists)
 
 SIGINT/SIGTERM or EOF on stdin end the process with code 0.
 """
@@ -49,14 +51,18 @@ def to_plain(v):
         return list(v)
     if isinstance(v, (list, tuple, array.array)):
         return [to_plain(x) for x in v]
-    if hasattr(v, "tolist"):           # numpy arrays and scalars
+    if hasattr(v, "tolist"):  # numpy arrays and scalars
         return v.tolist()
     return v
 
 
 def _elem_class(type_str: str):
     """The message class of a ``sequence<pkg/Type>`` field, or None for primitives."""
-    inner = type_str.split("<", 1)[1].rstrip(">").split(",")[0] if type_str.startswith("sequence<") else type_str
+    inner = (
+        type_str.split("<", 1)[1].rstrip(">").split(",")[0]
+        if type_str.startswith("sequence<")
+        else type_str
+    )
     if "/" not in inner:
         return None
     pkg, name = inner.split("/")
@@ -86,8 +92,13 @@ def from_plain(cls, d: dict):
 
 def qos_for(topic: str):
     from dualarm_msgs_util import qos
-    return {"/clock": qos.CLOCK_QOS, "/plant/events": qos.EVENTS_QOS, "/plant/start": qos.START_QOS,
-            "/diagnostics": qos.DIAGNOSTICS_QOS}.get(topic, qos.DATA_QOS)
+
+    return {
+        "/clock": qos.CLOCK_QOS,
+        "/plant/events": qos.EVENTS_QOS,
+        "/plant/start": qos.START_QOS,
+        "/diagnostics": qos.DIAGNOSTICS_QOS,
+    }.get(topic, qos.DATA_QOS)
 
 
 def _spec(s: str) -> tuple[str, str]:
@@ -102,8 +113,12 @@ def out(obj) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sub", action="append", default=[], type=_spec, help="TOPIC:pkg/msg/Type to print")
-    ap.add_argument("--pub", action="append", default=[], type=_spec, help="TOPIC:pkg/msg/Type to publish on")
+    ap.add_argument(
+        "--sub", action="append", default=[], type=_spec, help="TOPIC:pkg/msg/Type to print"
+    )
+    ap.add_argument(
+        "--pub", action="append", default=[], type=_spec, help="TOPIC:pkg/msg/Type to publish on"
+    )
     ap.add_argument("--name", default="ros_probe")
     a = ap.parse_args(argv)
 
@@ -115,6 +130,7 @@ def main(argv=None) -> int:
 
     def on_signal(_s, _f):
         stop["flag"] = True
+
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -122,10 +138,18 @@ def main(argv=None) -> int:
     subs = {}
     for topic, msgtype in a.sub:
         subs[topic] = node.create_subscription(
-            msg_class(msgtype), topic, lambda m, t=topic: out({"op": "msg", "topic": t, "msg": to_plain(m)}),
-            qos_for(topic))
-    pubs = {topic: (node.create_publisher(msg_class(msgtype), topic, qos_for(topic)), msg_class(msgtype))
-            for topic, msgtype in a.pub}
+            msg_class(msgtype),
+            topic,
+            lambda m, t=topic: out({"op": "msg", "topic": t, "msg": to_plain(m)}),
+            qos_for(topic),
+        )
+    pubs = {
+        topic: (
+            node.create_publisher(msg_class(msgtype), topic, qos_for(topic)),
+            msg_class(msgtype),
+        )
+        for topic, msgtype in a.pub
+    }
     cmds: queue.Queue = queue.Queue()
 
     def read_stdin():
@@ -133,27 +157,34 @@ def main(argv=None) -> int:
             if line.strip():
                 cmds.put(json.loads(line))
         cmds.put({"op": "quit"})
+
     threading.Thread(target=read_stdin, daemon=True).start()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     out({"op": "up"})
-    waiting = None            # (deadline, pubs, subs) of a pending "wait"
+    waiting = None  # (deadline, pubs, subs) of a pending "wait"
     try:
         while not stop["flag"]:
             executor.spin_once(timeout_sec=0.005)
             if waiting is not None:
                 deadline, wp, ws = waiting
-                missing = [f"pub {t}: {pubs[t][0].get_subscription_count()}/{n}" for t, n in wp.items()
-                           if pubs[t][0].get_subscription_count() < n]
-                missing += [f"sub {t}: {subs[t].get_publisher_count()}/{n}" for t, n in ws.items()
-                            if subs[t].get_publisher_count() < n]
+                missing = [
+                    f"pub {t}: {pubs[t][0].get_subscription_count()}/{n}"
+                    for t, n in wp.items()
+                    if pubs[t][0].get_subscription_count() < n
+                ]
+                missing += [
+                    f"sub {t}: {subs[t].get_publisher_count()}/{n}"
+                    for t, n in ws.items()
+                    if subs[t].get_publisher_count() < n
+                ]
                 if not missing:
                     out({"op": "ready"})
                     waiting = None
                 elif time.monotonic() > deadline:
                     out({"op": "timeout", "missing": missing})
                     waiting = None
-                continue          # commands after a wait run once it answered
+                continue  # commands after a wait run once it answered
             try:
                 cmd = cmds.get_nowait()
             except queue.Empty:
@@ -162,7 +193,11 @@ def main(argv=None) -> int:
             if op == "quit":
                 break
             if op == "wait":
-                waiting = (time.monotonic() + float(cmd.get("timeout", 20.0)), cmd.get("pubs", {}), cmd.get("subs", {}))
+                waiting = (
+                    time.monotonic() + float(cmd.get("timeout", 20.0)),
+                    cmd.get("pubs", {}),
+                    cmd.get("subs", {}),
+                )
             elif op == "pub":
                 pub, cls = pubs[cmd["topic"]]
                 pub.publish(from_plain(cls, cmd.get("msg", {})))
@@ -173,6 +208,7 @@ def main(argv=None) -> int:
         for pub, _cls in pubs.values():
             try:
                 from rclpy.duration import Duration
+
                 pub.wait_for_all_acked(Duration(seconds=1.0))
             except Exception:  # noqa: BLE001
                 pass
@@ -182,7 +218,9 @@ def main(argv=None) -> int:
     return 0
 
 
-# ---- the test side (no rclpy) -------------------------------------------------------------------------
+# ---- the test side (no rclpy)
+# -------------------------------------------------------------------------
+
 
 class Probe:
     """Drives one probe process from a test. ``procs``: the test's process list (the fixture)."""
@@ -196,11 +234,18 @@ class Probe:
             cmd += ["--sub", f"{topic}:{msgtype}"]
         for topic, msgtype in pubs:
             cmd += ["--pub", f"{topic}:{msgtype}"]
-        self.proc = subprocess.Popen(cmd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            cmd,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
         procs.append(self.proc)
         self.events: queue.Queue = queue.Queue()
-        self.received: list[tuple[str, dict]] = []        # (topic, msg) in arrival order
+        self.received: list[tuple[str, dict]] = []  # (topic, msg) in arrival order
         self._cond = threading.Condition()
         threading.Thread(target=self._read, daemon=True).start()
         self._expect_op("up", 30.0)
@@ -229,7 +274,9 @@ class Probe:
             raise AssertionError(f"probe: no {op!r} within {timeout} s") from None
         if ev["op"] != op:
             err = self.proc.stderr.read() if ev["op"] == "eof" else ""
-            raise AssertionError(f"probe: expected {op!r}, got {ev}{' stderr: ' + err[-2000:] if err else ''}")
+            raise AssertionError(
+                f"probe: expected {op!r}, got {ev}{' stderr: ' + err[-2000:] if err else ''}"
+            )
         return ev
 
     def wait_matched(self, pubs=None, subs=None, timeout: float = 20.0) -> None:
@@ -256,8 +303,10 @@ class Probe:
                     return got
                 left = deadline - time.monotonic()
                 if left <= 0 or self.proc.poll() is not None:
-                    raise AssertionError(f"probe: {len(got)} < {n} messages on {topic} within {timeout} s "
-                                         f"(received on: {sorted({t for t, _ in self.received})})")
+                    raise AssertionError(
+                        f"probe: {len(got)} < {n} messages on {topic} within {timeout} s "
+                        f"(received on: {sorted({t for t, _ in self.received})})"
+                    )
                 self._cond.wait(min(left, 0.1))
 
     def close(self, timeout: float = 10.0) -> int:
@@ -285,8 +334,13 @@ def stamp_k(msg: dict, dt: float = 0.001):
 
 
 def joint_state(k: int, names, position=(), velocity=(), effort=(), dt: float = 0.001) -> dict:
-    return {"header": {"stamp": stamp(k, dt)}, "name": list(names), "position": [float(x) for x in position],
-            "velocity": [float(x) for x in velocity], "effort": [float(x) for x in effort]}
+    return {
+        "header": {"stamp": stamp(k, dt)},
+        "name": list(names),
+        "position": [float(x) for x in position],
+        "velocity": [float(x) for x in velocity],
+        "effort": [float(x) for x in effort],
+    }
 
 
 if __name__ == "__main__":

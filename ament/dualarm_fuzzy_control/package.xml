@@ -7,10 +7,9 @@
   <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- executables in lib/dualarm_fuzzy_control/: fuzzy_controller_node, effort_bridge_node, stamp_relay_node (installed by pip from the dualarm project; see pyproject.toml data-files) -->
+  <!-- executables in lib/dualarm_fuzzy_control/: fuzzy_controller_node (installed by pip from the dualarm project; see pyproject.toml data-files) -->
   <exec_depend>dualarm_msgs_util</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

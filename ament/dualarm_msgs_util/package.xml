@@ -16,8 +16,6 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- dualarm_msgs_util.runtime imports dualarm_sim.bringup.schemas lazily (the graph's schemas);
-       not declared here: it would make a dependency cycle with dualarm_sim -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -3,24 +3,18 @@
 <package format="3">
   <name>dualarm_sim</name>
   <version>0.1.0</version>
-  <description>Plant (two planar two-link arms carrying a load between their tips), disturbance injector and the run orchestrator of the dualarm stack.</description>
+  <description>Plant simulator (two planar two-link arms carrying a load between their tips: paper and closed-chain models) and disturbance injector, with their nodes.</description>
   <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <!-- executables in lib/dualarm_sim/: plant_node, disturbance_node (installed by pip from the dualarm project; see pyproject.toml data-files) -->
-  <!-- also needs the PyPI package rosbags (recording; no rosdep key), installed by pip with the project -->
   <exec_depend>dualarm_msgs_util</exec_depend>
-  <exec_depend>dualarm_trajectory</exec_depend>
-  <exec_depend>dualarm_fuzzy_control</exec_depend>
+  <exec_depend>dualarm_model</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,0 +1,122 @@
+"""Metrics of a run, computed from its time series and events only (both engines share this).
+
+Schema of ``metrics.json`` (issue 3 item 5)::
+
+    {"scenario", "plant_model", "dt", "t_end", "mg_over_2mu_N", "engine",
+     "runs": {"<controller>": {"final_abs_error_rad": [4], "max_abs_error_rad": {"approach": [4],
+     "transport": [4]},
+                               "rms_error_rad": [4], "final_forces_N": {"F1", "F2", "Fs1y",
+                               "Fs2y"},
+                               "min_friction_margin_N", "grasp_held", "slip_events",
+                               "max_abs_torque_Nm": [4],
+                               "max_grasp_mismatch_m", ...}}}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from dualarm_msgs_util.robot import RobotParams, TaskParams
+from .timeseries import joint_columns
+
+SLIP_KINDS = ("slip", "release")
+
+
+def _finite_or_none(x: float):
+    return float(x) if math.isfinite(x) else None
+
+
+def run_metrics(
+    series: Mapping[str, np.ndarray], events: Sequence[Mapping], task: TaskParams
+) -> dict:
+    """Metrics of one controller's run. Approach = rows with t < t_grasp, transport = t >=
+    t_grasp."""
+    t = series["t_s"]
+    e = np.column_stack([series[c] for c in joint_columns("e")])
+    u = np.column_stack([series[c] for c in joint_columns("u")])
+    approach = t < task.t_grasp - 0.5 * task.dt
+    transport = ~approach
+    grasped = series["grasped"] > 0.5
+    margin = series["friction_margin_N"][grasped]
+    margin = margin[np.isfinite(margin)]
+    mismatch = np.hypot(series["mismatch_x_m"], series["mismatch_y_m"])[grasped]
+    slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
+    absmax = lambda a: np.abs(a).max(axis=0).tolist() if len(a) else [None] * 4  # noqa: E731
+    return {
+        "final_abs_error_rad": np.abs(e[-1]).tolist(),
+        "max_abs_error_rad": {"approach": absmax(e[approach]), "transport": absmax(e[transport])},
+        "rms_error_rad": np.sqrt(np.mean(e * e, axis=0)).tolist(),
+        "final_forces_N": {k: float(series[f"{k}_N"][-1]) for k in ("F1", "F2", "Fs1y", "Fs2y")},
+        "min_friction_margin_N": _finite_or_none(margin.min()) if len(margin) else None,
+        "grasp_held": bool(grasped[-1]) and not slips,
+        "slip_events": len(slips),
+        "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
+        "max_abs_torque_Nm": np.abs(u).max(axis=0).tolist(),
+        "max_grasp_mismatch_m": float(mismatch.max()) if len(mismatch) else 0.0,
+        "n_rows": int(len(t)),
+    }
+
+
+def build_metrics(
+    runs: Mapping[str, dict],
+    *,
+    scenario: str,
+    plant_model: str,
+    engine: str,
+    robot: RobotParams,
+    task: TaskParams,
+    extra: Mapping | None = None,
+) -> dict:
+    """The whole ``metrics.json`` document for one plant model."""
+    doc = {
+        "scenario": scenario,
+        "plant_model": plant_model,
+        "engine": engine,
+        "dt": task.dt,
+        "t_end": task.t_end,
+        "mg_over_2mu_N": robot.min_grip_force_N,
+        "runs": dict(runs),
+    }
+    if extra:
+        doc.update(extra)
+    return doc
+
+
+def write_metrics(doc: Mapping, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    return path
+
+
+def compare_metrics(a: Mapping, b: Mapping, tol: float = 1e-12, path: str = "") -> list[str]:
+    """Differences between two metrics documents larger than ``tol`` (absolute), as readable lines.
+    Keys that name the engine are ignored."""
+    out: list[str] = []
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        for k in sorted(set(a) | set(b)):
+            if k == "engine":
+                continue
+            if k not in a or k not in b:
+                out.append(f"{path}{k}: only in {'first' if k in a else 'second'}")
+                continue
+            out.extend(compare_metrics(a[k], b[k], tol, f"{path}{k}."))
+    elif isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        if len(a) != len(b):
+            return [f"{path[:-1]}: lengths {len(a)} != {len(b)}"]
+        for i, (x, y) in enumerate(zip(a, b)):
+            out.extend(compare_metrics(x, y, tol, f"{path}{i}."))
+    elif (
+        isinstance(a, bool) or isinstance(b, bool) or a is None or b is None or isinstance(a, str)
+    ):
+        if a != b:
+            out.append(f"{path[:-1]}: {a!r} != {b!r}")
+    else:
+        if not abs(float(a) - float(b)) <= tol:
+            out.append(f"{path[:-1]}: {a!r} != {b!r} (diff {abs(float(a) - float(b)):.3g})")
+    return out

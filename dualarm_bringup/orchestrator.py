@@ -1,0 +1,525 @@
+"""The ROS engine of ``dualarm-run``: start the node graph as processes, run it, collect, stop.
+
+:func:`run_ros_graph` runs one controller on one plant model through the ROS graph and returns the
+same :class:`~dualarm_bringup.engine.EngineResult` as the in-process engine:
+
+1. every params file is checked against every node's schema (and the run's overrides against each
+   node) before anything starts;
+2. each node is its own process -- ``plant_node``, ``trajectory_node``, ``disturbance_node``, four
+   ``fuzzy_controller_node`` (``-r __node:=<joint>_controller -p joint:=<joint>``), the collector
+   and,
+   when recording, ``dualarm-record`` -- with the params files and ``-p`` overrides (plant model,
+   controller type, joint, timing mode), on the run's own ``ROS_DOMAIN_ID`` with
+   ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; or, with ``composed=True``, all nodes in one
+   process on
+   one executor (``dualarm_bringup.composed``);
+3. the collector waits until the graph is connected, then triggers the plant's start; progress (sim
+   time) comes back on its stdout;
+4. at t_end (or on a failure, or Ctrl-C) every process is stopped and reaped (SIGINT -> SIGTERM ->
+   SIGKILL, bounded, per process group). A node that exits before the end makes the run fail with a
+   :class:`GraphError` naming it. Logs: ``<out_dir>/logs/<controller>/<node>.log``.
+
+The orchestrator itself does not use rclpy: it only supervises processes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import queue
+import shutil
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from dualarm_msgs_util.dds import graph_env
+from dualarm_msgs_util.names import (
+    COLLECTOR_NODE,
+    CONTROLLER_NODES,
+    DISTURBANCE_COMPONENTS_TOPIC,
+    DISTURBANCE_NODE,
+    DISTURBANCE_TORQUES_TOPIC,
+    EVENTS_TOPIC,
+    INTERACTION_TOPIC,
+    JOINT_NAMES,
+    JOINT_STATES_TOPIC,
+    PLANT_NODE,
+    REFERENCE_TOPIC,
+    START_TOPIC,
+    TIMING_MODES,
+    TRAJECTORY_NODE,
+    check_namespace,
+    command_topic,
+    resolve,
+    terms_topic,
+)
+from dualarm_msgs_util.params import (
+    WILDCARD,
+    ParamError,
+    check_files,
+    resolve_node_params,
+    yaml_text,
+)
+
+from . import supervisor
+from .engine import EngineResult
+from .bag import bag_counts, bag_lost, graph_topics, wait_for_counts
+from .schemas import graph_schemas
+
+#: The graph's nodes: name -> (console script, module).
+NODE_EXECUTABLES = {
+    PLANT_NODE: ("plant_node", "dualarm_sim.plant_node"),
+    TRAJECTORY_NODE: ("trajectory_node", "dualarm_trajectory.trajectory_node"),
+    DISTURBANCE_NODE: ("disturbance_node", "dualarm_sim.disturbance_node"),
+    **{
+        n: ("fuzzy_controller_node", "dualarm_fuzzy_control.fuzzy_controller_node")
+        for n in CONTROLLER_NODES
+    },
+}
+#: Role of each node (the composed process builds nodes by role).
+NODE_ROLES = {
+    PLANT_NODE: "plant",
+    TRAJECTORY_NODE: "trajectory",
+    DISTURBANCE_NODE: "disturbance",
+    **{n: "controller" for n in CONTROLLER_NODES},
+}
+RECORDER_NODE = "recorder"
+#: Longest wait (s) at the end of a run for the recorder to hold every message of the run.
+RECORDER_CATCH_UP_S = 10.0
+#: Wall time without progress of sim time after which a started run is declared hung (s).
+STALL_TIMEOUT_S = 60.0
+GRAPH_NODES = tuple(NODE_EXECUTABLES)
+
+# : Default range of per-run domain ids (Fast DDS: 0..232; 0 is everyone's default, stay away from
+# it).
+DOMAIN_RANGE = (100, 200)
+
+
+class GraphError(RuntimeError):
+    """The ROS run failed. ``node`` names the node (or 'collector' / 'orchestrator')."""
+
+    def __init__(self, node: str, message: str):
+        super().__init__(f"node '{node}': {message}")
+        self.node = node
+
+
+def default_domain_id() -> int:
+    """A domain id for this run, derived from the pid (so parallel runs rarely collide)."""
+    lo, hi = DOMAIN_RANGE
+    return lo + os.getpid() % (hi - lo)
+
+
+def _executable(script: str, module: str) -> list[str]:
+    """The console script next to this interpreter, else ``python -m module``."""
+    exe = Path(sys.executable).parent / script
+    if exe.exists():
+        return [str(exe)]
+    return [sys.executable, "-m", module]
+
+
+def recorded_counts(timing_mode: str, n_steps: int, namespace: str = "/") -> dict[str, int]:
+    """Messages per topic (fully qualified in ``namespace``, as the bag names them) a complete run
+    publishes at least (steps 0..N; resends add more): in lockstep every data topic answers every
+    state, in realtime only the plant's topics are sure."""
+    topics = [JOINT_STATES_TOPIC, INTERACTION_TOPIC]
+    if timing_mode == "lockstep":
+        topics += [REFERENCE_TOPIC, DISTURBANCE_TORQUES_TOPIC, DISTURBANCE_COMPONENTS_TOPIC]
+        topics += [t for j in JOINT_NAMES for t in (command_topic(j), terms_topic(j))]
+    return {resolve(t, namespace): n_steps + 1 for t in topics}
+
+
+def expected_graph(
+    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/"
+) -> dict[str, dict[str, list[str]]]:
+    """{topic: {"pub": [nodes], "sub": [nodes]}} that must be present before sim time starts;
+    topics fully qualified in ``namespace`` (as the nodes' diagnostics report them)."""
+    ctrl = list(CONTROLLER_NODES)
+    g: dict[str, dict[str, list[str]]] = {
+        JOINT_STATES_TOPIC: {
+            "pub": [PLANT_NODE],
+            "sub": ctrl + [DISTURBANCE_NODE, TRAJECTORY_NODE],
+        },
+        REFERENCE_TOPIC: {"pub": [TRAJECTORY_NODE], "sub": ctrl},
+        DISTURBANCE_TORQUES_TOPIC: {"pub": [DISTURBANCE_NODE], "sub": [PLANT_NODE]},
+        DISTURBANCE_COMPONENTS_TOPIC: {"pub": [DISTURBANCE_NODE], "sub": []},
+        INTERACTION_TOPIC: {"pub": [PLANT_NODE], "sub": []},
+        EVENTS_TOPIC: {"pub": [PLANT_NODE], "sub": []},
+        START_TOPIC: {"pub": [], "sub": [PLANT_NODE]},
+    }
+    for j, n in zip(JOINT_NAMES, ctrl):
+        g[command_topic(j)] = {"pub": [n], "sub": [PLANT_NODE]}
+        g[terms_topic(j)] = {"pub": [n], "sub": []}
+    g = {resolve(t, namespace): spec for t, spec in g.items()}
+    if record:
+        for topic in recorded_topics:
+            if topic in g:
+                g[topic]["sub"].append(RECORDER_NODE)
+    return g
+
+
+def node_params(
+    node: str, overrides: Mapping[str, Mapping[str, Any]], schemas: Mapping
+) -> dict[str, Any]:
+    """The ``-p`` overrides of ``node``: wildcard ones it has, then its own."""
+    names = {s.name for s in schemas[node]}
+    out = {k: v for k, v in overrides.get(WILDCARD, {}).items() if k in names}
+    out.update(overrides.get(node, {}))
+    return out
+
+
+def ros_args(
+    node: str, files: Sequence[Path], params: Mapping[str, Any], namespace: str = "/"
+) -> list[str]:
+    args = ["--ros-args", "-r", f"__node:={node}"]
+    if namespace != "/":
+        args += ["-r", f"__ns:={namespace}"]
+    for f in files:
+        args += ["--params-file", str(f)]
+    for k, v in params.items():
+        args += ["-p", f"{k}:={yaml_text(v)}"]
+    return args
+
+
+def run_overrides(
+    plant_model: str,
+    controller: str,
+    timing_mode: str,
+    overrides: Mapping[str, Mapping[str, Any]] | None,
+) -> dict[str, dict[str, Any]]:
+    """The run's overrides per node: the caller's, plus model, controller type, joint, timing
+    mode."""
+    ov: dict[str, dict[str, Any]] = {k: dict(v) for k, v in (overrides or {}).items()}
+    ov.setdefault(PLANT_NODE, {}).update(
+        {"model": plant_model, "timing_mode": timing_mode, "start_on_trigger": True}
+    )
+    for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
+        ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
+    return ov
+
+
+def check_run(files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]]) -> None:
+    """Every file against every schema, then each node's resolved values with its overrides
+    (ParamError)."""
+    schemas = graph_schemas()
+    check_files(files, schemas)
+    for node in GRAPH_NODES:
+        resolve_node_params(files, node, schemas[node], node_params(node, overrides, schemas))
+
+
+class _Lines(threading.Thread):
+    """Reads protocol lines (``@@...``) of a child's stdout into a queue; other lines go to its
+    log."""
+
+    def __init__(self, child: supervisor.Child, q: queue.Queue):
+        super().__init__(daemon=True)
+        self.child, self.q = child, q
+
+    def run(self):
+        for line in self.child.proc.stdout:
+            line = line.rstrip("\n")
+            if line.startswith("@@"):
+                self.q.put((self.child.name, line))
+            elif self.child.log is not None:
+                try:
+                    self.child.log.write(line + "\n")
+                except ValueError:
+                    break
+        self.q.put((self.child.name, "@@eof"))
+
+
+def run_ros_graph(
+    files: Sequence[str | Path],
+    plant_model: str,
+    controller: str,
+    out_dir: str | Path,
+    *,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    domain_id: int | None = None,
+    composed: bool = False,
+    timing_mode: str = "lockstep",
+    record: bool = True,
+    progress: bool = True,
+    connect_timeout_s: float = 60.0,
+    run_timeout_s: float | None = None,
+    stall_timeout_s: float = STALL_TIMEOUT_S,
+    namespace: str = "/",
+    on_started: Callable[[dict[str, supervisor.Child]], None] | None = None,
+) -> EngineResult:
+    """Run ``controller`` on ``plant_model`` through the ROS graph; return the collected result.
+
+    files: params files (later wins). overrides: ``{node or '/**': {param: value}}`` as
+    :func:`dualarm_bringup.engine.node_overrides` gives. out_dir: logs go to
+    ``out_dir/logs/<controller>/``, the bag (``record``) to ``out_dir/bag/<controller>/``.
+    domain_id: ROS_DOMAIN_ID of the run (default :func:`default_domain_id`). composed: every node
+    in
+    one process on one executor. timing_mode: ``lockstep`` | ``realtime``. run_timeout_s: wall-time
+    limit of the whole run (default: none in lockstep -- the plant's own timeout ends a stalled
+    run --
+    and 10 x t_end + 60 s in realtime). stall_timeout_s: wall time without any progress of sim time
+    (once started) after which the run fails -- the plant's lockstep timeout names a missing answer
+    much sooner, so this catches a process that hangs outright; before stopping, every child is
+    asked to write the stacks of all its threads to its log (SIGUSR1). namespace: ROS namespace of
+    every
+    node (``-r __ns:=``), so the graph's relative topic names resolve under it. on_started: called
+    with the children once sim time started
+    (tests use it to kill a node).
+
+    Raises ParamError (bad parameters; nothing was started), GraphError (a node failed; every
+    process stopped), KeyboardInterrupt (after stopping every process).
+    """
+    if timing_mode not in TIMING_MODES:
+        raise ParamError(
+            f"timing_mode = {timing_mode!r}: must be one of {', '.join(TIMING_MODES)}"
+        )
+    files = [Path(f).resolve() for f in files]
+    namespace = check_namespace(namespace)
+    ov = run_overrides(plant_model, controller, timing_mode, overrides)
+    check_run(files, ov)
+    schemas = graph_schemas()
+    from .collector import robot_task
+
+    _, task = robot_task(files, ov)
+
+    out_dir = Path(out_dir)
+    log_dir = out_dir / "logs" / controller
+    log_dir.mkdir(parents=True, exist_ok=True)
+    result_path = log_dir / "result.pkl"
+    if result_path.exists():
+        result_path.unlink()
+    domain = default_domain_id() if domain_id is None else int(domain_id)
+    env = graph_env(domain)
+    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
+
+    recorded: Sequence[str] = ()
+    bag_dir = out_dir / "bag" / controller
+    if record:
+        recorded = [t.name for t in graph_topics(namespace)]
+        if bag_dir.exists():
+            shutil.rmtree(bag_dir)
+        bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    collector_cfg = {
+        "files": [str(f) for f in files],
+        "overrides": ov,
+        "result": str(result_path),
+        "expect": expected_graph(record, recorded, namespace),
+        "namespace": namespace,
+        "connect_timeout_s": connect_timeout_s,
+        "final_wait_s": 2.0,
+        "progress": True,
+        "diagnostics_from": list(GRAPH_NODES),
+        "timing_mode": timing_mode,
+    }
+
+    children: dict[str, supervisor.Child] = {}
+    node_args = {
+        n: ros_args(n, files, node_params(n, ov, schemas), namespace) for n in GRAPH_NODES
+    }
+    if composed:
+        cfg_path = log_dir / "composed.json"
+        cfg_path.write_text(
+            json.dumps(
+                {
+                    "nodes": [
+                        {"name": n, "role": NODE_ROLES[n], "ros_args": node_args[n]}
+                        for n in GRAPH_NODES
+                    ],
+                    "collector": collector_cfg,
+                },
+                indent=1,
+            )
+        )
+        children["composed"] = supervisor.Child(
+            "composed",
+            [sys.executable, "-m", "dualarm_bringup.composed", str(cfg_path)],
+            log_dir / "composed.log",
+            stdout_pipe=True,
+        )
+        protocol = "composed"
+    else:
+        cfg_path = log_dir / "collector.json"
+        cfg_path.write_text(json.dumps(collector_cfg, indent=1))
+        children[COLLECTOR_NODE] = supervisor.Child(
+            COLLECTOR_NODE,
+            [sys.executable, "-m", "dualarm_bringup.collector", str(cfg_path)],
+            log_dir / f"{COLLECTOR_NODE}.log",
+            stdout_pipe=True,
+        )
+        for n in GRAPH_NODES:
+            children[n] = supervisor.Child(
+                n, _executable(*NODE_EXECUTABLES[n]) + node_args[n], log_dir / f"{n}.log"
+            )
+        protocol = COLLECTOR_NODE
+    if record:
+        children[RECORDER_NODE] = supervisor.Child(
+            RECORDER_NODE,
+            _executable("dualarm-record", "dualarm_bringup.record_node")
+            + [
+                "--out",
+                str(bag_dir),
+                "--namespace",
+                namespace,
+                "--ros-args",
+                "-r",
+                f"__node:={RECORDER_NODE}",
+                "-r",
+                f"__ns:={namespace}",
+                "-p",
+                "use_sim_time:=true",
+            ],
+            log_dir / f"{RECORDER_NODE}.log",
+        )
+
+    if run_timeout_s is None and timing_mode == "realtime":
+        run_timeout_s = 10.0 * task.t_end + 60.0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=round(task.t_end, 6),
+            desc=f"{plant_model}/{controller} (ros{', composed' if composed else ''})",
+            unit="s",
+            leave=False,
+            mininterval=0.5,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim "
+            "[{elapsed}<{remaining}]",
+        )
+    lines: queue.Queue = queue.Queue()
+    t_launch = time.monotonic()
+    t_started = None
+    t_moved = None  # wall time (monotonic) of the last start/progress line
+    t_sim_last = 0.0
+    done_path = None
+    failure: GraphError | None = None
+    how: dict[str, str] = {}
+    try:
+        for c in children.values():
+            supervisor.start(c, env)
+        _Lines(children[protocol], lines).start()
+        while done_path is None:
+            try:
+                _name, line = lines.get(timeout=0.05)
+            except queue.Empty:
+                line = None
+            if line is not None:
+                if line.startswith("@@progress"):
+                    t_moved = time.monotonic()
+                    t_sim_last = round(min(float(line.split()[1]), task.t_end), 6)
+                    if bar is not None:
+                        bar.update(
+                            t_sim_last - bar.n
+                        )  # update() honours mininterval; refresh() would not
+                elif line.startswith("@@started"):
+                    t_started = t_moved = time.monotonic()
+                    if on_started is not None:
+                        on_started(children)
+                elif line.startswith("@@done"):
+                    done_path = Path(line.split(None, 1)[1])
+                    break
+                elif line.startswith("@@failed"):
+                    who, _, msg = line[len("@@failed ") :].partition(": ")
+                    raise GraphError(who, msg)
+            for c in children.values():
+                code = c.poll()
+                if code is not None:
+                    if c.name == protocol and code == 0 and result_path.exists():
+                        done_path = result_path
+                        break
+                    detail = c.error_line()
+                    raise GraphError(
+                        c.name,
+                        f"exited with code {code} before the end of the run"
+                        + (f": {detail}" if detail else "")
+                        + f" (log: {c.log_path})",
+                    )
+            if t_started is None and time.monotonic() - t_launch > connect_timeout_s + 30.0:
+                raise GraphError(
+                    "orchestrator",
+                    f"the graph did not start within {connect_timeout_s + 30.0:.0f} s",
+                )
+            if t_moved is not None and time.monotonic() - t_moved > stall_timeout_s:
+                supervisor.dump_stacks(children.values())
+                raise GraphError(
+                    "orchestrator",
+                    f"no progress for {stall_timeout_s:.0f} s of wall time (sim time at "
+                    f"{t_sim_last:g} s); the stacks of every process are at the end of its log "
+                    f"({log_dir})",
+                )
+            if run_timeout_s is not None and time.monotonic() - t_launch > run_timeout_s:
+                raise GraphError(
+                    "orchestrator",
+                    f"the run did not finish within {run_timeout_s:.0f} s of wall time",
+                )
+    except GraphError as exc:
+        failure = exc
+    finally:
+        t_end_loop = time.monotonic()
+        cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
+        graph = [c for n, c in children.items() if n != RECORDER_NODE]
+        expected = recorded_counts(timing_mode, task.n_steps, namespace) if record else {}
+        if (
+            expected
+            and failure is None
+            and done_path is not None
+            and children[RECORDER_NODE].poll() is None
+        ):
+            # The publishers' queues go with them: let a lagging recorder take the tail first.
+            wait_for_counts(bag_dir, expected, timeout_s=RECORDER_CATCH_UP_S)
+        how = supervisor.stop(graph)
+        if RECORDER_NODE in children:
+            how.update(
+                supervisor.stop([children[RECORDER_NODE]], int_timeout_s=20.0, term_timeout_s=5.0)
+            )
+        if bar is not None:
+            bar.close()
+    if failure is not None:
+        raise failure
+    with open(done_path, "rb") as fh:
+        res = pickle.load(fh)
+    info_in = res["info"]
+    report = info_in.get("plant_report") or {}
+    ros_info = {
+        "engine": "ros",
+        "composed": composed,
+        "timing_mode": timing_mode,
+        "domain_id": domain,
+        "startup_wall_s": (t_started - t_launch) if t_started else None,
+        "loop_wall_s": info_in.get("loop_wall_s"),
+        "total_wall_s": t_end_loop - t_launch,
+        "rejected_messages": {n: r for n, r in info_in.get("rejected_messages", {}).items() if r},
+        "lockstep_resends": report.get("resends", 0),
+        "stopped": how,
+        "cpu_s": {n: (round(v, 3) if v is not None else None) for n, v in cpu.items()},
+    }
+    if timing_mode == "realtime":
+        ros_info["realtime"] = {
+            k: report.get(k)
+            for k in (
+                "period_target_s",
+                "period_mean_s",
+                "period_max_s",
+                "missed_deadlines",
+                "late_answers",
+                "watchdog_trips",
+                "sim_over_wall",
+            )
+        }
+        ros_info["realtime"]["incomplete_rows"] = info_in.get("incomplete_rows", 0)
+    if record:
+        ros_info["bag"] = str(bag_dir)
+        lost = dict(bag_lost(bag_dir) or {})
+        got = bag_counts(bag_dir)
+        for topic, n in expected.items():  # a tail that never arrived leaves no sequence gap
+            short = n - got.get(topic, 0) - lost.get(topic, 0)
+            if short > 0:
+                lost[topic] = lost.get(topic, 0) + short
+        ros_info["bag_lost_messages"] = lost
+    return EngineResult(
+        series=res["series"],
+        events=res["events"],
+        wall_s=float(info_in.get("loop_wall_s") or 0.0),
+        info={"ros": ros_info},
+    )

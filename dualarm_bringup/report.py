@@ -1,0 +1,525 @@
+"""``dualarm-report DIR``: the paper's figures (Figs. 7-12) and ``DIR/report.md`` of a run
+directory.
+
+A run directory (docs/architecture.md "Run directory") holds ``metrics.json``,
+``timeseries_<controller>.csv``, ``events_<controller>.json`` and possibly ``bag/<controller>/``.
+Each controller's series comes from its CSV, or, when there is none, is rebuilt from its bag
+(decoded
+with rosbags; see :func:`series_from_bag`). The metrics table shows ``metrics.json``; without one,
+the metrics are computed from the series with :func:`dualarm_bringup.metrics.run_metrics` and
+written to ``metrics_from_bag.json``. ``DIR`` may also be a parent with ``paper/`` and
+``closed_chain/`` subdirectories: each is reported, and ``DIR/report.md`` links both.
+No rclpy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from dualarm_msgs_util import layouts, names
+from dualarm_msgs_util.names import CONTROLLER_TYPES, JOINT_NAMES, PLANT_MODELS
+from dualarm_msgs_util.robot import RobotParams, TaskParams
+
+from .figures import FIGURES, LABEL, save_all
+from .metrics import run_metrics
+from .timeseries import COLUMNS, read_csv
+
+SLIP_KINDS = ("slip", "release")
+
+
+class ReportError(RuntimeError):
+    """A run directory that cannot be reported (names the directory and what is missing)."""
+
+
+# ---- reading a run
+# -------------------------------------------------------------------------------------
+
+
+def _stamp_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _fields(msg, default: Sequence[str]) -> list[str]:
+    """Field names of a labelled Float64MultiArray (its layout label, else ``default``)."""
+    dims = getattr(msg.layout, "dim", None) or []
+    if dims and dims[0].label:
+        return dims[0].label.split(",")
+    return list(default)
+
+
+def read_bag(bag: str | Path) -> tuple[dict[str, list], list[dict]]:
+    """{topic: [(log_time_ns, message)]} and the events (``plant/events``) of a rosbag2 bag; topics
+    by the graph's relative names (:data:`dualarm_msgs_util.names`)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    msgs: dict[str, list] = {}
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, t_ns, raw in reader.messages():
+            msgs.setdefault(conn.topic, []).append((t_ns, reader.deserialize(raw, conn.msgtype)))
+    # Keyed by the graph's relative names, whatever namespace the run had (dualarm-run
+    # --namespace).
+    ns = names.namespace_of(msgs)
+    msgs = {names.relative_to(t, ns): v for t, v in msgs.items()}
+    events = [json.loads(m.data) for _t, m in msgs.get(names.EVENTS_TOPIC, [])]
+    return msgs, events
+
+
+def series_from_bag(
+    bag: str | Path, robot: RobotParams, task: TaskParams
+) -> tuple[dict[str, np.ndarray], list[dict]]:
+    """The time series (columns of docs/architecture.md) and events rebuilt from a bag.
+
+    Messages are matched by step k = round(stamp / dt) (header stamp, or the ``stamp_s`` field of a
+    labelled vector); a row is kept for every k present on every data topic of the bag (so a bag
+    cut
+    short by an interrupted run gives the steps it completed). Tips come from forward kinematics of
+    q, the load reference from Eqs. 29-30. Columns of topics absent from the bag are NaN.
+    ``/joint_states`` effort = applied torque; ``/reference/joint_states`` effort = grip
+    feed-forward.
+    """
+    from dualarm_model.kinematics import fk
+    from dualarm_model.load_reference import LoadReference
+
+    msgs, events = read_bag(bag)
+    dt_ns = task.dt * 1e9
+    per_topic: dict[str, dict[int, dict[str, float]]] = {}
+
+    def put(topic, k, values):
+        per_topic.setdefault(topic, {})[k] = values
+
+    def k_of(ns):
+        return int(round(ns / dt_ns))
+
+    for _t, m in msgs.get(names.JOINT_STATES_TOPIC, []):
+        v = {}
+        for i, j in enumerate(JOINT_NAMES):
+            v[f"q_{j}"], v[f"dq_{j}"] = m.position[i], m.velocity[i]
+            if len(m.effort) == 4:
+                v[f"u_{j}"] = m.effort[i]
+        put("state", k_of(_stamp_ns(m.header.stamp)), v)
+    for _t, m in msgs.get(names.REFERENCE_TOPIC, []):
+        v = {}
+        for i, j in enumerate(JOINT_NAMES):
+            v[f"q_ref_{j}"], v[f"dq_ref_{j}"] = m.position[i], m.velocity[i]
+            v[f"u_ff_{j}"] = m.effort[i] if len(m.effort) == 4 else 0.0
+        put("reference", k_of(_stamp_ns(m.header.stamp)), v)
+    for j in JOINT_NAMES:
+        for _t, m in msgs.get(names.command_topic(j), []):
+            put(f"command_{j}", k_of(_stamp_ns(m.header.stamp)), {f"u_{j}": m.effort[0]})
+        rename = {
+            "u_pd_N_m": f"u_pd_{j}",
+            "u_pi_N_m": f"u_pi_{j}",
+            "u_ff_N_m": f"u_ff_{j}",
+            "e_rad": f"e_{j}",
+            "de_rad_s": f"de_{j}",
+        }
+        for _t, m in msgs.get(names.terms_topic(j), []):
+            f = _fields(m, layouts.TERMS_FIELDS)
+            d = dict(zip(f, m.data))
+            put(
+                f"terms_{j}", k_of(d["stamp_s"] * 1e9), {rename[a]: d[a] for a in rename if a in d}
+            )
+    for _t, m in msgs.get(names.DISTURBANCE_COMPONENTS_TOPIC, []):
+        d = dict(zip(_fields(m, layouts.DISTURBANCE_FIELDS), m.data))
+        v = {}
+        for j in JOINT_NAMES:
+            v[f"tau_noise_{j}"], v[f"tau_elastic_{j}"] = d[f"noise_{j}_N_m"], d[f"elastic_{j}_N_m"]
+        put("disturbance", k_of(d["stamp_s"] * 1e9), v)
+    for _t, m in msgs.get(names.INTERACTION_TOPIC, []):
+        d = dict(zip(_fields(m, layouts.INTERACTION_FIELDS), m.data))
+        put(
+            "interaction",
+            k_of(d["stamp_s"] * 1e9),
+            {a: d[a] for a in layouts.INTERACTION_FIELDS if a != "stamp_s"},
+        )
+    if "state" not in per_topic:
+        raise ReportError(
+            f"{bag}: no {names.JOINT_STATES_TOPIC} messages; cannot rebuild the time series"
+        )
+    ks = set(per_topic["state"])
+    for rows in per_topic.values():
+        ks &= set(rows)
+    ks = sorted(ks)
+    series = {c: np.full(len(ks), np.nan) for c in COLUMNS}
+    for rows in per_topic.values():
+        for i, k in enumerate(ks):
+            for col, val in rows[k].items():
+                series[col][i] = float(val)
+    series["t_s"] = np.array([k * task.dt for k in ks])
+    for j in JOINT_NAMES:  # e, de when no controller terms were recorded
+        if np.all(np.isnan(series[f"e_{j}"])):
+            series[f"e_{j}"] = series[f"q_ref_{j}"] - series[f"q_{j}"]
+            series[f"de_{j}"] = series[f"dq_ref_{j}"] - series[f"dq_{j}"]
+    q = np.column_stack([series[f"q_{j}"] for j in JOINT_NAMES])
+    tips = np.array(
+        [np.concatenate([fk(robot, 0, r[0:2]), fk(robot, 1, r[2:4])]) for r in q]
+    ).reshape(-1, 4)
+    for i, col in enumerate(("tip1_x_m", "tip1_y_m", "tip2_x_m", "tip2_y_m")):
+        series[col] = tips[:, i]
+    lr = LoadReference(task)
+    ref = np.array([lr.position(t) for t in series["t_s"]]).reshape(-1, 2)
+    series["load_ref_x_m"], series["load_ref_y_m"] = ref[:, 0], ref[:, 1]
+    return series, events
+
+
+@dataclasses.dataclass
+class RunData:
+    """What the report needs of one plant model's run directory."""
+
+    directory: Path
+    plant_model: str
+    metrics: dict
+    metrics_file: str  # "metrics.json" or "metrics_from_bag.json"
+    series: dict  # {controller: {column: array}}
+    events: dict  # {controller: [event dicts]}
+    sources: dict  # {controller: "CSV file name" | "bag directory"}
+    robot: RobotParams
+    task: TaskParams
+
+
+def _params(scenario: str | None, extra: Sequence[Path]) -> tuple[RobotParams, TaskParams]:
+    """Robot and task of the run: the scenario's default params files (+ ``extra``), else
+    defaults."""
+    try:
+        from dualarm_msgs_util.param_files import default_param_files
+
+        files = [f for f in default_param_files(scenario or "paper") if Path(f).exists()] + list(
+            extra
+        )
+        return RobotParams.from_files(files), TaskParams.from_files(files)
+    except Exception:  # noqa: BLE001 - the report still works with the paper's defaults
+        if extra:
+            raise
+        return RobotParams.default(), TaskParams.default()
+
+
+def load_run(directory: str | Path, params: Sequence[Path] = ()) -> RunData:
+    """Read one plant model's run directory (see module docstring); ReportError if it holds no
+    run."""
+    d = Path(directory)
+    mpath = d / "metrics.json"
+    metrics = json.loads(mpath.read_text()) if mpath.exists() else None
+    robot, task = _params(metrics.get("scenario") if metrics else None, params)
+    if metrics:
+        task = dataclasses.replace(
+            task,
+            dt=float(metrics.get("dt", task.dt)),
+            t_end=float(metrics.get("t_end", task.t_end)),
+        )
+    ctrls = [
+        c
+        for c in CONTROLLER_TYPES
+        if (d / f"timeseries_{c}.csv").exists() or (d / "bag" / c).is_dir()
+    ]
+    ctrls += sorted(
+        p.stem[len("timeseries_") :]
+        for p in d.glob("timeseries_*.csv")
+        if p.stem[len("timeseries_") :] not in ctrls
+    )
+    if metrics:
+        ctrls = [c for c in ctrls if c in metrics.get("runs", {})] or ctrls
+    if not ctrls:
+        raise ReportError(
+            f"{d}: no timeseries_<controller>.csv and no bag/<controller>/ bag; nothing to report"
+        )
+    series, events, sources = {}, {}, {}
+    for c in ctrls:
+        csv, bag, ev = d / f"timeseries_{c}.csv", d / "bag" / c, d / f"events_{c}.json"
+        if csv.exists():
+            series[c] = read_csv(csv)
+            sources[c] = csv.name
+            events[c] = json.loads(ev.read_text()) if ev.exists() else []
+        else:
+            series[c], events[c] = series_from_bag(bag, robot, task)
+            sources[c] = f"bag/{c}/"
+            if ev.exists():
+                events[c] = json.loads(ev.read_text())
+    model = (metrics or {}).get("plant_model")
+    if model is None:
+        model = (
+            d.name
+            if d.name in PLANT_MODELS
+            else next(
+                (
+                    e["detail"]["model"]
+                    for evs in events.values()
+                    for e in evs
+                    if isinstance(e.get("detail"), dict) and "model" in e["detail"]
+                ),
+                "paper",
+            )
+        )
+    mfile = "metrics.json"
+    if metrics is None:
+        metrics = {
+            "scenario": "unknown",
+            "plant_model": model,
+            "engine": "unknown",
+            "dt": task.dt,
+            "t_end": float(series[ctrls[0]]["t_s"][-1]),
+            "mg_over_2mu_N": robot.min_grip_force_N,
+            "runs": {c: run_metrics(series[c], events[c], task) for c in ctrls},
+        }
+        mfile = "metrics_from_bag.json"
+        (d / mfile).write_text(json.dumps(metrics, indent=2) + "\n")
+    return RunData(d, model, metrics, mfile, series, events, sources, robot, task)
+
+
+# ---- report.md
+# -------------------------------------------------------------------------------------------
+
+
+def fmt(x) -> str:
+    """A metric as table text: 4 significant digits, booleans yes/no, missing as '–'."""
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return str(x)
+    x = float(x)
+    if not math.isfinite(x):
+        return str(x)
+    if x == 0.0 or 0.1 <= abs(x) < 1e4:
+        return f"{x:.4g}"
+    return f"{x:.3e}"
+
+
+def _get(doc: Mapping, path: str):
+    cur = doc
+    for part in path.replace("]", "").replace("[", ".").split("."):
+        if cur is None:
+            return None
+        cur = cur[int(part)] if isinstance(cur, list) else cur.get(part)
+    return cur
+
+
+#: (quantity, unit, key under runs.<controller>, per joint)
+TABLE_ROWS = (
+    ("final abs. error abs(e(t_end))", "rad", "final_abs_error_rad", True),
+    ("max abs. error, approach (t < t_grasp)", "rad", "max_abs_error_rad.approach", True),
+    ("max abs. error, transport (t >= t_grasp)", "rad", "max_abs_error_rad.transport", True),
+    ("RMS error", "rad", "rms_error_rad", True),
+    ("max abs. control torque", "N m", "max_abs_torque_Nm", True),
+    ("final F1", "N", "final_forces_N.F1", False),
+    ("final F2", "N", "final_forces_N.F2", False),
+    ("final Fs1y", "N", "final_forces_N.Fs1y", False),
+    ("final Fs2y", "N", "final_forces_N.Fs2y", False),
+    ("min friction margin (grasped)", "N", "min_friction_margin_N", False),
+    ("grasp held", "", "grasp_held", False),
+    ("slip events", "", "slip_events", False),
+    ("first slip", "s", "first_slip_t_s", False),
+    ("max grasp mismatch", "m", "max_grasp_mismatch_m", False),
+)
+
+
+def metrics_table(
+    metrics: Mapping, controllers: Sequence[str], metrics_file: str = "metrics.json"
+) -> list[str]:
+    """Markdown table lines: one row per quantity (and joint), one column per controller, and the
+    key of each number in ``metrics_file`` (under ``runs.<controller>``)."""
+    runs = metrics["runs"]
+    head = (
+        "| quantity | unit | joint | "
+        + " | ".join(LABEL.get(c, c) for c in controllers)
+        + f" | key in `{metrics_file}` |"
+    )
+    lines = [head, "|" + " --- |" * (4 + len(controllers))]
+    for name, unit, key, per_joint in TABLE_ROWS:
+        if not any(
+            _get(runs[c], key.split(".")[0]) is not None or key.split(".")[0] in runs[c]
+            for c in controllers
+        ):
+            continue
+        for i, j in enumerate(JOINT_NAMES if per_joint else [None]):
+            k = f"{key}[{i}]" if per_joint else key
+            cells = [fmt(_get(runs[c], k)) for c in controllers]
+            lines.append(
+                f"| {name} | {unit} | {j or ''} | " + " | ".join(cells) + f" | `runs.<c>.{k}` |"
+            )
+    return lines
+
+
+def _events_lines(events: Mapping) -> list[str]:
+    out = []
+    for c, evs in events.items():
+        kinds: dict[str, list] = {}
+        for e in evs:
+            kinds.setdefault(e.get("kind", "?"), []).append(float(e.get("t_s", math.nan)))
+        if not kinds:
+            out.append(f"- {LABEL.get(c, c)}: no events")
+            continue
+        parts = [f"`{k}` x{len(ts)} (first at {min(ts):.3f} s)" for k, ts in kinds.items()]
+        out.append(f"- {LABEL.get(c, c)}: " + ", ".join(parts))
+    return out
+
+
+def _recording_lines(d: Path, ctrls: Sequence[str]) -> list[str]:
+    """What the bags say of messages that never reached the recorder (nothing for bags that keep
+    no such record)."""
+    from .bag import bag_lost
+
+    out = []
+    for c in ctrls:
+        lost = bag_lost(d / "bag" / c) if (d / "bag" / c).is_dir() else None
+        if lost is None:
+            continue
+        if lost:
+            out.append(
+                f"**Warning:** `bag/{c}` lacks {sum(lost.values())} messages that never reached "
+                f"the recorder "
+                "(gaps in the publication sequence numbers): "
+                + ", ".join(f"`{t}` {n}" for t, n in sorted(lost.items()))
+                + "."
+            )
+        else:
+            out.append(
+                f"`bag/{c}`: every message published on its reliable topics reached the recorder."
+            )
+    return [""] + out if out else []
+
+
+def write_run_report(run: RunData) -> Path:
+    """Figures into ``run.directory/figures/`` and ``run.directory/report.md``; returns the report
+    path."""
+    d = run.directory
+    m = run.metrics
+    ctrls = [c for c in CONTROLLER_TYPES if c in run.series] + [
+        c for c in run.series if c not in CONTROLLER_TYPES
+    ]
+    closed = run.plant_model == "closed_chain" or any(
+        e.get("kind") in SLIP_KINDS for evs in run.events.values() for e in evs
+    )
+    figs = save_all(
+        run.series,
+        d / "figures",
+        robot=run.robot,
+        mg_over_2mu=float(m.get("mg_over_2mu_N", run.robot.min_grip_force_N)),
+        events=run.events,
+        closed_chain=closed,
+        t_grasp=run.task.t_grasp,
+    )
+    lines = [f"# dualarm run report: `{run.plant_model}` plant model", ""]
+    lines.append(
+        f"Scenario `{m.get('scenario')}`, engine `{m.get('engine')}`, dt = {fmt(m.get('dt'))} s, "
+        f"t_end = {fmt(m.get('t_end'))} s, Mg/2mu = {fmt(m.get('mg_over_2mu_N'))} N, "
+        f"t_grasp = {fmt(run.task.t_grasp)} s."
+    )
+    lines.append("")
+    lines.append(
+        "Controllers: "
+        + ", ".join(f"{LABEL.get(c, c)} (`{c}`, data from `{run.sources[c]}`)" for c in ctrls)
+        + "."
+    )
+    missing = [c for c in CONTROLLER_TYPES if c not in ctrls]
+    if missing:
+        lines.append(f"Not in this run: {', '.join(f'`{c}`' for c in missing)}.")
+    lines += _recording_lines(d, ctrls)
+    lines += ["", "## Metrics", ""]
+    lines.append(
+        f"Every number is `{run.metrics_file}` rounded to 4 significant digits; the last column "
+        "gives its key (`<c>` = the controller)."
+    )
+    lines.append("")
+    lines += metrics_table(m, ctrls, run.metrics_file)
+    lines += ["", "## Events", ""] + _events_lines({c: run.events[c] for c in ctrls})
+    lines += ["", "## Figures", ""]
+    for name, path in figs.items():
+        lines += [f"### {FIGURES[name]}", "", f"![{FIGURES[name]}](figures/{path.name})", ""]
+    report = d / "report.md"
+    report.write_text("\n".join(lines).rstrip() + "\n")
+    return report
+
+
+def write_parent_report(
+    parent: Path, reports: Mapping[str, Path], runs: Mapping[str, RunData]
+) -> Path:
+    """``parent/report.md`` linking every plant model's report, with a short summary table."""
+    lines = ["# dualarm run report", "", "One report per plant model:", ""]
+    for model, rep in reports.items():
+        lines.append(f"- [`{model}` plant model]({rep.relative_to(parent).as_posix()})")
+    lines += [
+        "",
+        "## Summary",
+        "",
+        "| plant model | controller | max abs(e(t_end)) (rad) | F1(t_end) (N) | F2(t_end) (N) | "
+        "min friction margin (N) | grasp held | slip events |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for model, run in runs.items():
+        for c, r in run.metrics["runs"].items():
+            lines.append(
+                f"| {model} | {LABEL.get(c, c)} | {fmt(max(r['final_abs_error_rad']))} | "
+                f"{fmt(r['final_forces_N']['F1'])} | {fmt(r['final_forces_N']['F2'])} | "
+                f"{fmt(r.get('min_friction_margin_N'))} | {fmt(r.get('grasp_held'))} | "
+                f"{fmt(r.get('slip_events'))} |"
+            )
+    lines += ["", "## Interaction forces", ""]
+    for model, rep in reports.items():
+        fig = (
+            (rep.parent / "figures" / "fig11_interaction_forces.png")
+            .relative_to(parent)
+            .as_posix()
+        )
+        lines += [f"`{model}` model:", "", f"![Fig. 11, {model} model]({fig})", ""]
+    out = parent / "report.md"
+    out.write_text("\n".join(lines).rstrip() + "\n")
+    return out
+
+
+def _is_run_dir(d: Path) -> bool:
+    return (d / "metrics.json").exists() or any(d.glob("timeseries_*.csv")) or (d / "bag").is_dir()
+
+
+def build_report(directory: str | Path, params: Sequence[Path] = ()) -> Path:
+    """Report a run directory, or a parent of plant-model run directories; returns the top
+    report.md."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise ReportError(f"{d}: not a directory")
+    if _is_run_dir(d):
+        return write_run_report(load_run(d, params))
+    subs = [d / m for m in PLANT_MODELS if _is_run_dir(d / m)]
+    if not subs:
+        raise ReportError(
+            f"{d}: neither a run directory (metrics.json, timeseries_*.csv, bag/) nor a parent "
+            f"of {', '.join(f'{m}/' for m in PLANT_MODELS)}"
+        )
+    runs = {s.name: load_run(s, params) for s in subs}
+    reports = {name: write_run_report(run) for name, run in runs.items()}
+    return write_parent_report(d, reports, runs)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="dualarm-report", description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "dir", type=Path, help="run directory (or a parent with paper/ and closed_chain/)"
+    )
+    p.add_argument(
+        "--params",
+        type=Path,
+        action="append",
+        default=[],
+        help="params file with the run's robot/task values (default: the scenario's files)",
+    )
+    a = p.parse_args(argv)
+    try:
+        report = build_report(a.dir, a.params)
+    except (ReportError, FileNotFoundError, ValueError) as exc:
+        print(f"dualarm-report: error: {exc}", file=sys.stderr)
+        return 2
+    print(report)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

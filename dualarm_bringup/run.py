@@ -1,0 +1,277 @@
+"""``dualarm-run``: run the paper scenario, through the ROS graph (default) or in-process.
+
+    dualarm-run [--engine ros|inprocess] [--controller pi_pd|pd|both] [--plant
+    paper|closed_chain|both]
+                [--out DIR] [--scenario NAME|FILE] [--params FILE ...] [--t-end S] ...
+
+Writes, per plant model, ``metrics.json``, ``timeseries_<controller>.csv`` and
+``events_<controller>.json`` (docs/architecture.md, "Run directory"), then the report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import faulthandler
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+from dualarm_msgs_util.names import CONTROLLER_TYPES, PLANT_MODELS
+from dualarm_msgs_util.names import check_namespace
+from dualarm_msgs_util.params import ParamError, check_files
+from dualarm_msgs_util.param_files import default_param_files
+
+from .engine import Components, EngineResult, node_overrides, run_inprocess
+from .metrics import build_metrics, run_metrics, write_metrics
+from .timeseries import write_csv, write_events
+
+
+def graph_schemas() -> dict:
+    """Node name -> full parameter schema of every node of the graph (what params files may
+    set)."""
+    from .schemas import graph_schemas as _gs
+
+    return _gs()
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="dualarm-run",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--engine",
+        choices=("ros", "inprocess"),
+        default="ros",
+        help="ros: every node its own process over DDS (default); inprocess: the same core "
+        "classes in one loop",
+    )
+    p.add_argument(
+        "--controller",
+        choices=CONTROLLER_TYPES + ("both",),
+        default="both",
+        help="pi_pd, pd (the paper's conventional controller) or both, one after the other "
+        "(default both)",
+    )
+    p.add_argument(
+        "--plant",
+        choices=PLANT_MODELS + ("both",),
+        default="both",
+        help="plant interaction model: paper, closed_chain or both (default both)",
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, help="run directory (default results/<date>-<time>)"
+    )
+    p.add_argument(
+        "--scenario",
+        default="paper",
+        help="scenario name in params/scenarios/ or a YAML file (default paper)",
+    )
+    p.add_argument(
+        "--params",
+        type=Path,
+        action="append",
+        default=[],
+        help="extra ROS 2 params file applied after the defaults (repeatable)",
+    )
+    p.add_argument("--t-end", type=float, default=None, help="override the scenario's t_end_s (s)")
+    p.add_argument(
+        "--composed",
+        action="store_true",
+        help="ros engine: all nodes in one process on one executor",
+    )
+    p.add_argument(
+        "--timing",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="ros engine: plant timing mode (default lockstep)",
+    )
+    p.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=None,
+        help="ros engine, realtime: sim seconds per wall second (plant parameter "
+        "real_time_factor)",
+    )
+    p.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="ros engine: ROS_DOMAIN_ID (default: chosen per run)",
+    )
+    p.add_argument(
+        "--namespace",
+        default="/",
+        help="ros engine: ROS namespace of the whole graph (e.g. /cell1); relative topic names "
+        "resolve under it (default /)",
+    )
+    p.add_argument("--no-record", action="store_true", help="ros engine: do not record a bag")
+    p.add_argument(
+        "--no-report", action="store_true", help="do not build report.md and the figures"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def _progress_bar(desc: str, t_end: float, enabled: bool):
+    if not enabled:
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=round(t_end, 6),
+        desc=desc,
+        unit="s(sim)",
+        leave=False,
+        mininterval=0.5,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim "
+        "[{elapsed}<{remaining}]",
+    )
+
+    def update(t: float):
+        bar.update(round(min(t, t_end), 6) - bar.n)
+
+    return bar, update
+
+
+def run_one(engine: str, files, plant: str, controller: str, out_dir: Path, args) -> EngineResult:
+    overrides = node_overrides(plant, controller, args.t_end)
+    if args.real_time_factor is not None:
+        overrides.setdefault("plant", {})["real_time_factor"] = float(args.real_time_factor)
+    if engine == "inprocess":
+        comp = Components.from_files(files, overrides)
+        bar, update = _progress_bar(f"{plant}/{controller}", comp.task.t_end, not args.no_progress)
+        try:
+            return run_inprocess(comp, progress=update)
+        finally:
+            if bar is not None:
+                bar.close()
+    from .orchestrator import run_ros_graph
+
+    return run_ros_graph(
+        files,
+        plant,
+        controller,
+        out_dir,
+        overrides=overrides,
+        domain_id=args.domain_id,
+        composed=args.composed,
+        timing_mode=args.timing,
+        record=not args.no_record,
+        progress=not args.no_progress,
+        namespace=args.namespace,
+    )
+
+
+def summary_lines(doc: dict) -> list[str]:
+    lines = [
+        f"{doc['plant_model']} model ({doc['engine']}), t_end {doc['t_end']:g} s, dt "
+        f"{doc['dt']:g} s, "
+        f"Mg/2mu = {doc['mg_over_2mu_N']:.2f} N"
+    ]
+    lines.append(
+        f"  {'controller':<10} {'max |e(t_end)| rad':>18} {'F1(t_end) N':>12} {'F2(t_end) N':>12} "
+        f"{'min margin N':>13} {'grasp held':>10} {'slips':>6}"
+    )
+    for c, m in doc["runs"].items():
+        margin = m["min_friction_margin_N"]
+        lines.append(
+            f"  {c:<10} {max(m['final_abs_error_rad']):>18.3e} {m['final_forces_N']['F1']:>12.2f} "
+            f"{m['final_forces_N']['F2']:>12.2f} "
+            f"{('%.2f' % margin) if margin is not None else '-':>13} "
+            f"{str(m['grasp_held']):>10} {m['slip_events']:>6}"
+        )
+    return lines
+
+
+def _interrupt(signum, _frame):
+    # SIGTERM / SIGHUP end the run like Ctrl-C: every started process is stopped and reaped.
+    raise KeyboardInterrupt
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1`: where is it stuck?
+    files = default_param_files(args.scenario) + list(args.params)
+    try:
+        args.namespace = check_namespace(args.namespace)
+        check_files(files, graph_schemas())
+        # Build the components once per plant model up front: every bad value is reported before
+        # anything runs.
+        plants = list(PLANT_MODELS) if args.plant == "both" else [args.plant]
+        controllers = list(CONTROLLER_TYPES) if args.controller == "both" else [args.controller]
+        from dualarm_trajectory.reference import TrajectoryGenerator
+
+        comps = {}
+        for plant in plants:
+            for c in controllers:
+                comp = comps[plant, c] = Components.from_files(
+                    files, node_overrides(plant, c, args.t_end)
+                )
+                TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
+    except (ParamError, ValueError) as exc:
+        print(f"dualarm-run: error: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    scenario = Path(args.scenario).stem
+    summary = {}
+    for plant in plants:
+        pdir = out / plant if len(plants) > 1 else out
+        runs = {}
+        for c in controllers:
+            try:
+                res = run_one(args.engine, files, plant, c, pdir, args)
+            except KeyboardInterrupt:
+                print("dualarm-run: interrupted; every process was stopped", file=sys.stderr)
+                return 130
+            except Exception as exc:  # noqa: BLE001 - report any failure of the run plainly
+                print(f"dualarm-run: {plant}/{c} failed: {exc}", file=sys.stderr)
+                return 1
+            lost = res.info.get("ros", {}).get("bag_lost_messages")
+            if lost:
+                print(
+                    f"dualarm-run: warning: {plant}/{c}: {sum(lost.values())} messages never "
+                    f"reached the recorder "
+                    f"(the bag lacks them; the time series is complete): "
+                    + ", ".join(f"{t} {n}" for t, n in lost.items()),
+                    file=sys.stderr,
+                )
+            write_csv(res.series, pdir / f"timeseries_{c}.csv")
+            write_events(res.events, pdir / f"events_{c}.json")
+            runs[c] = run_metrics(res.series, res.events, comps[plant, c].task)
+            runs[c]["wall_s"] = res.wall_s
+            runs[c].update(res.info)
+        comp = comps[plant, controllers[0]]
+        doc = build_metrics(
+            runs,
+            scenario=scenario,
+            plant_model=plant,
+            engine=args.engine,
+            robot=comp.robot,
+            task=comp.task,
+        )
+        write_metrics(doc, pdir / "metrics.json")
+        summary[plant] = str(pdir / "metrics.json")
+        print("\n".join(summary_lines(doc)))
+    if len(plants) > 1:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if not args.no_report:
+        try:
+            from .report import build_report
+
+            report = build_report(out)
+            print(f"report: {report}")
+        except ImportError:
+            pass
+    print(f"results: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""The time series of one run: column names, row assembly, CSV round trip. No rclpy.
+
+Both engines (in-process and the ROS collector) build rows with :class:`TimeSeriesBuilder`, so
+their files have the same columns computed the same way. Row k holds everything known at
+t_k = k dt (docs/architecture.md, "One control step"). CSV values are written with ``repr`` and
+read back bit-exact.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from dualarm_msgs_util.names import JOINT_NAMES
+from dualarm_msgs_util.robot import RobotParams, TaskParams
+from dualarm_model.kinematics import fk
+from dualarm_model.load_reference import LoadReference
+
+PER_JOINT = (
+    "q_ref",
+    "dq_ref",
+    "q",
+    "dq",
+    "e",
+    "de",
+    "u",
+    "u_pd",
+    "u_pi",
+    "u_ff",
+    "tau_noise",
+    "tau_elastic",
+)
+SCALARS = (
+    "F1_N",
+    "F2_N",
+    "Fs1y_N",
+    "Fs2y_N",
+    "friction_margin_N",
+    "mismatch_x_m",
+    "mismatch_y_m",
+    "grasped",
+    "tip1_x_m",
+    "tip1_y_m",
+    "tip2_x_m",
+    "tip2_y_m",
+    "load_x_m",
+    "load_y_m",
+    "load_ref_x_m",
+    "load_ref_y_m",
+)
+COLUMNS = ("t_s",) + tuple(f"{p}_{j}" for p in PER_JOINT for j in JOINT_NAMES) + SCALARS
+
+
+def joint_columns(prefix: str) -> list[str]:
+    """The four column names ``<prefix>_<joint>`` in joint order."""
+    return [f"{prefix}_{j}" for j in JOINT_NAMES]
+
+
+class TimeSeriesBuilder:
+    """Collects rows k = 0..N; :meth:`add_row` derives tips and the load reference from the
+    inputs."""
+
+    def __init__(self, robot: RobotParams, task: TaskParams):
+        self.robot, self.task = robot, task
+        self._load_ref = LoadReference(task)
+        self._rows: list[list[float]] = []
+
+    def add_row(
+        self,
+        k: int,
+        *,
+        q,
+        dq,
+        q_ref,
+        dq_ref,
+        u,
+        u_pd,
+        u_pi,
+        u_ff,
+        noise,
+        elastic,
+        F1,
+        F2,
+        Fs1y,
+        Fs2y,
+        friction_margin,
+        mismatch,
+        grasped,
+        load_pos,
+    ) -> None:
+        """Append row k. Arrays are (4,) in joint order (rad, rad/s, N m); forces N; lengths m."""
+        if k != len(self._rows):
+            raise ValueError(f"row {k} added out of order (expected row {len(self._rows)})")
+        t = k * self.task.dt
+        q = np.asarray(q, dtype=float)
+        q_ref = np.asarray(q_ref, dtype=float)
+        dq = np.asarray(dq, dtype=float)
+        dq_ref = np.asarray(dq_ref, dtype=float)
+        e = q_ref - q
+        de = dq_ref - dq
+        tip1 = fk(self.robot, 0, q[0:2])
+        tip2 = fk(self.robot, 1, q[2:4])
+        lr = self._load_ref.position(t)
+        row = [t]
+        for arr in (q_ref, dq_ref, q, dq, e, de, u, u_pd, u_pi, u_ff, noise, elastic):
+            row.extend(float(x) for x in arr)
+        row.extend(
+            [
+                float(F1),
+                float(F2),
+                float(Fs1y),
+                float(Fs2y),
+                float(friction_margin),
+                float(mismatch[0]),
+                float(mismatch[1]),
+                1.0 if grasped else 0.0,
+                tip1[0],
+                tip1[1],
+                tip2[0],
+                tip2[1],
+                float(load_pos[0]),
+                float(load_pos[1]),
+                lr[0],
+                lr[1],
+            ]
+        )
+        self._rows.append(row)
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def finish(self) -> dict[str, np.ndarray]:
+        """The series as {column: (n_rows,) array}."""
+        data = np.array(self._rows, dtype=float).reshape(len(self._rows), len(COLUMNS))
+        return {c: data[:, i].copy() for i, c in enumerate(COLUMNS)}
+
+
+def write_csv(series: Mapping[str, np.ndarray], path: str | Path) -> Path:
+    """Write ``series`` (columns in :data:`COLUMNS` order) to ``path``; values round-trip
+    exactly."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = [c for c in COLUMNS if c in series]
+    n = len(series[cols[0]])
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for i in range(n):
+            w.writerow([repr(float(series[c][i])) for c in cols])
+    return path
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a time-series CSV back into {column: array}."""
+    with Path(path).open(newline="") as fh:
+        r = csv.reader(fh)
+        header = next(r)
+        rows = [[float(x) for x in row] for row in r]
+    data = np.array(rows, dtype=float).reshape(len(rows), len(header))
+    return {c: data[:, i].copy() for i, c in enumerate(header)}
+
+
+def write_events(events: Iterable[Mapping], path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(list(events), indent=1, default=_json_default) + "\n")
+    return path
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")

@@ -1,0 +1,611 @@
+"""The whole ROS graph (``run_ros_graph`` and ``dualarm-run --engine ros``) over real DDS.
+
+* lockstep ROS run == in-process engine, to the last bit: metrics, events and the full time series,
+  for both plant models and both controllers;
+* a node that dies mid-run is named (GraphError.node) and every child is stopped and reaped, as
+after
+  a normal run;
+* the CLI writes its run directory, refuses a bad params file before anything starts (exit 2), and
+  stops the whole graph on SIGINT / SIGTERM.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm_msgs_util.param_files import default_param_files
+from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+from dualarm_bringup.metrics import build_metrics, compare_metrics, run_metrics
+from dualarm_bringup.timeseries import COLUMNS, read_csv
+
+BIN = Path(sys.executable).parent
+FILES = default_param_files("paper")
+
+
+def metrics_doc(res, comp, plant, controller, engine):
+    runs = {controller: run_metrics(res.series, res.events, comp.task)}
+    return build_metrics(
+        runs, scenario="paper", plant_model=plant, engine=engine, robot=comp.robot, task=comp.task
+    )
+
+
+def assert_series_equal(a: dict, b: dict, tol: float = 1e-12) -> None:
+    assert list(a) == list(b) == list(COLUMNS)
+    for c in COLUMNS:
+        x, y = np.asarray(a[c]), np.asarray(b[c])
+        assert x.shape == y.shape, (c, x.shape, y.shape)
+        nx, ny = np.isnan(x), np.isnan(y)
+        assert np.array_equal(nx, ny), f"{c}: NaN at different rows"
+        fx, fy = x[~nx], y[~ny]
+        inf = np.isinf(fx) | np.isinf(fy)
+        assert np.array_equal(fx[inf], fy[inf]), f"{c}: infinities differ"
+        diff = np.abs(fx[~inf] - fy[~inf])
+        assert diff.size == 0 or diff.max() <= tol, (
+            f"{c}: max abs diff {diff.max():.3g} at row {int(diff.argmax())}"
+        )
+
+
+def assert_reaped(pids: dict[str, int]) -> None:
+    """Every child process (and its process group) is gone: no live process, no zombie."""
+    for name, pid in pids.items():
+        assert not Path(f"/proc/{pid}").exists(), (
+            f"{name} (pid {pid}) still exists: state {_state(pid)}"
+        )
+        try:
+            os.killpg(pid, 0)
+        except ProcessLookupError:
+            pass
+        else:
+            raise AssertionError(f"process group of {name} (pgid {pid}) still has members")
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "gone"
+
+
+def graph_processes(domain: int) -> dict[int, str]:
+    """Live processes of this session on ``domain`` ({pid: cmdline})."""
+    from conftest import our_processes
+
+    out = {}
+    for pid, cmd in our_processes().items():
+        try:
+            env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in env:
+            out[pid] = cmd
+    return out
+
+
+# ---- lockstep ROS == in-process
+# ----------------------------------------------------------------------
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "plant,controller",
+    [("paper", "pi_pd"), ("paper", "pd"), ("closed_chain", "pi_pd"), ("closed_chain", "pd")],
+)
+def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plant, controller):
+    """The full 4 s scenario through seven node processes gives the in-process engine's metrics (to
+    1e-12), its events and its time series (max abs diff <= 1e-12, NaN in the same places); every
+    child is reaped afterwards."""
+    from dualarm_bringup.orchestrator import run_ros_graph
+
+    ov = node_overrides(plant, controller, None)
+    comp = Components.from_files(FILES, ov)
+    ref = run_inprocess(comp)
+    pids: dict[str, int] = {}
+    res = run_ros_graph(
+        FILES,
+        plant,
+        controller,
+        tmp_path,
+        overrides=ov,
+        domain_id=ros_domain,
+        record=False,
+        progress=False,
+        on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}),
+    )
+    assert len(pids) == 8 and "plant" in pids and "collector" in pids  # 7 nodes + the collector
+    assert_reaped(pids)
+    assert (
+        res.info["ros"]["domain_id"] == ros_domain and res.info["ros"]["timing_mode"] == "lockstep"
+    )
+
+    assert len(res.series["t_s"]) == comp.task.n_steps + 1 == 4001
+    assert_series_equal(res.series, ref.series)
+    a = metrics_doc(res, comp, plant, controller, "ros")
+    b = metrics_doc(ref, comp, plant, controller, "inprocess")
+    assert compare_metrics(a, b, tol=1e-12) == []
+    plain = lambda evs: json.loads(json.dumps(evs, default=lambda o: o.tolist()))  # noqa: E731
+    assert plain(res.events) == plain(ref.events)
+    assert res.info["ros"]["rejected_messages"] == {}
+    # the comparison is not vacuous: the run moved, and the two controllers differ
+    assert a["runs"][controller]["max_abs_torque_Nm"][0] > 1.0
+
+
+@pytest.mark.ros
+def test_composed_run_equals_the_inprocess_engine(tmp_path, ros_domain):
+    """--composed: every node and the collector in one process on one executor, the same rows."""
+    from dualarm_bringup.orchestrator import run_ros_graph
+
+    ov = node_overrides("closed_chain", "pi_pd", 2.3)  # through the grasp and the slip
+    ref = run_inprocess(Components.from_files(FILES, ov))
+    pids: dict[str, int] = {}
+    res = run_ros_graph(
+        FILES,
+        "closed_chain",
+        "pi_pd",
+        tmp_path,
+        overrides=ov,
+        domain_id=ros_domain,
+        composed=True,
+        record=False,
+        progress=False,
+        on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}),
+    )
+    assert set(pids) == {"composed"} and res.info["ros"]["composed"] is True
+    assert_reaped(pids)
+    assert len(res.series["t_s"]) == 2301
+    assert_series_equal(res.series, ref.series)
+    plain = lambda evs: json.loads(json.dumps(evs, default=lambda o: o.tolist()))  # noqa: E731
+    assert plain(res.events) == plain(ref.events) and any(e["kind"] == "slip" for e in ref.events)
+
+
+# ---- failures and reaping
+# ---------------------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path, ros_domain):
+    """Recording on: the bag of the failed run still opens (independent reader) with what came
+    in."""
+    from dualarm_bringup.orchestrator import GraphError, run_ros_graph
+
+    victim = "arm1_joint2_controller"
+    pids: dict[str, int] = {}
+    killed = threading.Event()
+
+    def on_started(children):
+        pids.update({n: c.pid for n, c in children.items()})
+
+        def kill():  # mid-run: sim time has been running for a while
+            os.killpg(children[victim].pid, signal.SIGKILL)
+            killed.set()
+
+        threading.Timer(1.0, kill).start()
+
+    t0 = time.monotonic()
+    with pytest.raises(GraphError) as err:
+        run_ros_graph(
+            FILES,
+            "paper",
+            "pi_pd",
+            tmp_path,
+            overrides=node_overrides("paper", "pi_pd", None),
+            domain_id=ros_domain,
+            record=True,
+            progress=False,
+            on_started=on_started,
+        )
+    assert killed.is_set()
+    assert err.value.node == victim, str(err.value)
+    assert "-9" in str(err.value) or "SIGKILL" in str(err.value), str(err.value)
+    assert_reaped(pids)
+    assert graph_processes(ros_domain) == {}
+    # it ended on the death, not on the plant's lockstep timeout (10 s) or the end of the run
+    assert time.monotonic() - t0 < 60.0
+    # the bag: closed by the orchestrator's stop, readable by the mcap package, a run cut short
+    from mcap.reader import make_reader
+    import yaml
+
+    bag = tmp_path / "bag" / "pi_pd"
+    (mcap_file,) = bag.glob("*.mcap")
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    steps: dict[str, list[int]] = {}
+    with mcap_file.open("rb") as fh:
+        counts: dict[str, int] = {}
+        for schema, channel, msg in make_reader(fh).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if schema.name == "sensor_msgs/msg/JointState":
+                m = ts.deserialize_cdr(msg.data, schema.name)
+                steps.setdefault(channel.topic, []).append(
+                    round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
+                )
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == sum(counts.values())
+    n_states = counts.get("/joint_states", 0)
+    assert 100 < n_states < 4001, counts  # sim time ran, and the run did not finish
+    # what it holds is what the recorder got: no sequence gap on any topic. (Counts across topics
+    # are not compared: the graph is stopped at once after a failure, and the tail a lagging
+    # recorder had not received yet goes with the publishers.)
+    from dualarm_bringup.bag import bag_lost
+
+    assert bag_lost(bag) == {}
+    # every stamped topic from step 0 on, without a hole (a state may come twice: a resend)
+    for topic, ks in steps.items():
+        assert sorted(set(ks)) == list(range(len(set(ks)))), (topic, ks[:5])
+
+
+@pytest.mark.ros
+def test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_logs(
+    tmp_path, ros_domain
+):
+    """A process that hangs outright (SIGSTOP: not even its own lockstep timeout can fire) must not
+    hang the orchestrator: no progress for stall_timeout_s -> GraphError('orchestrator'), the other
+    processes write their stacks to their logs, every child (the stopped one too) is reaped."""
+    from dualarm_bringup.orchestrator import GraphError, run_ros_graph
+
+    pids: dict[str, int] = {}
+
+    def on_started(children):
+        pids.update({n: c.pid for n, c in children.items()})
+        threading.Timer(0.5, lambda: os.kill(children["plant"].pid, signal.SIGSTOP)).start()
+
+    t0 = time.monotonic()
+    with pytest.raises(GraphError) as err:
+        run_ros_graph(
+            FILES,
+            "paper",
+            "pd",
+            tmp_path,
+            overrides=node_overrides("paper", "pd", None),
+            domain_id=ros_domain,
+            record=False,
+            progress=False,
+            stall_timeout_s=4.0,
+            on_started=on_started,
+        )
+    took = time.monotonic() - t0
+    assert err.value.node == "orchestrator", str(err.value)
+    assert "no progress for 4 s" in str(err.value), str(err.value)
+    assert took < 60.0, took  # start-up + 0.5 s + 4 s stall + the bounded stop
+    assert_reaped(pids)
+    assert graph_processes(ros_domain) == {}
+    logs = tmp_path / "logs" / "pd"
+    for name in ("arm1_joint1_controller", "trajectory", "collector"):
+        text = (logs / f"{name}.log").read_text(errors="replace")
+        assert "most recent call first" in text, (
+            f"{name}: no stack dump in its log:\n{text[-2000:]}"
+        )
+
+
+@pytest.mark.ros
+def test_a_recorded_run_bag_holds_every_step_with_the_time_series_values(tmp_path, ros_domain):
+    """Read back with the ``mcap`` package (decoded with the rosbags type store, not our code):
+    every
+    data topic holds steps 0..N, the values equal the time series, and the run reports the bag
+    complete (the orchestrator lets the recorder take the tail before stopping the publishers)."""
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from dualarm_msgs_util.names import JOINT_NAMES
+    from dualarm_bringup.orchestrator import recorded_counts, run_ros_graph
+    from dualarm_bringup.bag import bag_lost
+
+    res = run_ros_graph(
+        FILES,
+        "paper",
+        "pi_pd",
+        tmp_path,
+        overrides=node_overrides("paper", "pi_pd", 0.3),
+        domain_id=ros_domain,
+        record=True,
+        progress=False,
+    )
+    n = len(res.series["t_s"]) - 1
+    assert n == 300
+    assert (
+        res.info["ros"]["bag_lost_messages"] == {} and bag_lost(tmp_path / "bag" / "pi_pd") == {}
+    )
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    by_topic: dict[str, list] = {}
+    (mcap_file,) = (tmp_path / "bag" / "pi_pd").glob("*.mcap")
+    with mcap_file.open("rb") as fh:
+        for schema, channel, msg in make_reader(fh).iter_messages():
+            by_topic.setdefault(channel.topic, []).append(
+                ts.deserialize_cdr(msg.data, schema.name)
+            )
+    for topic, want in recorded_counts("lockstep", n).items():
+        assert len(by_topic.get(topic, [])) >= want == n + 1, topic
+
+    def step(m):
+        return round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
+
+    states = {step(m): m for m in by_topic["/joint_states"]}
+    assert sorted(states) == list(range(n + 1))
+    for k in (0, 1, 150, n):
+        for i, j in enumerate(JOINT_NAMES):
+            assert states[k].position[i] == res.series[f"q_{j}"][k], (k, j)
+            assert states[k].velocity[i] == res.series[f"dq_{j}"][k], (k, j)
+    cmds = {step(m): m.effort[0] for m in by_topic["/fuzzy/arm2_joint1/command"]}
+    assert [cmds[k] for k in range(n + 1)] == list(res.series["u_arm2_joint1"])
+    assert any(c != 0.0 for c in cmds.values())
+
+
+@pytest.mark.ros
+def test_a_namespaced_run_equals_the_inprocess_engine_and_its_bag_holds_namespaced_topics(
+    tmp_path, ros_domain
+):
+    """``namespace="/cell1"`` (``dualarm-run --namespace``) moves every node: the lockstep run
+    still
+    equals the in-process engine, and the bag names every graph topic under /cell1 (but /clock and
+    /diagnostics, global by ROS convention); the report reads it back."""
+    from mcap.reader import make_reader
+
+    from dualarm_bringup.bag import graph_topics
+    from dualarm_bringup.orchestrator import run_ros_graph
+    from dualarm_bringup.report import series_from_bag
+
+    ov = node_overrides("closed_chain", "pi_pd", 0.25)
+    comp = Components.from_files(FILES, ov)
+    ref = run_inprocess(comp)
+    res = run_ros_graph(
+        FILES,
+        "closed_chain",
+        "pi_pd",
+        tmp_path,
+        overrides=ov,
+        domain_id=ros_domain,
+        record=True,
+        progress=False,
+        namespace="/cell1",
+    )
+    assert_series_equal(res.series, ref.series, tol=0.0)
+    (mcap_file,) = (tmp_path / "bag" / "pi_pd").glob("*.mcap")
+    with mcap_file.open("rb") as fh:
+        topics = {ch.topic for ch in make_reader(fh).get_summary().channels.values()}
+    assert "/cell1/joint_states" in topics and "/cell1/fuzzy/arm1_joint1/command" in topics
+    assert "/joint_states" not in topics
+    assert {t for t in topics if not t.startswith("/cell1/")} <= {"/clock", "/diagnostics"}
+    assert topics <= {t.name for t in graph_topics("/cell1")}
+    series, _events = series_from_bag(tmp_path / "bag" / "pi_pd", comp.robot, comp.task)
+    assert np.array_equal(series["q_arm1_joint1"], ref.series["q_arm1_joint1"])
+
+
+@pytest.mark.ros
+def test_every_child_is_reaped_after_a_normal_short_run(tmp_path, ros_domain):
+    from dualarm_bringup.orchestrator import run_ros_graph
+
+    pids: dict[str, int] = {}
+    res = run_ros_graph(
+        FILES,
+        "paper",
+        "pd",
+        tmp_path,
+        overrides=node_overrides("paper", "pd", 0.05),
+        domain_id=ros_domain,
+        record=False,
+        progress=False,
+        on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}),
+    )
+    assert len(res.series["t_s"]) == 51
+    assert set(pids) == {
+        "collector",
+        "plant",
+        "trajectory",
+        "disturbance",
+        "arm1_joint1_controller",
+        "arm1_joint2_controller",
+        "arm2_joint1_controller",
+        "arm2_joint2_controller",
+    }
+    assert_reaped(pids)
+    assert graph_processes(ros_domain) == {}
+    # every node ended by itself on the stop request (no SIGKILL needed)
+    assert all(how in ("SIGINT", "exited 0") for how in res.info["ros"]["stopped"].values()), (
+        res.info["ros"]["stopped"]
+    )
+    logs = tmp_path / "logs" / "pd"
+    assert {p.stem for p in logs.glob("*.log")} >= set(pids)
+
+
+# ---- the CLI
+# --------------------------------------------------------------------------------------------
+
+
+def dualarm_run(procs, env, *args, **kw) -> subprocess.Popen:
+    p = subprocess.Popen(
+        [str(BIN / "dualarm-run"), *args],
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
+    procs.append(p)
+    return p
+
+
+@pytest.mark.ros
+def test_cli_ros_run_writes_the_run_directory(tmp_path, ros_env, ros_domain, procs):
+    out = tmp_path / "run"
+    p = dualarm_run(
+        procs,
+        ros_env,
+        "--engine",
+        "ros",
+        "--plant",
+        "paper",
+        "--controller",
+        "pd",
+        "--t-end",
+        "0.3",
+        "--out",
+        str(out),
+        "--no-record",
+        "--no-report",
+        "--no-progress",
+        "--domain-id",
+        str(ros_domain),
+    )
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 0, stderr
+    for f in ("metrics.json", "timeseries_pd.csv", "events_pd.json"):
+        assert (out / f).is_file(), f
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["engine"] == "ros" and doc["plant_model"] == "paper" and doc["t_end"] == 0.3
+    assert doc["runs"]["pd"]["n_rows"] == 301
+    assert doc["runs"]["pd"]["ros"]["domain_id"] == ros_domain
+    assert json.loads((out / "events_pd.json").read_text()) == []  # no grasp before 2 s
+    # the same rows as the in-process engine
+    ref = run_inprocess(Components.from_files(FILES, node_overrides("paper", "pd", 0.3)))
+    assert_series_equal(read_csv(out / "timeseries_pd.csv"), ref.series)
+    assert "results:" in stdout
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(
+    "text,needles",
+    [
+        (
+            "arm1_joint1_controller:\n  ros__parameters:\n    pd_sf_u_N_m: -3.0\n",
+            ["arm1_joint1_controller.pd_sf_u_N_m = -3.0", "must be >= 0"],
+        ),
+        (
+            "plant:\n  ros__parameters:\n    substepz: 4\n",
+            ["plant.substepz = 4", "unknown parameter"],
+        ),
+        ("/**:\n  ros__parameters:\n    dt_s: 0.5\n", ["/**.dt_s = 0.5", "<= 0.1"]),
+    ],
+    ids=["out-of-range", "unknown-key", "wildcard-out-of-range"],
+)
+def test_cli_refuses_a_bad_params_file_before_starting_anything(
+    tmp_path, ros_env, ros_domain, procs, text, needles
+):
+    bad = tmp_path / "BAD.yaml"
+    bad.write_text(text)
+    out = tmp_path / "run"
+    p = dualarm_run(
+        procs,
+        ros_env,
+        "--engine",
+        "ros",
+        "--plant",
+        "paper",
+        "--controller",
+        "pd",
+        "--params",
+        str(bad),
+        "--out",
+        str(out),
+        "--no-record",
+        "--no-report",
+        "--no-progress",
+        "--domain-id",
+        str(ros_domain),
+    )
+    _stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 2, stderr
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("dualarm-run: error: "), stderr
+    assert str(bad) in lines[0], lines[0]
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    assert not out.exists()  # no run directory, so no logs: nothing was started
+    assert graph_processes(ros_domain) == {}
+
+
+_PROGRESS = re.compile(r"(\d+\.\d\d)/\d+\.\d\d s sim")
+
+
+def _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, sig) -> tuple[int, str, dict]:
+    """Start a full ROS run, wait until sim time advances (progress bar), send ``sig``; returns the
+    exit code, stderr, and the graph's processes seen before the signal."""
+    out = tmp_path / "run"
+    p = dualarm_run(
+        procs,
+        ros_env,
+        "--engine",
+        "ros",
+        "--plant",
+        "paper",
+        "--controller",
+        "pd",
+        "--out",
+        str(out),
+        "--no-record",
+        "--no-report",
+        "--domain-id",
+        str(ros_domain),
+        start_new_session=True,
+    )
+    err_text: list[str] = []
+    progressed = threading.Event()
+
+    def read_err():  # tqdm redraws with \r: read characters, not lines
+        buf = ""
+        while True:
+            ch = p.stderr.read(1)
+            if not ch:
+                break
+            buf += ch
+            err_text.append(ch)
+            m = _PROGRESS.findall(buf[-200:])
+            if m and float(m[-1]) > 0.0:
+                progressed.set()
+
+    t = threading.Thread(target=read_err, daemon=True)
+    t.start()
+    progressed.wait(30.0)
+    assert p.poll() is None, "".join(err_text)
+    seen = graph_processes(ros_domain)
+    assert len(seen) >= 9, seen  # dualarm-run, the collector and the seven nodes
+    os.kill(p.pid, sig)
+    t_sig = time.monotonic()
+    try:
+        code = p.wait(15.0)
+    except subprocess.TimeoutExpired:
+        code = None
+    waited = time.monotonic() - t_sig
+    t.join(5.0)
+    left = graph_processes(ros_domain)
+    for pid in left:  # do not let a failure here leak processes into other tests
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    if code is None:
+        p.kill()
+        p.wait(5)
+    assert code is not None, f"dualarm-run still running {waited:.1f} s after the signal"
+    assert left == {}, f"processes of the graph alive after dualarm-run exited: {left}"
+    assert progressed.is_set(), "".join(err_text)[-2000:]
+    assert not (out / "metrics.json").exists()  # interrupted: no results pretending to be complete
+    return code, "".join(err_text), seen
+
+
+@pytest.mark.ros
+def test_cli_sigint_mid_run_stops_the_whole_graph(tmp_path, ros_env, ros_domain, procs):
+    code, err, _seen = _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, signal.SIGINT)
+    assert code == 130, err[-2000:]
+    assert "interrupted" in err
+
+
+@pytest.mark.ros
+def test_cli_sigterm_mid_run_stops_the_whole_graph(tmp_path, ros_env, ros_domain, procs):
+    code, err, _seen = _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, signal.SIGTERM)
+    assert code != 0, err[-2000:]
