@@ -27,20 +27,10 @@ from pathlib import Path
 import pytest
 
 from dualarm_msgs_util.dds import graph_env
+from layout import PACKAGES
 
 ROOT = Path(__file__).resolve().parents[2]
 PREFIX = Path(sys.prefix)
-#: Our packages, lowest layer first: each may import only packages before it (and never itself
-#: through a cycle); tests/ and tools/ sit on top.
-PACKAGES = (
-    "dualarm_msgs_util",
-    "dualarm_model",
-    "dualarm_sim",
-    "dualarm_trajectory",
-    "dualarm_fuzzy_control",
-    "dualarm_hardware",
-    "dualarm_bringup",
-)
 #: (package, executable, node name it starts)
 EXECUTABLES = (
     ("dualarm_sim", "plant_node", "plant"),

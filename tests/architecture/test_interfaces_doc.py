@@ -25,6 +25,7 @@ import yaml
 
 from dualarm_msgs_util import layouts, names
 from dualarm_msgs_util.names import JOINT_NAMES
+from layout import PACKAGES
 from dualarm_bringup import schemas as schemas_mod
 from dualarm_bringup.schemas import (
     graph_schemas,
@@ -35,15 +36,6 @@ from dualarm_bringup.schemas import (
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "interfaces.md"
-PACKAGES = (
-    "dualarm_msgs_util",
-    "dualarm_model",
-    "dualarm_sim",
-    "dualarm_trajectory",
-    "dualarm_fuzzy_control",
-    "dualarm_hardware",
-    "dualarm_bringup",
-)
 JOINT = "<joint>"
 
 TOPIC_HEADER = ["topic", "type", "QoS", "publisher(s)", "subscriber(s)", "rate", "header stamp"]

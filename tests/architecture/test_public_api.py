@@ -10,17 +10,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from layout import PACKAGES
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = (
-    "dualarm_msgs_util",
-    "dualarm_model",
-    "dualarm_sim",
-    "dualarm_trajectory",
-    "dualarm_fuzzy_control",
-    "dualarm_hardware",
-    "dualarm_bringup",
-)
 
 
 def documented() -> dict[str, dict[str, list[str]]]:
