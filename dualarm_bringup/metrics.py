@@ -9,7 +9,13 @@ Schema of ``metrics.json`` (issue 3 item 5)::
                                "Fs2y"},
                                "min_friction_margin_N", "grasp_held", "slip_events",
                                "max_abs_torque_Nm": [4],
-                               "max_grasp_mismatch_m", ...}}}
+                               "max_grasp_mismatch_m", ...,
+                               chatter (issue 9, see chatter_metrics):
+                               "max_abs_torque_step_Nm": [4],
+                               "max_abs_torque_step_checked_Nm": [4],
+                               "torque_total_variation_Nm_per_s": [4],
+                               "torque_sign_reversal_fraction": [4], "limit_cycle"}},
+     "limit_cycle_criterion": {"max_abs_torque_step_Nm", "skip_start_s", "skip_after_grasp_s"}}
 """
 
 from __future__ import annotations
@@ -25,6 +31,14 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 from .timeseries import joint_columns
 
 SLIP_KINDS = ("slip", "release")
+
+#: The sample-rate limit-cycle criterion (issue 9): after the first ``LIMIT_CYCLE_SKIP_START_S``
+#: and outside the ``LIMIT_CYCLE_SKIP_AFTER_GRASP_S`` after t_grasp (the two start transients: the
+#: run starts from rest, and the transport reference's acceleration jumps at t_grasp), a run has a
+#: limit cycle when abs(u(k+1) - u(k)) exceeds ``LIMIT_CYCLE_MAX_STEP_N_M`` on any joint.
+LIMIT_CYCLE_MAX_STEP_N_M = 60.0
+LIMIT_CYCLE_SKIP_START_S = 0.010
+LIMIT_CYCLE_SKIP_AFTER_GRASP_S = 0.010
 
 
 def _finite_or_none(x: float):
@@ -59,6 +73,65 @@ def run_metrics(
         "max_abs_torque_Nm": np.abs(u).max(axis=0).tolist(),
         "max_grasp_mismatch_m": float(mismatch.max()) if len(mismatch) else 0.0,
         "n_rows": int(len(t)),
+        **chatter_metrics(series, task),
+    }
+
+
+def limit_cycle_criterion() -> dict:
+    """The criterion of the ``limit_cycle`` flag, as ``metrics.json`` records it."""
+    return {
+        "max_abs_torque_step_Nm": LIMIT_CYCLE_MAX_STEP_N_M,
+        "skip_start_s": LIMIT_CYCLE_SKIP_START_S,
+        "skip_after_grasp_s": LIMIT_CYCLE_SKIP_AFTER_GRASP_S,
+    }
+
+
+def checked_steps(t: np.ndarray, task: TaskParams) -> np.ndarray:
+    """Mask (n - 1,) of the steps u(k) -> u(k+1) the limit-cycle criterion looks at: t_(k+1) after
+    the first skip window and outside [t_grasp, t_grasp + skip] (half a period of slack)."""
+    t1 = np.asarray(t, dtype=float)[1:]
+    tol = 0.5 * task.dt
+    after_start = t1 > LIMIT_CYCLE_SKIP_START_S + tol
+    near_grasp = (t1 > task.t_grasp - tol) & (
+        t1 < task.t_grasp + LIMIT_CYCLE_SKIP_AFTER_GRASP_S + tol
+    )
+    return after_start & ~near_grasp
+
+
+def chatter_metrics(series: Mapping[str, np.ndarray], task: TaskParams) -> dict:
+    """Chatter of the applied torque u per joint (N m), from the raw samples (nothing filtered).
+
+    - ``max_abs_torque_step_Nm``: max over k of abs(u(k+1) - u(k)) (N m);
+    - ``max_abs_torque_step_checked_Nm``: the same over the steps :func:`checked_steps` keeps;
+    - ``torque_total_variation_Nm_per_s``: sum over k of abs(u(k+1) - u(k)), per second of run;
+    - ``torque_sign_reversal_fraction``: the share of consecutive steps (du(k), du(k+1)) with
+      du(k) du(k+1) < 0 (1.0: the torque changes direction on every sample; a smooth torque with
+      the white torque noise of the plant gives about 0.5, so this alone does not flag chatter);
+    - ``limit_cycle``: any joint's checked maximum above ``LIMIT_CYCLE_MAX_STEP_N_M``.
+    """
+    t = np.asarray(series["t_s"], dtype=float)
+    u = np.column_stack([series[c] for c in joint_columns("u")])
+    du = np.diff(u, axis=0)
+    zeros = [0.0] * u.shape[1]
+    if len(du) == 0:
+        return {
+            "max_abs_torque_step_Nm": zeros,
+            "max_abs_torque_step_checked_Nm": zeros,
+            "torque_total_variation_Nm_per_s": zeros,
+            "torque_sign_reversal_fraction": zeros,
+            "limit_cycle": False,
+        }
+    checked = checked_steps(t, task)
+    step_checked = np.abs(du[checked]).max(axis=0) if checked.any() else np.zeros(u.shape[1])
+    reversals = (du[1:] * du[:-1]) < 0.0
+    return {
+        "max_abs_torque_step_Nm": np.abs(du).max(axis=0).tolist(),
+        "max_abs_torque_step_checked_Nm": step_checked.tolist(),
+        "torque_total_variation_Nm_per_s": (np.abs(du).sum(axis=0) / (t[-1] - t[0])).tolist(),
+        "torque_sign_reversal_fraction": reversals.mean(axis=0).tolist()
+        if len(reversals)
+        else zeros,
+        "limit_cycle": bool(step_checked.max() > LIMIT_CYCLE_MAX_STEP_N_M),
     }
 
 
@@ -81,6 +154,7 @@ def build_metrics(
         "t_end": task.t_end,
         "mg_over_2mu_N": robot.min_grip_force_N,
         "runs": dict(runs),
+        "limit_cycle_criterion": limit_cycle_criterion(),
     }
     if extra:
         doc.update(extra)

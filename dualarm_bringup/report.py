@@ -310,6 +310,16 @@ TABLE_ROWS = (
     ("max abs. error, transport (t >= t_grasp)", "rad", "max_abs_error_rad.transport", True),
     ("RMS error", "rad", "rms_error_rad", True),
     ("max abs. control torque", "N m", "max_abs_torque_Nm", True),
+    ("max abs. torque step abs(u(k+1) - u(k))", "N m", "max_abs_torque_step_Nm", True),
+    (
+        "max abs. torque step, checked (limit-cycle criterion)",
+        "N m",
+        "max_abs_torque_step_checked_Nm",
+        True,
+    ),
+    ("torque total variation", "N m/s", "torque_total_variation_Nm_per_s", True),
+    ("torque sign-reversal fraction", "", "torque_sign_reversal_fraction", True),
+    ("sample-rate limit cycle", "", "limit_cycle", False),
     ("final F1", "N", "final_forces_N.F1", False),
     ("final F2", "N", "final_forces_N.F2", False),
     ("final Fs1y", "N", "final_forces_N.Fs1y", False),
@@ -388,6 +398,22 @@ def _recording_lines(d: Path, ctrls: Sequence[str]) -> list[str]:
     return [""] + out if out else []
 
 
+def _limit_cycle_lines(metrics: Mapping) -> list[str]:
+    """The limit-cycle criterion of ``metrics.json``, in words (nothing for older files)."""
+    c = metrics.get("limit_cycle_criterion")
+    if not c:
+        return []
+    return [
+        "",
+        "*Sample-rate limit cycle*: yes when abs(u(k+1) - u(k)) > "
+        f"{fmt(c['max_abs_torque_step_Nm'])} N m on any joint, after the first "
+        f"{fmt(c['skip_start_s'] * 1e3)} ms and outside the "
+        f"{fmt(c['skip_after_grasp_s'] * 1e3)} ms after t_grasp (the 'checked' steps). A "
+        "sign-reversal fraction near 1 means the torque changes direction on every sample; the "
+        "torque noise alone gives about 0.5.",
+    ]
+
+
 def write_run_report(run: RunData) -> Path:
     """Figures into ``run.directory/figures/`` and ``run.directory/report.md``; returns the report
     path."""
@@ -431,6 +457,7 @@ def write_run_report(run: RunData) -> Path:
     )
     lines.append("")
     lines += metrics_table(m, ctrls, run.metrics_file)
+    lines += _limit_cycle_lines(m)
     lines += ["", "## Events", ""] + _events_lines({c: run.events[c] for c in ctrls})
     lines += ["", "## Figures", ""]
     for name, path in figs.items():

@@ -120,6 +120,15 @@ def closed_form_metrics(c: str) -> dict:
         "max_abs_torque_Nm": U.tolist(),
         # mismatch 1e-3 sin(t) while grasped, t in [2, 4]: |sin| is largest at t = 2
         "max_grasp_mismatch_m": 1e-3 * math.sin(2.0),
+        # u = U cos(pi t) on the grid k DT, which holds its extrema t = 0, 1, 2, 3, 4: the largest
+        # step is 2 U sin(pi DT / 2) cos(pi DT / 2) = U sin(pi DT) (around t = 0.5, 1.5, ..., clear
+        # of the skipped windows), the total variation the continuous one, 2 U per second, and the
+        # steps reverse at t = 1, 2, 3 only, of N - 1 pairs.
+        "max_abs_torque_step_Nm": (U * math.sin(math.pi * DT)).tolist(),
+        "max_abs_torque_step_checked_Nm": (U * math.sin(math.pi * DT)).tolist(),
+        "torque_total_variation_Nm_per_s": (2.0 * U).tolist(),
+        "torque_sign_reversal_fraction": [3.0 / (N - 1)] * 4,
+        "limit_cycle": False,
     }
 
 
@@ -346,6 +355,9 @@ def check_table_matches(report: Path, doc: dict, controllers) -> int:
             "max_abs_error_rad.transport",
             "rms_error_rad",
             "max_abs_torque_Nm",
+            "max_abs_torque_step_Nm",
+            "torque_total_variation_Nm_per_s",
+            "torque_sign_reversal_fraction",
         ):
             assert f"{k}[{i}]" in keys
     assert {
@@ -354,6 +366,7 @@ def check_table_matches(report: Path, doc: dict, controllers) -> int:
         "min_friction_margin_N",
         "grasp_held",
         "slip_events",
+        "limit_cycle",
     } <= keys
     return n
 
@@ -387,7 +400,8 @@ def test_closed_form_metrics_agree_with_metrics_module():
     for c in ("pi_pd", "pd"):
         got = run_metrics(synthetic_series(c), synthetic_events(c), task)
         want = closed_form_metrics(c)
-        assert compare_metrics({k: got[k] for k in want}, want, tol=1e-12) == []
+        # 1e-9 absolute: the torque metrics are differences of ~1e3 N m values (rounding ~1e-12)
+        assert compare_metrics({k: got[k] for k in want}, want, tol=1e-9) == []
 
 
 def test_report_both_controllers(tmp_path):
@@ -397,7 +411,9 @@ def test_report_both_controllers(tmp_path):
     doc = make_run(d)
     assert main([str(d)]) == 0
     report = d / "report.md"
-    assert check_table_matches(report, doc, ["pi_pd", "pd"]) == 2 * (5 * 4 + 9)
+    assert check_table_matches(report, doc, ["pi_pd", "pd"]) == 2 * (
+        9 * 4 + 10
+    )  # 9 per-joint quantities, 10 scalars
     check_figures(d, report)
     text = report.read_text()
     assert "`slip` x1 (first at 3.000 s)" in text  # the pd run's slip event

@@ -1,5 +1,6 @@
 """Issue 3 item 6: the paper's claims, reproduced by the in-process engine with the paper's
-parameters.
+parameters; issue 9: the same claims, and no sample-rate limit cycle, in ``paper_1khz`` (the
+paper's task at dt = 1 ms with the scaling factors retuned for that rate).
 
 These are the paper's (Section 3) and MODEL-NOTES' statements turned into assertions; nothing is
 tuned to pass them. The closed-chain model's grasp failure is asserted as the physics says it is,
@@ -19,23 +20,34 @@ from dualarm_bringup.engine import Components, node_overrides, run_inprocess
 from dualarm_bringup.metrics import run_metrics
 from dualarm_bringup.timeseries import joint_columns
 
-FILES = default_param_files("paper")
+#: Every claim below is asserted in each of these scenarios.
+SCENARIOS = ("paper", "paper_1khz")
+#: Scenarios whose torques must be free of a sample-rate limit cycle (metrics.chatter_metrics).
+NO_LIMIT_CYCLE = ("paper_1khz",)
 
 
-def _run(plant: str, controller: str):
-    comp = Components.from_files(FILES, node_overrides(plant, controller))
+def _run(scenario: str, plant: str, controller: str, overrides=None):
+    ov = node_overrides(plant, controller)
+    for node, values in (overrides or {}).items():
+        ov.setdefault(node, {}).update(values)
+    comp = Components.from_files(default_param_files(scenario), ov)
     res = run_inprocess(comp)
     return comp, res, run_metrics(res.series, res.events, comp.task)
 
 
-@pytest.fixture(scope="module")
-def paper():
-    return {c: _run("paper", c) for c in ("pi_pd", "pd")}
+@pytest.fixture(scope="module", params=SCENARIOS)
+def scenario(request):
+    return request.param
 
 
 @pytest.fixture(scope="module")
-def closed_chain():
-    return {c: _run("closed_chain", c) for c in ("pi_pd", "pd")}
+def paper(scenario):
+    return {c: _run(scenario, "paper", c) for c in ("pi_pd", "pd")}
+
+
+@pytest.fixture(scope="module")
+def closed_chain(scenario):
+    return {c: _run(scenario, "closed_chain", c) for c in ("pi_pd", "pd")}
 
 
 def test_paper_pi_pd_final_error_below_1e_3(paper):
@@ -120,4 +132,45 @@ def test_columns_complete(paper):
     for prefix in ("q", "q_ref", "u", "u_pd", "u_pi", "u_ff", "tau_noise", "tau_elastic"):
         for c in joint_columns(prefix):
             assert np.all(np.isfinite(res.series[c])), c
-    assert len(res.series["t_s"]) == 4001
+    assert len(res.series["t_s"]) == res_rows(paper["pi_pd"][0])
+
+
+def res_rows(comp) -> int:
+    return int(round(comp.task.t_end / comp.task.dt)) + 1
+
+
+def _max_checked_step(comp, series) -> float:
+    """Largest abs(u(k+1) - u(k)) over every joint, after the first 10 ms and outside the 10 ms
+    after t_grasp, recomputed from the series (not the metrics code)."""
+    t = series["t_s"]
+    dt, tg = comp.task.dt, comp.task.t_grasp
+    worst = 0.0
+    for c in joint_columns("u"):
+        du = np.abs(np.diff(series[c]))
+        t1 = t[1:]
+        keep = (t1 > 0.010 + dt / 2) & ~((t1 > tg - dt / 2) & (t1 < tg + 0.010 + dt / 2))
+        worst = max(worst, float(du[keep].max()))
+    return worst
+
+
+def test_no_sample_rate_limit_cycle(scenario, paper, closed_chain):
+    """Issue 9 item 3: abs(u(k+1) - u(k)) <= 60 N m on every joint, both controllers, both plant
+    models, noise on (outside the two start transients)."""
+    if scenario not in NO_LIMIT_CYCLE:
+        pytest.skip(f"{scenario}: not (yet) a limit-cycle-free scenario")
+    for runs in (paper, closed_chain):
+        for c, (comp, res, m) in runs.items():
+            step = _max_checked_step(comp, res.series)
+            assert step <= 60.0, (scenario, comp.plant_params.model, c, step)
+            assert m["limit_cycle"] is False
+            assert max(m["max_abs_torque_step_checked_Nm"]) == pytest.approx(step, rel=1e-12)
+
+
+def test_paper_gains_limit_cycle_at_1ms():
+    """The finding behind issue 9: the paper's gains at dt = 1 ms chatter at the sample rate from
+    the start (the torque reverses direction on nearly every sample, steps of hundreds of N m)."""
+    comp, res, m = _run("paper", "paper", "pi_pd", {"/**": {"dt_s": 0.001, "t_end_s": 0.5}})
+    assert comp.controller_params[0].pd_sf_de == 1.0 and comp.task.dt == 0.001
+    assert m["limit_cycle"] is True
+    assert _max_checked_step(comp, res.series) > 500.0
+    assert min(m["torque_sign_reversal_fraction"]) > 0.9, m["torque_sign_reversal_fraction"]
