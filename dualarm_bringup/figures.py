@@ -36,7 +36,7 @@ FIGURES = {
     "fig09_joint_angles": "Fig. 9: joint angles and their references",
     "fig10_tracking_errors": "Fig. 10: tracking errors, PD only vs PI+PD",
     "fig11_interaction_forces": "Fig. 11: interaction (squeeze) forces F1, F2",
-    "fig12_control_torques": "Fig. 12: control torques",
+    "fig12_control_torques": "Fig. 12: control torques, every sample, with a 50 ms zoom",
 }
 
 plt.rcParams.update(
@@ -340,76 +340,65 @@ def fig11_forces(
     return fig
 
 
-def moving_mean(x: np.ndarray, n: int) -> np.ndarray:
-    """Centred moving mean of ``x`` over ``n`` samples, same length; NaN where the window is
-    incomplete."""
-    x = np.asarray(x, dtype=float)
-    if n <= 1:
-        return x.copy()
-    out = np.full(len(x), np.nan)
-    if len(x) < n:
-        return out
-    c = np.concatenate([[0.0], np.cumsum(x)])
-    lo = n // 2
-    out[lo : lo + len(x) - n + 1] = (c[n:] - c[:-n]) / n
-    return out
-
-
-def fig12_torques(runs: Mapping, t_grasp: float | None = None, mean_window_s: float = 0.01):
-    """Control torque u (N m) per joint of every run; for PI+PD also its PD, PI and feed-forward
-    parts. Torques are drawn sample by sample (light) and as a ``mean_window_s`` moving mean
-    (bold):
-    a sample-to-sample oscillation would otherwise hide the mean course."""
-    fig, axes = _joint_grid(
-        f"Fig. 12  Control torques (light: every sample; bold: {mean_window_s * 1e3:g} ms "
-        "moving mean)",
-        "torque (N m)",
+def zoom_window(
+    t_grasp: float | None, t: np.ndarray, width_s: float = 0.05
+) -> tuple[float, float]:
+    """The default zoom of Fig. 12: ``width_s`` from 0.1 s after the grasp (the fast part of the
+    transport, where the torques are largest), or the run's middle without a grasp in the run."""
+    t0 = (
+        (t_grasp + 0.1)
+        if t_grasp is not None and t_grasp + 0.1 + width_s <= t[-1]
+        else 0.5 * (t[0] + t[-1])
     )
-    for ax, j in zip(axes, JOINT_NAMES):
+    t0 = max(float(t[0]), min(t0, float(t[-1]) - width_s))
+    return t0, t0 + width_s
+
+
+def fig12_torques(
+    runs: Mapping, t_grasp: float | None = None, zoom: tuple[float, float] | None = None
+):
+    """Control torque u (N m) per joint of every run, every sample drawn as it is (no averaging: a
+    sample-to-sample oscillation is what an actuator sees). Left: the whole run; right: a zoom of
+    about 50 ms (``zoom`` = (t0, t1) s) with a marker per sample, so the sample rate is visible."""
+    c0 = _first(runs)
+    t = runs[c0]["t_s"]
+    z0, z1 = zoom if zoom is not None else zoom_window(t_grasp, t)
+    fig, axes = plt.subplots(
+        4, 2, figsize=(12, 11), constrained_layout=True, gridspec_kw={"width_ratios": [2.2, 1]}
+    )
+    dt = float(t[1] - t[0]) if len(t) > 1 else float("nan")
+    fig.suptitle(
+        f"Fig. 12  Control torques, every sample (dt = {dt * 1e3:g} ms); right: "
+        f"{(z1 - z0) * 1e3:.0f} ms zoom, one marker per sample"
+    )
+    for row, j in enumerate(JOINT_NAMES):
+        full, zax = axes[row]
         for c in _order(runs):
             s = runs[c]
-            t = s["t_s"]
-            n = max(1, int(round(mean_window_s / (t[1] - t[0])))) if len(t) > 1 else 1
-            ax.plot(t, s[f"u_{j}"], "-", color=COLOR.get(c), lw=0.5, alpha=0.25, zorder=1)
-            ax.plot(
-                t,
-                moving_mean(s[f"u_{j}"], n),
-                STYLE.get(c, "-"),
-                color=COLOR.get(c),
-                lw=1.5,
-                zorder=3,
-                label=f"u (total), {LABEL.get(c, c)}",
+            ts, u = s["t_s"], s[f"u_{j}"]
+            full.plot(
+                ts, u, STYLE.get(c, "-"), color=COLOR.get(c), lw=0.7, label=f"u, {LABEL.get(c, c)}"
             )
+            w = (ts >= z0 - 1e-12) & (ts <= z1 + 1e-12)
+            zax.plot(ts[w], u[w], STYLE.get(c, "-"), color=COLOR.get(c), lw=0.7, marker=".", ms=3)
             if c == "pi_pd":
-                ax.plot(
-                    t,
-                    moving_mean(s[f"u_pd_{j}"], n),
-                    color="tab:olive",
-                    lw=1.0,
-                    zorder=4,
-                    label="PI+PD: PD part",
-                )
-                ax.plot(
-                    t,
-                    moving_mean(s[f"u_pi_{j}"], n),
-                    color="tab:purple",
-                    lw=1.0,
-                    zorder=4,
-                    label="PI+PD: PI part",
-                )
-                if np.any(s[f"u_ff_{j}"] != 0.0):
-                    ax.plot(
-                        t,
-                        moving_mean(s[f"u_ff_{j}"], n),
-                        color="tab:brown",
-                        lw=1.0,
-                        ls=":",
-                        zorder=4,
-                        label="PI+PD: grip feed-forward",
-                    )
-        _mark_grasp(ax, t_grasp)
-        ax.set_title(JOINT_LABEL[j])
-        ax.legend(loc="best", fontsize=7)
+                for part, col, lab in (
+                    ("u_pd", "tab:olive", "PD part"),
+                    ("u_pi", "tab:purple", "PI part"),
+                    ("u_ff", "tab:brown", "grip feed-forward"),
+                ):
+                    if part == "u_ff" and not np.any(s[f"u_ff_{j}"] != 0.0):
+                        continue
+                    full.plot(ts, s[f"{part}_{j}"], color=col, lw=0.6, label=f"PI+PD: {lab}")
+                    zax.plot(ts[w], s[f"{part}_{j}"][w], color=col, lw=0.6, marker=".", ms=2)
+        _mark_grasp(full, t_grasp)
+        full.axvspan(z0, z1, color="0.85", zorder=0)
+        full.set_title(JOINT_LABEL[j])
+        full.set_ylabel("torque (N m)")
+        zax.set_title(f"{JOINT_LABEL[j]}, {z0:.3f}-{z1:.3f} s")
+        full.legend(loc="best", fontsize=7)
+    axes[-1, 0].set_xlabel("time t (s)")
+    axes[-1, 1].set_xlabel("time t (s)")
     return fig
 
 

@@ -3,7 +3,7 @@
 # overrides what differs in its own section below (at least `joint`). Other nodes ignore these keys.
 # Documented in docs/controller.md. Doubles must be written with a decimal point (ROS 2 typing).
 #
-# The sample time is the task's dt_s (params/scenarios/paper.yaml, 0.001 s), not repeated here:
+# The sample time is the task's dt_s (params/scenarios/paper.yaml: 0.0005 s), not repeated here:
 # the PI part adds SFdu * Delta u_N once per sample, so its integral gain is SFdu/dt.
 /**:
   ros__parameters:

@@ -1,4 +1,4 @@
-"""``make bench``: wall time of the 4 s paper scenario (dt = 1 ms) per engine. Not a test.
+"""``make bench``: wall time of the 4 s paper task at dt = 1 ms (paper_1khz), per engine; no test.
 
     python -m tools.bench [--out DIR] [--repeat N] [--plant paper] [--controller pi_pd]
 
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from dualarm_bringup.orchestrator import run_ros_graph
 
-    files = default_param_files("paper")
+    files = default_param_files("paper_1khz")  # 4000 steps of 1 ms: the target's scenario
     ov = node_overrides(a.plant, a.controller)
     rows = []
     ref = None
@@ -105,7 +105,7 @@ def main(argv=None) -> int:
             "max_diff_vs_inprocess": max(r["max_diff"] for r in rows if r["engine"] == eng),
         }
     doc = {
-        "scenario": "paper",
+        "scenario": "paper_1khz",
         "plant": a.plant,
         "controller": a.controller,
         "steps": n_steps,
@@ -121,7 +121,7 @@ def main(argv=None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "bench.json").write_text(json.dumps(doc, indent=2) + "\n")
     print(
-        f"paper scenario, {a.plant}/{a.controller}, {n_steps} steps, best of {a.repeat}; target "
+        f"paper_1khz, {a.plant}/{a.controller}, {n_steps} steps, best of {a.repeat}; target "
         f"{TARGET_S:g} s"
     )
     print(

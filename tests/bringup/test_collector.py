@@ -34,7 +34,7 @@ def collector(tmp_path, ros_domain):
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
     cfg = {
-        "files": [str(f) for f in default_param_files("paper")],
+        "files": [str(f) for f in default_param_files("paper_1khz")],
         "overrides": run_overrides(
             "paper", "pd", "lockstep", node_overrides("paper", "pd", T_END_S)
         ),

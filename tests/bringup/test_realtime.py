@@ -40,7 +40,7 @@ def _overrides(t_end=None, **plant):
 
 
 def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path):
-    files = default_param_files("paper")
+    files = default_param_files("paper_1khz")  # realtime at 1 kHz: the hardware rate
     res = run_ros_graph(
         files,
         "paper",
@@ -71,7 +71,7 @@ def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path):
 def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
     """SIGSTOP one controller for 1 s of wall time: its torque is zeroed and reported, then it
     comes back; the other joints' watchdogs stay quiet."""
-    files = default_param_files("paper")
+    files = default_param_files("paper_1khz")  # realtime at 1 kHz: the hardware rate
     victim = CONTROLLER_NODES[1]
 
     def freeze(children):

@@ -23,7 +23,7 @@ from dualarm_bringup.timeseries import joint_columns
 #: Every claim below is asserted in each of these scenarios.
 SCENARIOS = ("paper", "paper_1khz")
 #: Scenarios whose torques must be free of a sample-rate limit cycle (metrics.chatter_metrics).
-NO_LIMIT_CYCLE = ("paper_1khz",)
+NO_LIMIT_CYCLE = ("paper", "paper_1khz")
 
 
 def _run(scenario: str, plant: str, controller: str, overrides=None):

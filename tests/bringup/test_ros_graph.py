@@ -30,7 +30,9 @@ from dualarm_bringup.metrics import build_metrics, compare_metrics, run_metrics
 from dualarm_bringup.timeseries import COLUMNS, read_csv
 
 BIN = Path(sys.executable).parent
-FILES = default_param_files("paper")
+# The 1 kHz scenario: the same step count as before the default went to 0.5 ms (issue 9), so the
+# graph tests keep their length; the default scenario goes through the graph in the --t-end tests.
+FILES = default_param_files("paper_1khz")
 
 
 def metrics_doc(res, comp, plant, controller, engine):
@@ -465,11 +467,13 @@ def test_cli_ros_run_writes_the_run_directory(tmp_path, ros_env, ros_domain, pro
         assert (out / f).is_file(), f
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["engine"] == "ros" and doc["plant_model"] == "paper" and doc["t_end"] == 0.3
-    assert doc["runs"]["pd"]["n_rows"] == 301
+    assert doc["dt"] == 0.0005  # the default scenario (issue 9: 2 kHz)
+    assert doc["runs"]["pd"]["n_rows"] == 601
     assert doc["runs"]["pd"]["ros"]["domain_id"] == ros_domain
     assert json.loads((out / "events_pd.json").read_text()) == []  # no grasp before 2 s
     # the same rows as the in-process engine
-    ref = run_inprocess(Components.from_files(FILES, node_overrides("paper", "pd", 0.3)))
+    default = default_param_files("paper")
+    ref = run_inprocess(Components.from_files(default, node_overrides("paper", "pd", 0.3)))
     assert_series_equal(read_csv(out / "timeseries_pd.csv"), ref.series)
     assert "results:" in stdout
 

@@ -171,8 +171,11 @@ def test_params_from_project_files():
             1.0,
             20.0,
         )
-        assert p.controller_type == "pi_pd" and p.dt == 0.001 and p.universe_points == 201
-    assert ControllerParams.from_files(FILES) == ControllerParams.default()
+        # dt is the scenario's (issue 9: 0.5 ms); the schema default stays 1 ms
+        assert p.controller_type == "pi_pd" and p.dt == 0.0005 and p.universe_points == 201
+    assert ControllerParams.from_files(FILES) == dataclasses.replace(
+        ControllerParams.default(), dt=0.0005
+    )
     assert (
         ControllerParams.from_files(FILES, overrides={"controller_type": "pd"}).controller_type
         == "pd"

@@ -168,7 +168,10 @@ TOL_RAD = (
 def _run_files() -> list[str]:
     from dualarm_msgs_util.param_files import default_param_files
 
-    return [str(p) for p in default_param_files("paper")] + [str(ROOT / "params/hardware.yaml")]
+    # the 1 kHz scenario: what a ros2_control robot runs (docs/hardware.md)
+    return [str(p) for p in default_param_files("paper_1khz")] + [
+        str(ROOT / "params/hardware.yaml")
+    ]
 
 
 def _stop(procs: dict[str, subprocess.Popen]) -> dict[str, tuple[int, str]]:

@@ -28,7 +28,7 @@ from ros_probe import Probe, joint_state, stamp_k
 ROOT = Path(__file__).resolve().parents[2]
 PARAMS = ROOT / "params"
 BIN = Path(sys.executable).parent
-DT = 0.001
+DT = 0.001  # the dt of params/scenarios/paper_1khz.yaml, the scenario of these tests
 JS = "sensor_msgs/msg/JointState"
 F64 = "std_msgs/msg/Float64MultiArray"
 
@@ -50,7 +50,7 @@ def node_cmd(node: str, *extra_files: Path, params: dict | None = None) -> list[
     for f in (
         PARAMS / "robot.yaml",
         PARAMS / own,
-        PARAMS / "scenarios" / "paper.yaml",
+        PARAMS / "scenarios" / "paper_1khz.yaml",
         *extra_files,
     ):
         cmd += ["--params-file", str(f)]
@@ -99,7 +99,7 @@ def comp():
     """The core components of the paper scenario (the nodes' values come from the same files)."""
     from dualarm_bringup.engine import Components
 
-    return Components.from_files(default_param_files("paper"))
+    return Components.from_files(default_param_files("paper_1khz"))
 
 
 # ---- trajectory
@@ -166,7 +166,7 @@ def test_each_controller_answers_a_state_and_reference_pair_stamped_like_the_sta
     files = [
         PARAMS / "robot.yaml",
         PARAMS / "controllers.yaml",
-        PARAMS / "scenarios" / "paper.yaml",
+        PARAMS / "scenarios" / "paper_1khz.yaml",
     ]
     subs = [(f"/fuzzy/{j}/command", JS) for j in JOINT_NAMES] + [
         (f"/fuzzy/{j}/terms", F64) for j in JOINT_NAMES
@@ -242,7 +242,7 @@ def test_controller_rejects_and_counts_malformed_messages_and_never_answers_them
     files = [
         PARAMS / "robot.yaml",
         PARAMS / "controllers.yaml",
-        PARAMS / "scenarios" / "paper.yaml",
+        PARAMS / "scenarios" / "paper_1khz.yaml",
     ]
     ctrl = FuzzyJointController(ControllerParams.from_files(files, node=node_name))
     ctrl.reset()
