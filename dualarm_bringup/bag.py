@@ -83,6 +83,8 @@ def graph_topics(namespace: str = "/") -> tuple[TopicSpec, ...]:
         TopicSpec(names.DISTURBANCE_TORQUES_TOPIC, js),
         TopicSpec(names.DISTURBANCE_COMPONENTS_TOPIC, fma),
         TopicSpec(names.INTERACTION_TOPIC, fma),
+        TopicSpec(names.ARM1_TIP_WRENCH_TOPIC, "geometry_msgs/msg/WrenchStamped"),
+        TopicSpec(names.ARM2_TIP_WRENCH_TOPIC, "geometry_msgs/msg/WrenchStamped"),
         TopicSpec(names.EVENTS_TOPIC, "std_msgs/msg/String", QOS_EVENTS),
         TopicSpec(names.EFFORT_COMMANDS_TOPIC, fma),
         TopicSpec(names.HARDWARE_JOINT_STATES_TOPIC, js),

@@ -422,6 +422,9 @@ class Collector:
                 mismatch=(i[6], i[7]),
                 grasped=bool(i[8] > 0.5),
                 load_pos=(i[9], i[10]),
+                Fs1z=i[11],
+                Fs2z=i[12],
+                load_z=i[13],
             )
             self.next_row = k + 1
         if self.next_row != last:

@@ -174,6 +174,9 @@ def run_inprocess(
             mismatch=inter.mismatch,
             grasped=s.grasped,
             load_pos=s.load_pos,
+            Fs1z=inter.Fs1z,
+            Fs2z=inter.Fs2z,
+            load_z=s.load_z,
         )
         if k < n:
             events.extend(event_dict(ev) for ev in plant.step(u, d.total))

@@ -9,7 +9,11 @@ Schema of ``metrics.json`` (issue 3 item 5)::
                                "Fs2y"},
                                "min_friction_margin_N", "grasp_held", "slip_events",
                                "max_abs_torque_Nm": [4],
-                               "max_grasp_mismatch_m", ...}}}
+                               "max_grasp_mismatch_m", "load_drop_m", "drop_t_s", ...}}}
+
+``grasp_held``: grasped at the end with no slip, release or drop event. ``load_drop_m``: the
+largest fall of the load below its height at the grasp (m; 0 for the planar models, whose load
+stays in the plane); ``drop_t_s``: time of the first ``drop`` event (the mujoco model), else None.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 from .timeseries import joint_columns
 
 SLIP_KINDS = ("slip", "release")
+DROP_KINDS = ("drop",)
 
 
 def _finite_or_none(x: float):
@@ -46,6 +51,10 @@ def run_metrics(
     margin = margin[np.isfinite(margin)]
     mismatch = np.hypot(series["mismatch_x_m"], series["mismatch_y_m"])[grasped]
     slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
+    drops = [ev for ev in events if ev.get("kind") in DROP_KINDS]
+    z = series["load_z_m"] if "load_z_m" in series else np.zeros(len(t))
+    z_grasped = z[transport]
+    load_drop = float(max(0.0, z_grasped[0] - z_grasped.min())) if len(z_grasped) else 0.0
     absmax = lambda a: np.abs(a).max(axis=0).tolist() if len(a) else [None] * 4  # noqa: E731
     return {
         "final_abs_error_rad": np.abs(e[-1]).tolist(),
@@ -53,11 +62,13 @@ def run_metrics(
         "rms_error_rad": np.sqrt(np.mean(e * e, axis=0)).tolist(),
         "final_forces_N": {k: float(series[f"{k}_N"][-1]) for k in ("F1", "F2", "Fs1y", "Fs2y")},
         "min_friction_margin_N": _finite_or_none(margin.min()) if len(margin) else None,
-        "grasp_held": bool(grasped[-1]) and not slips,
+        "grasp_held": bool(grasped[-1]) and not slips and not drops,
         "slip_events": len(slips),
         "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
         "max_abs_torque_Nm": np.abs(u).max(axis=0).tolist(),
         "max_grasp_mismatch_m": float(mismatch.max()) if len(mismatch) else 0.0,
+        "load_drop_m": load_drop,
+        "drop_t_s": float(drops[0]["t_s"]) if drops else None,
         "n_rows": int(len(t)),
     }
 

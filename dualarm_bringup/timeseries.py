@@ -51,6 +51,9 @@ SCALARS = (
     "load_y_m",
     "load_ref_x_m",
     "load_ref_y_m",
+    "Fs1z_N",
+    "Fs2z_N",
+    "load_z_m",
 )
 COLUMNS = ("t_s",) + tuple(f"{p}_{j}" for p in PER_JOINT for j in JOINT_NAMES) + SCALARS
 
@@ -91,8 +94,12 @@ class TimeSeriesBuilder:
         mismatch,
         grasped,
         load_pos,
+        Fs1z=0.0,
+        Fs2z=0.0,
+        load_z=0.0,
     ) -> None:
-        """Append row k. Arrays are (4,) in joint order (rad, rad/s, N m); forces N; lengths m."""
+        """Append row k. Arrays are (4,) in joint order (rad, rad/s, N m); forces N; lengths m
+        (``Fs1z``, ``Fs2z``: out-of-plane friction on the load, ``load_z``: its height)."""
         if k != len(self._rows):
             raise ValueError(f"row {k} added out of order (expected row {len(self._rows)})")
         t = k * self.task.dt
@@ -126,6 +133,9 @@ class TimeSeriesBuilder:
                 float(load_pos[1]),
                 lr[0],
                 lr[1],
+                float(Fs1z),
+                float(Fs2z),
+                float(load_z),
             ]
         )
         self._rows.append(row)

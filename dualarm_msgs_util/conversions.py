@@ -19,6 +19,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
@@ -157,6 +158,33 @@ def read_joint_state_any_order(
             raise MessageError("length", f"{f} has {len(vals)} values for {len(got)} joint names")
         out.append(a[idx])
     return tuple(out)
+
+
+# --- geometry_msgs/WrenchStamped (the tip force/torque sensors) -----------------------------
+
+
+def wrench_msg(ns: int, frame_id: str, wrench, msg: WrenchStamped | None = None) -> WrenchStamped:
+    """A WrenchStamped stamped ``ns`` in ``frame_id``; ``wrench`` (6,) = force (N), torque (N m).
+    ``msg`` is refilled when given (publishing serializes at once)."""
+    if msg is None:
+        msg = WrenchStamped()
+    msg.header.stamp = time_msg(ns)
+    msg.header.frame_id = frame_id
+    f, t = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in wrench)
+    return msg
+
+
+def read_wrench(msg: WrenchStamped, frame_id: str) -> np.ndarray:
+    """(6,) force (N), torque (N m) of a WrenchStamped; MessageError ``frame`` unless it is in
+    ``frame_id``, ``non_finite`` unless every component is finite."""
+    if msg.header.frame_id != frame_id:
+        raise MessageError("frame", f"frame_id {msg.header.frame_id!r} != expected {frame_id!r}")
+    f, t = msg.wrench.force, msg.wrench.torque
+    a = np.array([f.x, f.y, f.z, t.x, t.y, t.z], dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise MessageError("non_finite", f"non-finite wrench {a.tolist()}")
+    return a
 
 
 # --- std_msgs/Float64MultiArray with a labelled layout

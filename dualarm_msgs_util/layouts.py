@@ -32,6 +32,9 @@ INTERACTION_FIELDS = (
     "grasped",
     "load_x_m",
     "load_y_m",
+    "Fs1z_N",
+    "Fs2z_N",
+    "load_z_m",
 )
 
 #: /effort_controller/commands: JointGroupEffortController input, joint order (N m).

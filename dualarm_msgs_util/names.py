@@ -7,7 +7,7 @@ N_JOINTS = len(JOINT_NAMES)
 #: Controller types of the fuzzy controller.
 CONTROLLER_TYPES = ("pi_pd", "pd")
 #: Plant models of the simulator.
-PLANT_MODELS = ("paper", "closed_chain")
+PLANT_MODELS = ("paper", "closed_chain", "mujoco")
 #: Sim timing of the plant node: lockstep (deterministic) or realtime (wall-clock timer).
 TIMING_MODES = ("lockstep", "realtime")
 
@@ -51,6 +51,10 @@ EVENTS_TOPIC = "plant/events"
 START_TOPIC = "plant/start"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 EFFORT_COMMANDS_TOPIC = "effort_controller/commands"
+#: Simulated fingertip force/torque sensors (geometry_msgs/WrenchStamped) of arm 1 and arm 2.
+ARM1_TIP_WRENCH_TOPIC = "arm1/tip_wrench"
+ARM2_TIP_WRENCH_TOPIC = "arm2/tip_wrench"
+TIP_WRENCH_TOPICS = (ARM1_TIP_WRENCH_TOPIC, ARM2_TIP_WRENCH_TOPIC)
 
 
 def command_topic(joint: str) -> str:

@@ -43,8 +43,8 @@ class PlantState:
     m/s.
 
     ``grasped``: the load is held (forces act); ``released``: it was let go after a slip (it has
-    left
-    the plane; its position is frozen where it was released).
+    left the plane; its position is frozen where it was released). ``load_z`` (m): the height of
+    the load's centre above the arms' plane (0 except in the mujoco model, where it can fall).
     """
 
     t: float
@@ -55,6 +55,7 @@ class PlantState:
     load_vel: np.ndarray
     grasped: bool
     released: bool
+    load_z: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,8 @@ class Interaction:
     friction on the load; friction_margin = min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) (N, +inf
     when not
     grasped); mismatch (2,) m = (tip1.x - tip2.x - d1, tip1.y - tip2.y), geometric, at every
-    state."""
+    state; Fs1z, Fs2z (N) the out-of-plane friction on the load, upwards > 0 (Mg/2 each while
+    grasped in the paper and closed_chain models, Eq. 2; contact forces in the mujoco model)."""
 
     F1: float
     F2: float
@@ -72,12 +74,14 @@ class Interaction:
     Fs2y: float
     friction_margin: float
     mismatch: np.ndarray
+    Fs1z: float = 0.0
+    Fs2z: float = 0.0
 
 
 @dataclass(frozen=True)
 class Event:
     """Something the plant did at sim time t (s): kind "grasp_engaged" | "slip" | "slip_end" |
-    "release"."""
+    "release" | "drop" (mujoco)."""
 
     t: float
     kind: str
@@ -141,6 +145,7 @@ class Plant:
         self._holding = True  # friction condition currently met (slip onset detection)
         self._cache_key = None
         self._cache_val = None
+        self._wrench = np.zeros((2, 6))
         return self.state
 
     @property
@@ -175,6 +180,39 @@ class Plant:
         self._engaged = self._grasped or self._released
         self._holding = True
         self._cache_key = None
+        self._wrench = np.zeros((2, 6))
+
+    def tip_wrench(self) -> np.ndarray:
+        """(2, 6) [fx, fy, fz, tx, ty, tz]: the force (N) the load exerted on tip 1 and tip 2 and
+        its moment about the tip point (N m; 0 for these point contacts), in each tip's sensor
+        frame (``dualarm_sim.sensing``), averaged over the last control period (the RK4
+        quadrature of the stage forces, plus an engagement impulse / dt); 0 at k = 0 and while not
+        grasped."""
+        return self._wrench.copy()
+
+    def _add_stage_wrench(self, stages, h: float) -> None:
+        """Add h/6 (p1 + 2 p2 + 2 p3 + p4) / dt of the RK4 stage forces to the tip wrench.
+
+        ``stages``: four (F1, F2, Fs1y, Fs2y, theta1, theta2), theta_i = q_i1 + q_i2 the direction
+        of link 2 (the sensor frame). World forces on the tips: phi_1 = (F1, -Fs1y, -Mg/2),
+        phi_2 = (-F2, -Fs2y, -Mg/2); in the sensor frame f_s = R(theta)^T f_w.
+        """
+        w = h / (6.0 * self.dt)
+        wr = self._wrench
+        cos, sin = math.cos, math.sin
+        f0x = f0y = f1x = f1y = 0.0
+        for c, (F1, F2, Fs1y, Fs2y, th1, th2) in zip((1.0, 2.0, 2.0, 1.0), stages):
+            c1, s1, c2, s2 = cos(th1), sin(th1), cos(th2), sin(th2)
+            f0x += c * (c1 * F1 - s1 * Fs1y)
+            f0y += c * (-s1 * F1 - c1 * Fs1y)
+            f1x += c * (-c2 * F2 - s2 * Fs2y)
+            f1y += c * (s2 * F2 - c2 * Fs2y)
+        wr[0, 0] += w * f0x
+        wr[0, 1] += w * f0y
+        wr[1, 0] += w * f1x
+        wr[1, 1] += w * f1y
+        wr[0, 2] -= 6.0 * w * self._half_mg
+        wr[1, 2] -= 6.0 * w * self._half_mg
 
     def _load_now(self):
         """(x, y, vx, vy) of the load at the current state."""
@@ -205,11 +243,19 @@ class Plant:
         if self._grasped:
             F1, F2, Fs1y, Fs2y = self._forces_now(tau)
             margin = self.friction_margin(F1, F2, Fs1y, Fs2y)
+            Fsz = self._half_mg
         else:
-            F1 = F2 = Fs1y = Fs2y = 0.0
+            F1 = F2 = Fs1y = Fs2y = Fsz = 0.0
             margin = INF
         out = Interaction(
-            F1=F1, F2=F2, Fs1y=Fs1y, Fs2y=Fs2y, friction_margin=margin, mismatch=self.mismatch()
+            F1=F1,
+            F2=F2,
+            Fs1y=Fs1y,
+            Fs2y=Fs2y,
+            friction_margin=margin,
+            mismatch=self.mismatch(),
+            Fs1z=Fsz,
+            Fs2z=Fsz,
         )
         self._cache_key, self._cache_val = key, out
         return out
@@ -234,6 +280,7 @@ class Plant:
         events: list[Event] = []
         if self._grasped:
             self._check_grasp(tau, events)
+        self._wrench = np.zeros((2, 6))
         if self._grasped:
             self._integrate_grasped(tau)
         else:
@@ -348,9 +395,11 @@ class PaperPlant(Plant):
     def _integrate_grasped(self, tau) -> None:
         a0, a1 = self.arms
         t1, t2, t3, t4 = tau
-        acc0, acc1, phi_at = a0.accel, a1.accel, self._phi_at
+        acc0, acc1, phi_at, grip = a0.accel, a1.accel, self._phi_at, self._grip
+        stages = []
 
         def f(t, x):
+            stages.append(grip(t) + (x[0] + x[1], x[2] + x[3]))
             p1x, p1y, p2x, p2y = phi_at(t)
             dd1, dd2 = acc0(x[0], x[1], x[4], x[5], t1, t2, p1x, p1y)
             dd3, dd4 = acc1(x[2], x[3], x[6], x[7], t3, t4, p2x, p2y)
@@ -365,10 +414,14 @@ class PaperPlant(Plant):
             # switches); split that substep at the root so that RK4 keeps its order.
             if ax(ta)[0] * ax(tb)[0] < 0.0:
                 tk = self._root_ax(ta, tb)
-                x = _rk4_step(f, x, tk - ta, ta)
-                x = _rk4_step(f, x, tb - tk, tk)
+                for t_from, hh in ((ta, tk - ta), (tk, tb - tk)):
+                    stages.clear()
+                    x = _rk4_step(f, x, hh, t_from)
+                    self._add_stage_wrench(stages, hh)
             else:
+                stages.clear()
                 x = _rk4_step(f, x, h, ta)
+                self._add_stage_wrench(stages, h)
         self._x = x
 
     def _root_ax(self, ta: float, tb: float) -> float:
@@ -463,14 +516,18 @@ class ClosedChainPlant(Plant):
 
     def _integrate_grasped(self, tau) -> None:
         solve = self._solve
+        stages = []
 
         def f(_t, s):
-            ax, ay, _, _, _ = solve(s[0], s[1], s[2], s[3], tau)
+            ax, ay, q, _, forces = solve(s[0], s[1], s[2], s[3], tau)
+            stages.append(forces + (q[0] + q[1], q[2] + q[3]))
             return (s[2], s[3], ax, ay)
 
         p, h, t0 = self._p, self.h, self.t
         for k in range(self.params.substeps):
+            stages.clear()
             p = _rk4_step(f, p, h, t0 + k * h)
+            self._add_stage_wrench(stages, h)
         self._p = p
         self._sync_joints()
 
@@ -517,6 +574,12 @@ class ClosedChainPlant(Plant):
         ke_after = 0.5 * float(dp @ A @ dp)
         faces = np.array([[px + half, py], [px - half, py]])
         corr = faces - tips_before
+        for i in range(2):  # the impulse belongs to the period that ended here (sensor frame)
+            th = float(q_new[i][0] + q_new[i][1])
+            c, sn = math.cos(th), math.sin(th)
+            jx, jy = float(impulses[i][0]) / self.dt, float(impulses[i][1]) / self.dt
+            self._wrench[i, 0] += c * jx + sn * jy
+            self._wrench[i, 1] += -sn * jx + c * jy
         return Event(
             self.t,
             "grasp_engaged",
@@ -541,9 +604,14 @@ class ClosedChainPlant(Plant):
 
 
 def make_plant(robot: RobotParams, task: TaskParams, params: PlantParams) -> Plant:
-    """The plant of ``params.model``: "paper" -> PaperPlant, "closed_chain" -> ClosedChainPlant."""
+    """The plant of ``params.model``: "paper" -> PaperPlant, "closed_chain" -> ClosedChainPlant,
+    "mujoco" -> :class:`dualarm_sim.mujoco_plant.MujocoPlant` (imports mujoco)."""
     if params.model == "paper":
         return PaperPlant(robot, task, params)
     if params.model == "closed_chain":
         return ClosedChainPlant(robot, task, params)
-    raise ValueError(f"plant model {params.model!r}: must be one of paper, closed_chain")
+    if params.model == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant(robot, task, params)
+    raise ValueError(f"plant model {params.model!r}: must be one of paper, closed_chain, mujoco")

@@ -4,8 +4,10 @@
                --params-file params/scenarios/paper.yaml [-p timing_mode:=realtime]
 
 Publishes ``/clock`` and ``/joint_states`` (s_k, stamp t_k), ``/plant/interaction`` (row k's
-contact forces) and ``/plant/events``; subscribes to the four ``/fuzzy/<joint>/command`` and
-``/disturbance/torques``. All numerics are the core :class:`~dualarm_sim.plant.Plant`'s.
+contact forces), the tip force/torque sensors ``arm1/tip_wrench`` and ``arm2/tip_wrench`` (with
+s_k, stamp t_k: the load's force on each tip over the period that ended at t_k,
+``dualarm_sim.sensing``) and ``/plant/events``; subscribes to the four ``/fuzzy/<joint>/command``
+and ``/disturbance/torques``. All numerics are the core :class:`~dualarm_sim.plant.Plant`'s.
 
 Timing (parameter ``timing_mode``, docs/interfaces.md):
 
@@ -30,6 +32,7 @@ import sys
 import time
 
 import numpy as np
+from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -43,9 +46,12 @@ from dualarm_msgs_util.conversions import (
     labelled_msg,
     read_joint_state,
     step_of,
+    wrench_msg,
 )
 from dualarm_msgs_util.layouts import INTERACTION_FIELDS
 from dualarm_msgs_util.names import (
+    ARM1_TIP_WRENCH_TOPIC,
+    ARM2_TIP_WRENCH_TOPIC,
     CLOCK_TOPIC,
     DISTURBANCE_TORQUES_TOPIC,
     EVENTS_TOPIC,
@@ -63,6 +69,7 @@ from dualarm_msgs_util.timing import stamp_ns, step_time
 
 from .params import PLANT_NODE_SCHEMA, PlantParams
 from .plant import make_plant
+from .sensing import TIP_FRAMES, TipWrenchSensor
 
 #: Names of the sources the plant waits for in lockstep: the four joints and the disturbance.
 SOURCES = tuple(JOINT_NAMES) + ("disturbance",)
@@ -78,7 +85,9 @@ class PlantNode(GraphNode):
         v = self.values
         self.robot = RobotParams.from_values(v)
         self.task = TaskParams.from_values(v)
-        self.plant = make_plant(self.robot, self.task, PlantParams.from_values(v))
+        plant_params = PlantParams.from_values(v)
+        self.plant = make_plant(self.robot, self.task, plant_params)
+        self.sensor = TipWrenchSensor.from_params(plant_params)
         self.dt = self.task.dt
         self.n = self.task.n_steps
         self.mode = v["timing_mode"]
@@ -94,6 +103,11 @@ class PlantNode(GraphNode):
         self.pub_js = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.pub_inter = self.create_publisher(Float64MultiArray, INTERACTION_TOPIC, DATA_QOS)
         self.pub_events = self.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
+        self.pub_wrench = (
+            self.create_publisher(WrenchStamped, ARM1_TIP_WRENCH_TOPIC, DATA_QOS),
+            self.create_publisher(WrenchStamped, ARM2_TIP_WRENCH_TOPIC, DATA_QOS),
+        )
+        self._wrench_msgs = [None, None]
         self._inter_msg = None
         self.subs = []
         for j, joint in enumerate(JOINT_NAMES):
@@ -170,7 +184,7 @@ class PlantNode(GraphNode):
         """Endpoints this node sees in the graph that its own publishers/subscriptions have not
         matched."""
         out = []
-        for pub in (self.pub_js, self.pub_inter, self.pub_events):
+        for pub in (self.pub_js, self.pub_inter, self.pub_events, *self.pub_wrench):
             seen = self.count_subscribers(pub.topic_name)
             if pub.get_subscription_count() < seen:
                 out.append(
@@ -215,6 +229,10 @@ class PlantNode(GraphNode):
         if self.k % self.clock_every == 0 or self.k == self.n:
             self.pub_clock.publish(clock_msg(ns))
         self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
+        w = self.sensor.measure(self.k, self.plant.tip_wrench())
+        for i in (0, 1):
+            self._wrench_msgs[i] = wrench_msg(ns, TIP_FRAMES[i], w[i], self._wrench_msgs[i])
+            self.pub_wrench[i].publish(self._wrench_msgs[i])
         self._step_t0 = self._last_send = time.monotonic()
 
     def _publish_interaction(self, k: int, inter, s) -> None:
@@ -230,6 +248,9 @@ class PlantNode(GraphNode):
             1.0 if s.grasped else 0.0,
             s.load_pos[0],
             s.load_pos[1],
+            inter.Fs1z,
+            inter.Fs2z,
+            s.load_z,
         ]
         self._inter_msg = labelled_msg(INTERACTION_FIELDS, vals, self._inter_msg)
         self.pub_inter.publish(self._inter_msg)

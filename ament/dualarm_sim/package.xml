@@ -3,7 +3,7 @@
 <package format="3">
   <name>dualarm_sim</name>
   <version>0.1.0</version>
-  <description>Plant simulator (two planar two-link arms carrying a load between their tips: paper and closed-chain models) and disturbance injector, with their nodes.</description>
+  <description>Plant simulator (two planar two-link arms carrying a load between their tips: paper, closed-chain and MuJoCo models) and disturbance injector, with their nodes.</description>
   <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,7 @@
   <exec_depend>dualarm_model</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
