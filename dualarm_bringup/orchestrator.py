@@ -37,6 +37,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 from dualarm_msgs_util.dds import graph_env
 from dualarm_msgs_util.names import (
+    ARM1_TIP_WRENCH_TOPIC,
+    ARM2_TIP_WRENCH_TOPIC,
     COLLECTOR_NODE,
     CONTROLLER_NODES,
     DISTURBANCE_COMPONENTS_TOPIC,
@@ -124,7 +126,7 @@ def recorded_counts(timing_mode: str, n_steps: int, namespace: str = "/") -> dic
     """Messages per topic (fully qualified in ``namespace``, as the bag names them) a complete run
     publishes at least (steps 0..N; resends add more): in lockstep every data topic answers every
     state, in realtime only the plant's topics are sure."""
-    topics = [JOINT_STATES_TOPIC, INTERACTION_TOPIC]
+    topics = [JOINT_STATES_TOPIC, INTERACTION_TOPIC, ARM1_TIP_WRENCH_TOPIC, ARM2_TIP_WRENCH_TOPIC]
     if timing_mode == "lockstep":
         topics += [REFERENCE_TOPIC, DISTURBANCE_TORQUES_TOPIC, DISTURBANCE_COMPONENTS_TOPIC]
         topics += [t for j in JOINT_NAMES for t in (command_topic(j), terms_topic(j))]
@@ -146,6 +148,8 @@ def expected_graph(
         DISTURBANCE_TORQUES_TOPIC: {"pub": [DISTURBANCE_NODE], "sub": [PLANT_NODE]},
         DISTURBANCE_COMPONENTS_TOPIC: {"pub": [DISTURBANCE_NODE], "sub": []},
         INTERACTION_TOPIC: {"pub": [PLANT_NODE], "sub": []},
+        ARM1_TIP_WRENCH_TOPIC: {"pub": [PLANT_NODE], "sub": []},
+        ARM2_TIP_WRENCH_TOPIC: {"pub": [PLANT_NODE], "sub": []},
         EVENTS_TOPIC: {"pub": [PLANT_NODE], "sub": []},
         START_TOPIC: {"pub": [], "sub": [PLANT_NODE]},
     }

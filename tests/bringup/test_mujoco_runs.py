@@ -18,6 +18,8 @@ from dualarm_bringup.engine import Components, node_overrides, run_inprocess  # 
 from dualarm_bringup.metrics import run_metrics  # noqa: E402
 from dualarm_msgs_util.param_files import default_param_files  # noqa: E402
 
+FILES = default_param_files("paper")
+
 
 # ---- the default scenario and the cross-check against the closed chain ----------
 
@@ -65,3 +67,79 @@ def test_the_paper_default_grasp_slides_and_drops_in_mujoco():
     assert kinds[0] == "grasp_engaged" and "slip" in kinds and "drop" in kinds
     assert not m["grasp_held"] and m["load_drop_m"] > 1.0
     assert 2.0 < m["drop_t_s"] < 2.3
+
+
+# ---- through the ROS graph ----------
+
+
+@pytest.mark.ros
+def test_composed_mujoco_run_equals_the_inprocess_engine_and_records_the_tip_wrenches(
+    tmp_path, ros_domain
+):
+    """--composed with the mujoco model (through the grasp, the slip and the drop, t_end 2.3 s):
+    the same rows and events as the in-process engine; the bag holds arm1/tip_wrench and
+    arm2/tip_wrench for the steps 0..N (any the recorder missed are reported lost), stamped t_k,
+    in the documented frames, with the values of the plant core (replayed here from the run's
+    torques: the same plant, bit for bit)."""
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from dualarm_bringup.orchestrator import run_ros_graph
+    from dualarm_bringup.timeseries import joint_columns
+    from dualarm_sim.plant import make_plant
+
+    from test_ros_graph import assert_series_equal
+
+    ov = node_overrides("mujoco", "pi_pd", 2.3)
+    comp = Components.from_files(FILES, ov)
+    ref = run_inprocess(comp)
+    res = run_ros_graph(
+        FILES,
+        "mujoco",
+        "pi_pd",
+        tmp_path,
+        overrides=ov,
+        domain_id=ros_domain,
+        composed=True,
+        record=True,
+        progress=False,
+    )
+    assert res.info["ros"]["composed"] is True
+    assert_series_equal(res.series, ref.series)
+    kinds = [e["kind"] for e in ref.events]
+    assert res.events == ref.events and "slip" in kinds and "drop" in kinds
+
+    s = ref.series
+    u = np.column_stack([s[c] for c in joint_columns("u")])
+    d = np.column_stack([s[c] for c in joint_columns("tau_noise")]) + np.column_stack(
+        [s[c] for c in joint_columns("tau_elastic")]
+    )
+    plant = make_plant(comp.robot, comp.task, comp.plant_params)
+    want = []
+    for k in range(len(u)):
+        want.append(plant.tip_wrench())
+        if k < len(u) - 1:
+            plant.interaction(u[k], d[k])
+            plant.step(u[k], d[k])
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    got: dict[str, dict[int, np.ndarray]] = {}
+    frames: dict[str, set] = {}
+    (mcap_file,) = (tmp_path / "bag" / "pi_pd").glob("*.mcap")
+    with mcap_file.open("rb") as fh:
+        for schema, channel, msg in make_reader(fh).iter_messages():
+            if channel.topic in ("/arm1/tip_wrench", "/arm2/tip_wrench"):
+                m = ts.deserialize_cdr(msg.data, schema.name)
+                k = round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
+                f, t = m.wrench.force, m.wrench.torque
+                got.setdefault(channel.topic, {})[k] = np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+                frames.setdefault(channel.topic, set()).add(m.header.frame_id)
+    assert frames == {"/arm1/tip_wrench": {"arm1_tip"}, "/arm2/tip_wrench": {"arm2_tip"}}
+    lost = res.info["ros"]["bag_lost_messages"]  # a recorder that lags on a loaded machine says so
+    for i, topic in enumerate(("/arm1/tip_wrench", "/arm2/tip_wrench")):
+        assert set(got[topic]) <= set(range(len(u)))
+        assert len(got[topic]) + lost.get(topic, 0) == len(u)
+        assert len(got[topic]) > 0.9 * len(u)
+        for k, w in got[topic].items():
+            assert np.array_equal(w, want[k][i]), (topic, k)
+    # the readings are not vacuous: the tips pushed on the load after the grasp
+    assert max(abs(w[0]) for k, w in got["/arm1/tip_wrench"].items() if 2000 <= k < 2100) > 1.0

@@ -100,7 +100,13 @@ def graph_processes(domain: int) -> dict[int, str]:
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "plant,controller",
-    [("paper", "pi_pd"), ("paper", "pd"), ("closed_chain", "pi_pd"), ("closed_chain", "pd")],
+    [
+        ("paper", "pi_pd"),
+        ("paper", "pd"),
+        ("closed_chain", "pi_pd"),
+        ("closed_chain", "pd"),
+        ("mujoco", "pi_pd"),
+    ],
 )
 def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plant, controller):
     """The full 4 s scenario through seven node processes gives the in-process engine's metrics (to
