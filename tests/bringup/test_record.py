@@ -65,6 +65,7 @@ def publisher_main(argv) -> int:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import WrenchStamped
     from std_msgs.msg import Empty, Float64MultiArray, String
 
     from dualarm_bringup.bag import graph_topics
@@ -89,6 +90,7 @@ def publisher_main(argv) -> int:
         "std_msgs/msg/String": String,
         "std_msgs/msg/Empty": Empty,
         "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
+        "geometry_msgs/msg/WrenchStamped": WrenchStamped,
     }
     pubs = {
         t.name: node.create_publisher(classes[t.msgtype], t.name, _pub_qos(t.qos, a.depth))
@@ -118,6 +120,11 @@ def publisher_main(argv) -> int:
                     msg.effort = [float(-k)] * 4
                 elif t.msgtype == "std_msgs/msg/Float64MultiArray":
                     msg = Float64MultiArray(data=[k * DT, float(k), float(len(t.name))])
+                elif t.msgtype == "geometry_msgs/msg/WrenchStamped":
+                    msg = WrenchStamped()
+                    msg.header.stamp = stamp
+                    msg.header.frame_id = t.name.strip("/").split("/")[0] + "_tip"
+                    msg.wrench.force.x, msg.wrench.torque.z = float(k), float(-k)
                 elif t.msgtype == "std_msgs/msg/Empty":  # the start trigger, once
                     if k:
                         continue
@@ -259,6 +266,10 @@ def check_prefix(msgs: dict, topic_counts: dict | None = None) -> dict:
             for _t, m in items:
                 if topic == "/clock":
                     k = round((m.clock.sec * 1e9 + m.clock.nanosec) / 1e6)
+                elif hasattr(m, "wrench"):
+                    k = round((m.header.stamp.sec * 1e9 + m.header.stamp.nanosec) / 1e6)
+                    assert m.header.frame_id == topic.strip("/").split("/")[0] + "_tip"
+                    assert (m.wrench.force.x, m.wrench.torque.z) == (float(k), float(-k))
                 elif hasattr(m, "header"):
                     k = round((m.header.stamp.sec * 1e9 + m.header.stamp.nanosec) / 1e6)
                     assert list(m.name) == list(JOINT_NAMES)
@@ -554,7 +565,7 @@ def test_select_topics():
     from dualarm_bringup.bag import graph_topics, select_topics
 
     allt = graph_topics()
-    assert len(allt) == 19 and len({t.name for t in allt}) == 19
+    assert len(allt) == 21 and len({t.name for t in allt}) == 21
     assert select_topics(None) == allt
     assert [t.name for t in select_topics(["/clock", "/x:std_msgs/msg/String"])] == [
         "/clock",

@@ -406,6 +406,9 @@ def test_plant_node_publishes_t0_on_the_trigger_and_steps_on_the_answers(ros_env
         0.0,
         s.load_pos[0],
         s.load_pos[1],
+        i0.Fs1z,
+        i0.Fs2z,
+        s.load_z,
     ]
     assert inter["data"] == expected_inter
     plant.step(u, d)
