@@ -63,7 +63,7 @@ def feed_row(col, k: int, skip: str = "") -> None:
         "disturbance": (col._on_disturbance, labelled_msg(DISTURBANCE_FIELDS, [t] + [0.0] * 8)),
         "interaction": (
             col._on_interaction,
-            labelled_msg(INTERACTION_FIELDS, [t, 0, 0, 0, 0, np.inf, 0, 0, 0, 0, 0]),
+            labelled_msg(INTERACTION_FIELDS, [t, 0, 0, 0, 0, np.inf, 0, 0, 0, 0, 0, 0, 0, 0]),
         ),
     }
     for j, joint in enumerate(JOINT_NAMES):
