@@ -17,10 +17,11 @@ $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* a
 venv: $(STAMP)
 
 # The main job: control surfaces, then the paper scenario through the ROS graph (separate processes,
-# lockstep) for both controllers on both plant models, recorded (MCAP bags) and reported.
+# lockstep) for both controllers on every plant model (paper, closed_chain, mujoco), recorded
+# (MCAP bags) and reported.
 run: $(STAMP)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
-	$(BIN)/dualarm-run --engine ros --controller both --plant both --out $(OUT)
+	$(BIN)/dualarm-run --engine ros --controller both --plant all --out $(OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -31,7 +32,7 @@ surfaces: $(STAMP)
 # The PNGs embedded in the README (docs/figures/): from a default in-process run (bit-identical to
 # the lockstep ROS run, tests/test_ros_graph.py), so they can be regenerated in seconds.
 figures: $(STAMP)
-	$(BIN)/dualarm-run --engine inprocess --controller both --plant both --out results/figures --no-progress
+	$(BIN)/dualarm-run --engine inprocess --controller both --plant all --out results/figures --no-progress
 	$(BIN)/python -m tools.readme_figures results/figures docs/figures
 
 # Wall time of the 4 s paper scenario per engine (not a test; writes results/bench/bench.json).

@@ -256,18 +256,29 @@ def fig11_forces(
     events: Mapping | None = None,
     closed_chain: bool = False,
     t_grasp: float | None = None,
+    mujoco: bool = False,
+    weight_N: float | None = None,
 ):
-    """F1, F2 (N) with the Mg/2mu line; with ``closed_chain`` also the friction margin (N) and the
-    slip events of ``events`` ({controller: [event dicts]})."""
+    """F1, F2 (N) with the Mg/2mu line; with ``closed_chain`` (or ``mujoco``) also the friction
+    margin (N) and the slip events of ``events`` ({controller: [event dicts]}); with ``mujoco``
+    (actual contact forces) also the vertical friction Fs1z + Fs2z against the load's weight
+    ``weight_N`` and a third panel with the load's height and the drop events."""
     events = events or {}
-    n = 2 if closed_chain else 1
+    closed_chain = closed_chain or mujoco
+    n = 3 if mujoco else 2 if closed_chain else 1
     fig, axes = plt.subplots(
         n, 1, figsize=(10, 4.2 * n), sharex=True, constrained_layout=True, squeeze=False
     )
     axes = axes[:, 0]
     fig.suptitle(
         "Fig. 11  Interaction forces"
-        + (" and friction margin (closed-chain model)" if closed_chain else "")
+        + (
+            ", friction margin and load height (mujoco model: the contact forces MuJoCo computes)"
+            if mujoco
+            else " and friction margin (closed-chain model)"
+            if closed_chain
+            else ""
+        )
     )
     ax = axes[0]
     for c in _order(runs):
@@ -289,6 +300,20 @@ def fig11_forces(
             lw=1.3,
             label=f"F2 (arm 2), {LABEL.get(c, c)}",
         )
+    if mujoco:
+        for c in _order(runs):
+            s = runs[c]
+            if "Fs1z_N" in s:
+                ax.plot(
+                    s["t_s"],
+                    s["Fs1z_N"] + s["Fs2z_N"],
+                    STYLE.get(c, "-"),
+                    color="tab:green" if c == "pi_pd" else "tab:olive",
+                    lw=1.0,
+                    label=f"Fs1z + Fs2z (vertical friction), {LABEL.get(c, c)}",
+                )
+        if weight_N is not None:
+            ax.axhline(weight_N, color="tab:green", ls=":", lw=1.0, label=f"Mg = {weight_N:.2f} N")
     ax.axhline(
         mg_over_2mu, color="black", ls="-.", lw=1.0, label=f"Mg/2$\\mu$ = {mg_over_2mu:.2f} N"
     )
@@ -334,7 +359,37 @@ def fig11_forces(
                     )
         _mark_grasp(ax, t_grasp)
         ax.set_ylabel("friction margin (N)")
-        ax.set_title("friction margin $\\mu F_i - \\sqrt{F_{s,iy}^2 + (Mg/2)^2}$ (worse tip)")
+        ax.set_title(
+            "friction margin $\\mu F_i - |F_{t,i}|$ of the contact forces (worse tip)"
+            if mujoco
+            else "friction margin $\\mu F_i - \\sqrt{F_{s,iy}^2 + (Mg/2)^2}$ (worse tip)"
+        )
+        ax.legend(loc="best")
+    if mujoco:
+        ax = axes[2]
+        for c in _order(runs):
+            s = runs[c]
+            z = s["load_z_m"] if "load_z_m" in s else np.zeros(len(s["t_s"]))
+            ax.plot(
+                s["t_s"],
+                1e3 * z,
+                STYLE.get(c, "-"),
+                color=COLOR.get(c),
+                lw=1.2,
+                label=f"load height z, {LABEL.get(c, c)}",
+            )
+            for e in [e for e in events.get(c, []) if e.get("kind") == "drop"]:
+                ax.axvline(
+                    float(e["t_s"]),
+                    color=COLOR.get(c, "k"),
+                    lw=1.0,
+                    ls="--",
+                    label=f"drop at {float(e['t_s']):.3f} s, {LABEL.get(c, c)}",
+                )
+        _mark_grasp(ax, t_grasp)
+        ax.set_yscale("symlog", linthresh=1e-3)
+        ax.set_ylabel("load height z (mm)")
+        ax.set_title("height of the load's centre above the arms' plane (linear below 1 µm)")
         ax.legend(loc="best")
     axes[-1].set_xlabel("time t (s)")
     return fig
@@ -422,6 +477,7 @@ def save_all(
     events: Mapping | None = None,
     closed_chain: bool = False,
     t_grasp: float | None = None,
+    mujoco: bool = False,
 ) -> dict[str, Path]:
     """Write the six figures as ``out_dir/<name>.png``; returns {name: path} in figure order."""
     out_dir = Path(out_dir)
@@ -432,7 +488,13 @@ def save_all(
         "fig09_joint_angles": lambda: fig9_joint_angles(runs, t_grasp),
         "fig10_tracking_errors": lambda: fig10_tracking_errors(runs, t_grasp),
         "fig11_interaction_forces": lambda: fig11_forces(
-            runs, mg_over_2mu, events, closed_chain, t_grasp
+            runs,
+            mg_over_2mu,
+            events,
+            closed_chain,
+            t_grasp,
+            mujoco=mujoco,
+            weight_N=robot.load_mass * robot.g,
         ),
         "fig12_control_torques": lambda: fig12_torques(runs, t_grasp),
     }

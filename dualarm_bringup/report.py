@@ -32,7 +32,7 @@ from .figures import FIGURES, LABEL, save_all
 from .metrics import run_metrics
 from .timeseries import COLUMNS, read_csv
 
-SLIP_KINDS = ("slip", "release")
+SLIP_KINDS = ("slip", "release", "drop")
 
 
 class ReportError(RuntimeError):
@@ -319,6 +319,8 @@ TABLE_ROWS = (
     ("slip events", "", "slip_events", False),
     ("first slip", "s", "first_slip_t_s", False),
     ("max grasp mismatch", "m", "max_grasp_mismatch_m", False),
+    ("load drop below the grasp height", "m", "load_drop_m", False),
+    ("drop", "s", "drop_t_s", False),
 )
 
 
@@ -407,6 +409,7 @@ def write_run_report(run: RunData) -> Path:
         events=run.events,
         closed_chain=closed,
         t_grasp=run.task.t_grasp,
+        mujoco=run.plant_model == "mujoco",
     )
     lines = [f"# dualarm run report: `{run.plant_model}` plant model", ""]
     lines.append(
@@ -452,8 +455,8 @@ def write_parent_report(
         "## Summary",
         "",
         "| plant model | controller | max abs(e(t_end)) (rad) | F1(t_end) (N) | F2(t_end) (N) | "
-        "min friction margin (N) | grasp held | slip events |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "min friction margin (N) | grasp held | slip events | load drop (m) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for model, run in runs.items():
         for c, r in run.metrics["runs"].items():
@@ -461,7 +464,7 @@ def write_parent_report(
                 f"| {model} | {LABEL.get(c, c)} | {fmt(max(r['final_abs_error_rad']))} | "
                 f"{fmt(r['final_forces_N']['F1'])} | {fmt(r['final_forces_N']['F2'])} | "
                 f"{fmt(r.get('min_friction_margin_N'))} | {fmt(r.get('grasp_held'))} | "
-                f"{fmt(r.get('slip_events'))} |"
+                f"{fmt(r.get('slip_events'))} | {fmt(r.get('load_drop_m'))} |"
             )
     lines += ["", "## Interaction forces", ""]
     for model, rep in reports.items():

@@ -1,7 +1,7 @@
 """``dualarm-run``: run the paper scenario, through the ROS graph (default) or in-process.
 
-    dualarm-run [--engine ros|inprocess] [--controller pi_pd|pd|both] [--plant
-    paper|closed_chain|both]
+    dualarm-run [--engine ros|inprocess] [--controller pi_pd|pd|both]
+                [--plant paper|closed_chain|mujoco|all|both]
                 [--out DIR] [--scenario NAME|FILE] [--params FILE ...] [--t-end S] ...
 
 Writes, per plant model, ``metrics.json``, ``timeseries_<controller>.csv`` and
@@ -36,6 +36,10 @@ def graph_schemas() -> dict:
     return _gs()
 
 
+#: ``--plant`` values that name several models, run one after the other.
+PLANT_GROUPS = {"all": PLANT_MODELS, "both": ("paper", "closed_chain")}
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="dualarm-run",
@@ -58,9 +62,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument(
         "--plant",
-        choices=PLANT_MODELS + ("both",),
-        default="both",
-        help="plant interaction model: paper, closed_chain or both (default both)",
+        choices=PLANT_MODELS + tuple(PLANT_GROUPS),
+        default="all",
+        help="plant model: paper, closed_chain, mujoco, all (every model, the default) or both "
+        "(paper and closed_chain)",
     )
     p.add_argument(
         "--out", type=Path, default=None, help="run directory (default results/<date>-<time>)"
@@ -174,7 +179,7 @@ def summary_lines(doc: dict) -> list[str]:
     ]
     lines.append(
         f"  {'controller':<10} {'max |e(t_end)| rad':>18} {'F1(t_end) N':>12} {'F2(t_end) N':>12} "
-        f"{'min margin N':>13} {'grasp held':>10} {'slips':>6}"
+        f"{'min margin N':>13} {'grasp held':>10} {'slips':>6} {'drop m':>8}"
     )
     for c, m in doc["runs"].items():
         margin = m["min_friction_margin_N"]
@@ -182,7 +187,7 @@ def summary_lines(doc: dict) -> list[str]:
             f"  {c:<10} {max(m['final_abs_error_rad']):>18.3e} {m['final_forces_N']['F1']:>12.2f} "
             f"{m['final_forces_N']['F2']:>12.2f} "
             f"{('%.2f' % margin) if margin is not None else '-':>13} "
-            f"{str(m['grasp_held']):>10} {m['slip_events']:>6}"
+            f"{str(m['grasp_held']):>10} {m['slip_events']:>6} {m.get('load_drop_m', 0.0):>8.3g}"
         )
     return lines
 
@@ -203,7 +208,7 @@ def main(argv=None) -> int:
         check_files(files, graph_schemas())
         # Build the components once per plant model up front: every bad value is reported before
         # anything runs.
-        plants = list(PLANT_MODELS) if args.plant == "both" else [args.plant]
+        plants = list(PLANT_GROUPS.get(args.plant, (args.plant,)))
         controllers = list(CONTROLLER_TYPES) if args.controller == "both" else [args.controller]
         from dualarm_trajectory.reference import TrajectoryGenerator
 

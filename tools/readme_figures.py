@@ -2,8 +2,8 @@
 
     python -m tools.readme_figures RUN_DIR DEST_DIR
 
-RUN_DIR is a ``dualarm-run --plant both`` directory (``paper/figures``, ``closed_chain/figures``);
-each PNG lands in DEST_DIR as ``<plant>_<figure>.png``.
+RUN_DIR is a ``dualarm-run --plant all`` directory (``paper/figures``, ``closed_chain/figures``,
+``mujoco/figures``); each PNG lands in DEST_DIR as ``<plant>_<figure>.png``.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def copy_figures(run_dir: str | Path, dest: str | Path) -> list[Path]:
         pngs = sorted((run_dir / plant / "figures").glob("*.png"))
         if not pngs:
             raise FileNotFoundError(
-                f"{run_dir / plant / 'figures'}: no figures (run dualarm-run --plant both first)"
+                f"{run_dir / plant / 'figures'}: no figures (run dualarm-run --plant all first)"
             )
         for png in pngs:
             target = dest / f"{plant}_{png.name}"
