@@ -143,3 +143,35 @@ def test_composed_mujoco_run_equals_the_inprocess_engine_and_records_the_tip_wre
             assert np.array_equal(w, want[k][i]), (topic, k)
     # the readings are not vacuous: the tips pushed on the load after the grasp
     assert max(abs(w[0]) for k, w in got["/arm1/tip_wrench"].items() if 2000 <= k < 2100) > 1.0
+
+
+def test_load_drop_and_grasp_held_in_the_metrics():
+    """load_drop_m is the largest fall below the height at t_grasp (closed form of a synthetic
+    series: z = -0.5 a (t - 2.5)^2 after 2.5 s), drop_t_s the first drop event; a drop makes
+    grasp_held false even without a slip; a planar run reports 0."""
+    comp = Components.from_files(FILES, node_overrides("paper", "pi_pd", 0.1))
+    task = comp.task.__class__(**{**comp.task.__dict__, "t_end": 4.0})
+    t = np.arange(4001) * 0.001
+    z = np.where(t > 2.5, -0.5 * 3.0 * (t - 2.5) ** 2, -1e-5)
+    from dualarm_bringup.timeseries import COLUMNS
+
+    series = {c: np.zeros_like(t) for c in COLUMNS}
+    series["t_s"], series["load_z_m"] = t, z
+    series["grasped"] = (t >= 2.0).astype(float)
+    drop = [{"t_s": 2.7, "kind": "drop", "detail": {}}]
+    m = run_metrics(series, drop, task)
+    assert m["load_drop_m"] == pytest.approx(0.5 * 3.0 * 1.5**2 - 1e-5, rel=1e-12)
+    assert m["drop_t_s"] == 2.7 and m["slip_events"] == 0 and m["grasp_held"] is False
+    series["load_z_m"] = np.zeros_like(t)
+    m = run_metrics(series, [], task)
+    assert m["load_drop_m"] == 0.0 and m["drop_t_s"] is None and m["grasp_held"] is True
+
+
+def test_dualarm_run_plant_choices():
+    """--plant all (the default) runs every model, both the paper and closed-chain ones."""
+    from dualarm_bringup.run import PLANT_GROUPS, parse_args
+    from dualarm_msgs_util.names import PLANT_MODELS
+
+    assert parse_args([]).plant == "all" and PLANT_GROUPS["all"] == PLANT_MODELS
+    assert "mujoco" in PLANT_MODELS and PLANT_GROUPS["both"] == ("paper", "closed_chain")
+    assert parse_args(["--plant", "mujoco"]).plant == "mujoco"

@@ -120,6 +120,8 @@ def closed_form_metrics(c: str) -> dict:
         "max_abs_torque_Nm": U.tolist(),
         # mismatch 1e-3 sin(t) while grasped, t in [2, 4]: |sin| is largest at t = 2
         "max_grasp_mismatch_m": 1e-3 * math.sin(2.0),
+        "load_drop_m": 0.0,  # a planar model: the load stays in the plane
+        "drop_t_s": None,
         # u = U cos(pi t) on the grid k DT, which holds its extrema t = 0, 1, 2, 3, 4: the largest
         # step is 2 U sin(pi DT / 2) cos(pi DT / 2) = U sin(pi DT) (around t = 0.5, 1.5, ..., clear
         # of the skipped windows), the total variation the continuous one, 2 U per second, and the
