@@ -413,9 +413,8 @@ def test_report_both_controllers(tmp_path):
     doc = make_run(d)
     assert main([str(d)]) == 0
     report = d / "report.md"
-    assert check_table_matches(report, doc, ["pi_pd", "pd"]) == 2 * (
-        9 * 4 + 10
-    )  # 9 per-joint quantities, 10 scalars
+    # 9 per-joint quantities, 12 scalars (the load's drop and its time included)
+    assert check_table_matches(report, doc, ["pi_pd", "pd"]) == 2 * (9 * 4 + 12)
     check_figures(d, report)
     text = report.read_text()
     assert "`slip` x1 (first at 3.000 s)" in text  # the pd run's slip event
