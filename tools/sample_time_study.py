@@ -16,7 +16,7 @@ import json
 import sys
 from pathlib import Path
 
-from dualarm_msgs_util.names import CONTROLLER_TYPES, PLANT_MODELS
+from dualarm_msgs_util.names import CONTROLLER_TYPES
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.params import WILDCARD
 
@@ -24,6 +24,8 @@ from dualarm_bringup.engine import Components, node_overrides, run_inprocess
 from dualarm_bringup.metrics import run_metrics
 
 DEFAULT_DTS = (0.001, 0.0005, 0.00025, 0.000125)
+#: The study's plant models (issue 9: the paper's and the closed chain; mujoco is studied apart).
+PLANT_MODELS = ("paper", "closed_chain")
 
 
 def study(scenario: str, dts, progress=print) -> dict:
