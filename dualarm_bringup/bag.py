@@ -34,7 +34,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 from dualarm_msgs_util import names
 from dualarm_msgs_util.names import JOINT_NAMES
@@ -332,15 +332,24 @@ def bag_lost(bag: str | Path) -> dict[str, int] | None:
 
 
 def wait_for_counts(
-    bag: str | Path, want: dict[str, int], timeout_s: float = 10.0, poll_s: float = 0.1
+    bag: str | Path,
+    want: dict[str, int],
+    timeout_s: float = 10.0,
+    poll_s: float = 0.1,
+    stop: Callable[[], int] | None = None,
 ) -> dict[str, int]:
     """Wait until the bag on disk holds at least ``want[topic]`` messages of every topic, or
     ``timeout_s`` passed; returns the last counts. For a supervisor: call it after the run finished
     and before stopping the publishers, so that samples the recorder gets late (reliable DDS
-    repairs lost samples after a heartbeat period) are not lost with their writers."""
+    repairs lost samples after a heartbeat period) are not lost with their writers. ``stop()``
+    true (a Ctrl-C counted) ends the wait at once."""
     deadline = time.monotonic() + timeout_s
     while True:
         counts = bag_counts(bag)
-        if all(counts.get(t, 0) >= n for t, n in want.items()) or time.monotonic() >= deadline:
+        if (
+            all(counts.get(t, 0) >= n for t, n in want.items())
+            or time.monotonic() >= deadline
+            or (stop is not None and stop())
+        ):
             return counts
         time.sleep(poll_s)

@@ -41,6 +41,7 @@ from dualarm_msgs_util.conversions import (
     parse_joint_state_raw,
     parse_labelled_raw,
 )
+from dualarm_msgs_util.guard import PublisherGuard, guarded, load_graph_publishers
 from dualarm_msgs_util.layouts import DISTURBANCE_FIELDS, INTERACTION_FIELDS, TERMS_FIELDS
 from dualarm_msgs_util.names import (
     COLLECTOR_NODE,
@@ -140,12 +141,29 @@ class Collector:
         self.newest_state = -1
         self._progress_sent = -1
         node = self.node
-        noop = lambda _m: None  # noqa: E731 - never called: messages are taken in poll()
-        cb = (lambda fn: fn) if callbacks else (lambda fn: noop)  # noqa: E731
-        raw = lambda typ, topic, fn: (
-            node.create_subscription(typ, topic, cb(fn), DATA_QOS, raw=True),
-            fn,
-        )  # noqa: E731
+        #: Started by dualarm-run: only the graph's own publishers (dualarm_msgs_util.guard).
+        pubs = load_graph_publishers()
+        self.guard = PublisherGuard(node, pubs) if pubs is not None else None
+        self._topic_of: dict[int, str] = {}  # id(subscription) -> its topic as names gives it
+
+        def noop(_m):  # never called: messages are taken in poll()
+            pass
+
+        def sub(typ, topic, fn, qos, raw=False):
+            g = self.guard if self.guard is not None and self.guard.guards(topic) else None
+            call = noop
+            if callbacks:  # diagnostics are needed before sealing (they say who is sealed)
+                call = guarded(g, topic, fn, self._refused, topic == DIAGNOSTICS_TOPIC)
+            events = g.event_callbacks(topic) if g is not None else None
+            s = node.create_subscription(typ, topic, call, qos, raw=raw, event_callbacks=events)
+            if g is not None:
+                g.watch(topic, s)
+            self._topic_of[id(s)] = topic
+            return s, fn
+
+        def raw(typ, topic, fn):
+            return sub(typ, topic, fn, DATA_QOS, raw=True)
+
         self.data_subs = [
             raw(JointState, JOINT_STATES_TOPIC, self._on_state),
             raw(JointState, REFERENCE_TOPIC, self._on_reference),
@@ -160,16 +178,8 @@ class Collector:
                 raw(Float64MultiArray, terms_topic(joint), lambda b, j=j: self._on_terms(j, b))
             )
         self.msg_subs = [
-            (
-                node.create_subscription(String, EVENTS_TOPIC, cb(self._on_event), EVENTS_QOS),
-                self._on_event,
-            ),
-            (
-                node.create_subscription(
-                    DiagnosticArray, DIAGNOSTICS_TOPIC, cb(self._on_diagnostics), DIAGNOSTICS_QOS
-                ),
-                self._on_diagnostics,
-            ),
+            sub(String, EVENTS_TOPIC, self._on_event, EVENTS_QOS),
+            sub(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS),
         ]
         self.pub_start = node.create_publisher(Empty, START_TOPIC, START_QOS)
         self.t0 = time.monotonic()
@@ -178,6 +188,7 @@ class Collector:
         self._end_t0: float | None = None
         self._t_last_row = 0.0
         self._next_graph_check = 0.0
+        self._next_guard_check = 0.0
 
     def get_name(self) -> str:
         return COLLECTOR_NODE
@@ -196,6 +207,9 @@ class Collector:
             self._progress_sent = k
             emit(f"@@progress {k * self.dt:.6f}")
         now = time.monotonic()
+        if self.guard is not None and self.exit_request is None and now >= self._next_guard_check:
+            self._next_guard_check = now + 0.05
+            self._check_guard()
         if self.t_start is None and self.exit_request is None and now >= self._next_graph_check:
             self._next_graph_check = now + 0.02
             self._check_graph()
@@ -203,11 +217,38 @@ class Collector:
             self._end_check()
 
     def _take_all(self) -> None:
+        g = self.guard
         for subs, raw in ((self.data_subs, True), (self.msg_subs, False)):
             for sub, fn in subs:
+                topic = self._topic_of[id(sub)]
+                check = g is not None and g.guards(topic)
+                early = topic == DIAGNOSTICS_TOPIC  # needed before sealing: who is sealed
                 with sub.handle:
                     while (got := sub.handle.take_message(sub.msg_type, raw)) is not None:
-                        fn(got[0])
+                        if check and not g.admit(topic, sub, unsealed_ok=early):
+                            self._refused(topic)
+                        else:
+                            fn(got[0])
+
+    def _refused(self, topic: str) -> None:
+        self._reject(topic, MessageError("foreign", "not from a publisher of this run's graph"))
+
+    def _check_guard(self) -> bool:
+        """The guard's check, and every node's (their diagnostics); False once the run failed."""
+        failure = self.guard.check() if self.guard is not None else None
+        who = "collector"
+        if failure is None:
+            for n, d in self.diagnostics.items():
+                if d.get("foreign"):
+                    who, failure = n, d["foreign"]
+                    break
+        if failure is None:
+            return True
+        if self.exit_request is None:
+            emit(f"@@failed {who}: {failure}")
+            self.node.get_logger().error(f"{who}: {failure}")
+            self.exit_request = (EXIT_RUN_FAILED, failure)
+        return False
 
     def run(self, stop=None, period_s: float = 0.005) -> int:
         """Poll until done or failed (or a signal); the exit code."""
@@ -233,6 +274,13 @@ class Collector:
                 out.append(f"{sub.topic_name}: collector subscription not matched yet")
         if self.pub_start.get_subscription_count() < 1:
             out.append(f"{START_TOPIC}: start trigger not matched to the plant yet")
+        if self.guard is not None:
+            # every node (and the collector) holds its publishers' endpoint GIDs before the start
+            if not self.guard.sealed:
+                out.append("collector: the publishers of its subscriptions are not sealed yet")
+            for n in self.cfg.get("diagnostics_from", ()):
+                if not self.diagnostics.get(n, {}).get("sealed"):
+                    out.append(f"{n}: the publishers of its subscriptions are not sealed yet")
         # the writers' side, as each node reports it on /diagnostics: every reader the run needs
         ours = {sub.topic_name for sub, _ in self.data_subs + self.msg_subs}
         for topic, spec in self.cfg["expect"].items():
@@ -274,6 +322,7 @@ class Collector:
         k = step_index(ns, self.dt)
         if k < 0 or abs(ns - stamp_ns(k, self.dt)) > 1000:
             raise MessageError("stamp", f"stamp {ns} ns is not on the control grid")
+        self._in_run(k)
         return k
 
     def _joint_state(self, topic: str, raw, names, fields):
@@ -295,8 +344,14 @@ class Collector:
             self.js.setdefault(k, (a[0], a[1]))
             self.max_lag = max(self.max_lag, k - self.next_row)
             self.newest_state = max(self.newest_state, k)
-            if self.realtime and k >= 1:
-                self.applied.setdefault(k - 1, np.asarray(a[2], dtype=float))
+        if k is not None and k >= 1 and k - 1 >= self.next_row:
+            # s_k's effort: the torques the plant applied over [t_k-1, t_k), what row k-1 records
+            self.applied.setdefault(k - 1, np.asarray(a[2], dtype=float))
+
+    def _in_run(self, k: int) -> None:
+        """A stamp past t_end is never part of the run (MessageError 'future')."""
+        if k > self.n:
+            raise MessageError("future", f"stamp of step {k} is past the last step {self.n}")
 
     def _on_reference(self, raw) -> None:
         k, a = self._joint_state(REFERENCE_TOPIC, raw, JOINT_NAMES, ("position", "velocity"))
@@ -317,6 +372,7 @@ class Collector:
             k = int(round(v[0] / self.dt))
             if k < 0 or abs(v[0] - step_time(k, self.dt)) > 1e-9:
                 raise MessageError("stamp", f"stamp_s = {v[0]!r} is not on the control grid")
+            self._in_run(k)
         except MessageError as exc:
             self._reject(topic, exc)
             return None, None
@@ -369,7 +425,7 @@ class Collector:
             and k in self.inter
             and all(k in c for c in self.cmd)
             and all(k in t for t in self.terms)
-            and (not self.realtime or k == self.n or k in self.applied)
+            and (k == self.n or k in self.applied)
         )
 
     def missing_parts(self, k: int) -> list[str]:
@@ -383,7 +439,10 @@ class Collector:
         parts += [(command_topic(j), c) for j, c in zip(JOINT_NAMES, self.cmd)]
         parts += [(terms_topic(j), t) for j, t in zip(JOINT_NAMES, self.terms)]
         ns = self.cfg.get("namespace", "/")
-        return [resolve(topic, ns) for topic, got in parts if k not in got]
+        out = [resolve(topic, ns) for topic, got in parts if k not in got]
+        if k < self.n and k not in self.applied:
+            out.append(f"{resolve(JOINT_STATES_TOPIC, ns)} of step {k + 1} (the torques applied)")
+        return out
 
     def _rows(self, fill: bool = False) -> None:
         """Assemble rows in order while complete; ``fill`` (realtime, at the end): also the rest,
@@ -397,7 +456,20 @@ class Collector:
             q, dq = self.js.pop(k, (nan4, nan4))
             q_ref, dq_ref = self.ref.pop(k, (nan4, nan4))
             cmd = np.array([c.pop(k, np.nan) for c in self.cmd])
-            u = self.applied.pop(k, cmd) if self.realtime else cmd
+            # The row records what the plant applied (the effort of s_k+1), not what anyone sent.
+            # In lockstep the plant applies exactly the commands answering s_k, so a difference
+            # means a command from elsewhere got in: the run fails rather than record it.
+            u = self.applied.pop(k, cmd)
+            if not self.realtime and k < self.n and not np.array_equal(u, cmd):
+                got, used = ", ".join(map(repr, cmd.tolist())), ", ".join(map(repr, u.tolist()))
+                msg = (
+                    f"row {k}: the commands received ({got} N m) differ from the torques the "
+                    f"plant applied ({used} N m): a publisher from outside the graph?"
+                )
+                emit("@@failed collector: " + msg)
+                self.node.get_logger().error(msg)
+                self.exit_request = (EXIT_RUN_FAILED, msg)
+                return
             nan_terms = np.full(len(TERMS_FIELDS), np.nan)
             terms = [t.pop(k, nan_terms) for t in self.terms]
             d = self.dist.pop(k, np.full(len(DISTURBANCE_FIELDS), np.nan))
@@ -457,6 +529,8 @@ class Collector:
                 return
             self._rows(fill=True)
         elif not want <= final and not waited:
+            return
+        if not self._check_guard():
             return
         self.write_result()
         self.done = True

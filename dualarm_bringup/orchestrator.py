@@ -35,10 +35,14 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from dualarm_msgs_util import lifeline
 from dualarm_msgs_util.dds import graph_env
+from dualarm_msgs_util.guard import GRAPH_FILE_ENV
 from dualarm_msgs_util.names import (
+    CLOCK_TOPIC,
     COLLECTOR_NODE,
     CONTROLLER_NODES,
+    DIAGNOSTICS_TOPIC,
     DISTURBANCE_COMPONENTS_TOPIC,
     DISTURBANCE_NODE,
     DISTURBANCE_TORQUES_TOPIC,
@@ -160,6 +164,22 @@ def expected_graph(
     return g
 
 
+def graph_publishers(
+    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/"
+) -> dict[str, list[str]]:
+    """{fully qualified topic: [the nodes that publish it]} of every topic a node of the graph
+    subscribes to: the graph file of :mod:`dualarm_msgs_util.guard` (a publisher of any other node,
+    or a second one of a listed name, is foreign)."""
+    exp = expected_graph(record, recorded_topics, namespace)
+    pubs = {t: list(spec["pub"]) for t, spec in exp.items()}
+    pubs[resolve(START_TOPIC, namespace)] = [COLLECTOR_NODE]
+    pubs[DIAGNOSTICS_TOPIC] = list(GRAPH_NODES)
+    pubs[CLOCK_TOPIC] = [PLANT_NODE]
+    for t in recorded_topics:  # recorded, but published by nobody in a simulated run (hardware)
+        pubs.setdefault(t, [])
+    return pubs
+
+
 def node_params(
     node: str, overrides: Mapping[str, Mapping[str, Any]], schemas: Mapping
 ) -> dict[str, Any]:
@@ -230,6 +250,11 @@ class _Lines(threading.Thread):
         self.q.put((self.child.name, "@@eof"))
 
 
+def _hurried(count: int) -> None:
+    what = "killing what is left" if count > 1 else "stopping now, the recorder closes its bag"
+    print(f"dualarm-run: interrupted again: {what}", file=sys.stderr, flush=True)
+
+
 def run_ros_graph(
     files: Sequence[str | Path],
     plant_model: str,
@@ -292,6 +317,7 @@ def run_ros_graph(
     domain = default_domain_id() if domain_id is None else int(domain_id)
     env = graph_env(domain)
     env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
+    env[lifeline.PARENT_ENV] = str(os.getpid())  # every child dies with us (lifeline.install)
 
     recorded: Sequence[str] = ()
     bag_dir = out_dir / "bag" / controller
@@ -312,6 +338,12 @@ def run_ros_graph(
         "diagnostics_from": list(GRAPH_NODES),
         "timing_mode": timing_mode,
     }
+
+    graph_file = log_dir / "graph.json"
+    graph_file.write_text(
+        json.dumps(graph_publishers(record, recorded, namespace), indent=1) + "\n"
+    )
+    env[GRAPH_FILE_ENV] = str(graph_file)  # only the graph's own publishers (guard.py)
 
     children: dict[str, supervisor.Child] = {}
     node_args = {
@@ -456,25 +488,34 @@ def run_ros_graph(
     except GraphError as exc:
         failure = exc
     finally:
-        t_end_loop = time.monotonic()
-        cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
-        graph = [c for n, c in children.items() if n != RECORDER_NODE]
-        expected = recorded_counts(timing_mode, task.n_steps, namespace) if record else {}
-        if (
-            expected
-            and failure is None
-            and done_path is not None
-            and children[RECORDER_NODE].poll() is None
-        ):
-            # The publishers' queues go with them: let a lagging recorder take the tail first.
-            wait_for_counts(bag_dir, expected, timeout_s=RECORDER_CATCH_UP_S)
-        how = supervisor.stop(graph)
-        if RECORDER_NODE in children:
-            how.update(
-                supervisor.stop([children[RECORDER_NODE]], int_timeout_s=20.0, term_timeout_s=5.0)
-            )
-        if bar is not None:
-            bar.close()
+        # A Ctrl-C (or SIGTERM/SIGHUP) from here on shortens the stop instead of cutting it off.
+        with supervisor.SignalCounter(_hurried) as sigs:
+            t_end_loop = time.monotonic()
+            cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
+            graph = [c for n, c in children.items() if n != RECORDER_NODE]
+            expected = recorded_counts(timing_mode, task.n_steps, namespace) if record else {}
+            if (
+                expected
+                and failure is None
+                and done_path is not None
+                and children[RECORDER_NODE].poll() is None
+            ):
+                # The publishers' queues go with them: let a lagging recorder take the tail first.
+                wait_for_counts(bag_dir, expected, timeout_s=RECORDER_CATCH_UP_S, stop=sigs)
+            how = supervisor.stop(graph, hurry=sigs)
+            if RECORDER_NODE in children:
+                how.update(
+                    supervisor.stop(
+                        [children[RECORDER_NODE]],
+                        int_timeout_s=20.0,
+                        term_timeout_s=5.0,
+                        hurry=sigs,
+                    )
+                )
+            if bar is not None:
+                bar.close()
+        if sigs.count and failure is None:
+            raise KeyboardInterrupt
     if failure is not None:
         raise failure
     with open(done_path, "rb") as fh:

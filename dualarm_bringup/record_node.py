@@ -100,6 +100,14 @@ class Recorder:
                 ),
             )
         self._last_seq: dict[str, int] = {}
+        # Started by dualarm-run: only the graph's own publishers get into the bag.
+        from dualarm_msgs_util.guard import PublisherGuard, load_graph_publishers
+
+        pubs = load_graph_publishers()
+        self.guard = PublisherGuard(node, pubs) if pubs is not None else None
+        for spec, sub, _record in self.subs:
+            if self.guard is not None and self.guard.guards(spec.name):
+                self.guard.watch(spec.name, sub)
         from dualarm_msgs_util.conversions import (
             MessageError,
             parse_clock_raw,
@@ -114,11 +122,16 @@ class Recorder:
         """Take and write every message waiting in the subscriptions; returns how many."""
         n = 0
         write = self.bag.write
+        g = self.guard
         for spec, sub, record in self.subs:
             is_clock = spec.name == names.CLOCK_TOPIC
+            check = g is not None and g.guards(spec.name)
             with sub.handle:
                 while (got := sub.handle.take_message(sub.msg_type, True)) is not None:
                     raw, info = got
+                    # before sealing only the graph's diagnostics flow; after it, nothing foreign
+                    if check and not g.admit(spec.name, sub, unsealed_ok=True):
+                        continue  # not recorded; the guard's check fails the recorder
                     if is_clock and self.sim:
                         try:
                             self.clock_ns = max(self.clock_ns, self._parse_clock(raw))
@@ -253,12 +266,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
     for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, on_signal)
+    from dualarm_msgs_util import lifeline
     from dualarm_msgs_util.runtime import install_stack_dump
 
     install_stack_dump()
+    # Started by dualarm-run: when it dies (SIGKILL included), SIGTERM closes the bag, then
+    # SIGKILL.
+    lifeline.install(signal.SIGTERM)
 
     bag = BagWriter(args.out, topics, checkpoint_period_s=args.checkpoint_period_s)
     rec = None
+    code = 0
     t0 = time.monotonic()
     try:
         bag.open()
@@ -269,10 +287,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             flush=True,
         )
         deadline = math.inf if args.duration_s is None else t0 + args.duration_s
+        next_check = 0.0
         while stop["signal"] is None and rclpy.ok() and time.monotonic() < deadline:
             if not rec.take_all():
                 time.sleep(POLL_S)
             bag.maybe_checkpoint()
+            if rec.guard is not None and time.monotonic() >= next_check:
+                next_check = time.monotonic() + 0.05
+                failure = rec.guard.check()
+                if failure is not None:
+                    print(f"dualarm-record: error: {failure}", file=sys.stderr, flush=True)
+                    code = 1
+                    break
         if stop["signal"] is not None:
             n_drained = drain(rec, stop, idle_s=args.drain_idle_s, max_s=args.drain_max_s)
             if n_drained:
@@ -303,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"recorder: " + ", ".join(f"{t} {n}" for t, n in bag.lost.items()),
             flush=True,
         )
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -63,7 +63,16 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="plant interaction model: paper, closed_chain or both (default both)",
     )
     p.add_argument(
-        "--out", type=Path, default=None, help="run directory (default results/<date>-<time>)"
+        "--out",
+        type=Path,
+        default=None,
+        help="run directory (default results/<date>-<time>); one holding an earlier run is "
+        "refused unless --overwrite",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="--out may hold an earlier run: it is cleared first",
     )
     p.add_argument(
         "--scenario",
@@ -100,7 +109,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--domain-id",
         type=int,
         default=None,
-        help="ros engine: ROS_DOMAIN_ID (default: chosen per run)",
+        help="ros engine: ROS_DOMAIN_ID, 0..232, that must be free (default: a free one of "
+        "100..199)",
     )
     p.add_argument(
         "--namespace",
@@ -114,6 +124,61 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
+
+
+def _reach_error(exc, files, overrides) -> str:
+    """The trajectory check's error with the parameters (value and file) that put the target
+    there."""
+    from dualarm_msgs_util.names import TRAJECTORY_NODE
+    from dualarm_msgs_util.params import resolve_node_params
+
+    from .orchestrator import node_params
+
+    schemas = graph_schemas()
+    res = resolve_node_params(
+        files,
+        TRAJECTORY_NODE,
+        schemas[TRAJECTORY_NODE],
+        node_params(TRAJECTORY_NODE, overrides, schemas),
+    )
+    keys = ["link_length_m", "base_distance_m", "load_width_m"]
+    if getattr(exc, "time", None) is not None and exc.time < res.values["t_grasp_s"]:
+        keys += ["initial_joint_positions_rad", "load_initial_m", "t_grasp_s"]
+    else:
+        keys += ["load_initial_m", "load_final_m", "transport_rate_1_s2"]
+    if getattr(exc, "kind", "") == "singularity":
+        keys.append("singularity_margin_min_abs_sin")
+    else:
+        keys.append("workspace_margin_m")
+    named = "; ".join(
+        f"{k} = {res.values[k]!r} ({res.origin.get(k, 'default')})"
+        for k in keys
+        if k in res.values
+    )
+    return f"{TRAJECTORY_NODE}: reference out of reach: {exc}; set by: {named}"
+
+
+def check_options(args) -> None:
+    """Every option on its own, before anything starts (UsageError: exit 2)."""
+    from .preflight import UsageError, check_domain_id, check_positive
+
+    check_positive("--t-end", args.t_end)
+    check_positive("--real-time-factor", args.real_time_factor)
+    if args.real_time_factor is not None and args.timing != "realtime":
+        raise UsageError(
+            f"--real-time-factor {args.real_time_factor!r}: applies to --timing realtime only "
+            f"(--timing is {args.timing})"
+        )
+    if args.engine == "inprocess":
+        for opt, given in (
+            ("--composed", args.composed),
+            ("--domain-id", args.domain_id is not None),
+            ("--timing realtime", args.timing == "realtime"),
+        ):
+            if given:
+                raise UsageError(f"{opt}: applies to --engine ros only")
+    if args.domain_id is not None:
+        check_domain_id(args.domain_id)
 
 
 def _progress_bar(desc: str, t_end: float, enabled: bool):
@@ -193,32 +258,66 @@ def _interrupt(signum, _frame):
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _interrupt)
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1`: where is it stuck?
+    from dualarm_trajectory.reference import TrajectoryError, TrajectoryGenerator
+
+    from .preflight import check_out_dir, claim_domain, prepare_out_dir, run_bytes
+
     files = default_param_files(args.scenario) + list(args.params)
+    claim = None
     try:
+        check_options(args)
         args.namespace = check_namespace(args.namespace)
         check_files(files, graph_schemas())
         # Build the components once per plant model up front: every bad value is reported before
         # anything runs.
         plants = list(PLANT_MODELS) if args.plant == "both" else [args.plant]
         controllers = list(CONTROLLER_TYPES) if args.controller == "both" else [args.controller]
-        from dualarm_trajectory.reference import TrajectoryGenerator
-
         comps = {}
         for plant in plants:
             for c in controllers:
-                comp = comps[plant, c] = Components.from_files(
-                    files, node_overrides(plant, c, args.t_end)
-                )
-                TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
-    except (ParamError, ValueError) as exc:
-        print(f"dualarm-run: error: {exc}", file=sys.stderr)
+                ov = node_overrides(plant, c, args.t_end)
+                comp = comps[plant, c] = Components.from_files(files, ov)
+                try:
+                    TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
+                except TrajectoryError as exc:
+                    raise ParamError(_reach_error(exc, files, ov)) from None
+        task = comps[plants[0], controllers[0]].task
+        out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
+        need = run_bytes(task.n_steps, len(comps))
+        check_out_dir(out, overwrite=args.overwrite, need_bytes=need)
+        if args.engine == "ros":
+            from dualarm_msgs_util.dds import graph_env
+
+            claim = claim_domain(args.domain_id, graph_env)
+            args.domain_id = claim.domain
+    except (ParamError, ValueError) as exc:  # preflight's UsageError is a ValueError
+        print(f"dualarm-run: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
-    out.mkdir(parents=True, exist_ok=True)
+    except KeyboardInterrupt:
+        print("dualarm-run: interrupted before the run started", file=sys.stderr)
+        return 130
+    if task.t_end < task.t_grasp:
+        src = "--t-end" if args.t_end is not None else "t_end_s"
+        print(
+            f"dualarm-run: warning: {src} = {task.t_end:g} s ends before the grasp (t_grasp_s = "
+            f"{task.t_grasp:g} s): no transport phase, grasp_held is False and the transport "
+            "metrics are null",
+            file=sys.stderr,
+        )
+    try:
+        prepare_out_dir(out, overwrite=args.overwrite, argv=["dualarm-run", *argv])
+        return _run(args, files, plants, controllers, comps, out)
+    finally:
+        if claim is not None:
+            claim.release()
+
+
+def _run(args, files, plants, controllers, comps, out: Path) -> int:
     scenario = Path(args.scenario).stem
     summary = {}
     for plant in plants:

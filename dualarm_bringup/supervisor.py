@@ -4,7 +4,10 @@ No rclpy.
 Every child is started with ``start_new_session=True``: it leads its own process group (the PyPI
 ROS wheels re-exec the interpreter once at start-up, with the same pid, so the group id stays the
 pid), it does not get the terminal's Ctrl-C (the orchestrator decides), and a signal to the group
-reaches anything the child started. Stopping is a bounded escalation SIGINT -> SIGTERM -> SIGKILL.
+reaches anything the child started. Stopping is a bounded escalation SIGINT -> SIGTERM -> SIGKILL;
+a second Ctrl-C during the stop (:class:`SignalCounter`) skips to the next stage instead of cutting
+the stop short. When the orchestrator itself dies, even by SIGKILL, its children follow it
+(``dualarm_msgs_util.lifeline``: ``PR_SET_PDEATHSIG`` and a watchdog of the parent pid).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Sequence
+from typing import IO, Callable, Sequence
 
 
 @dataclass
@@ -130,17 +133,60 @@ def dump_stacks(children: Sequence[Child], settle_s: float = 1.0) -> None:
         time.sleep(settle_s)
 
 
+class SignalCounter:
+    """While active (a context manager; main thread only, elsewhere it does nothing), SIGINT,
+    SIGTERM and SIGHUP are counted instead of raising: a second Ctrl-C shortens a stop already
+    under way instead of cutting it off half-way (which left the recorder running).
+    ``on_signal(count)`` is called for each (to say what happens now); calling the counter returns
+    the count."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self, on_signal: Callable[[int], None] | None = None):
+        self.count = 0
+        self.on_signal = on_signal
+        self._old: dict = {}
+
+    def _handler(self, _signum, _frame) -> None:
+        self.count += 1
+        if self.on_signal is not None:
+            self.on_signal(self.count)
+
+    def __call__(self) -> int:
+        return self.count
+
+    def __enter__(self) -> "SignalCounter":
+        try:
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._handler)
+        except ValueError:  # not the main thread: signals stay as they are
+            pass
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old = {}
+
+
 def stop(
-    children: Sequence[Child], int_timeout_s: float = 3.0, term_timeout_s: float = 2.0
+    children: Sequence[Child],
+    int_timeout_s: float = 3.0,
+    term_timeout_s: float = 2.0,
+    hurry: Callable[[], int] | None = None,
 ) -> dict[str, str]:
     """Stop and reap ``children`` together: SIGINT, then SIGTERM, then SIGKILL to each still-alive
-    group,
-    each stage bounded. Returns {name: how it ended} ('exited N', 'SIGTERM', 'SIGKILL')."""
+    group, each stage bounded. Returns {name: how it ended} ('exited N', 'SIGTERM', 'SIGKILL').
+
+    hurry: how many times the user asked to hurry (a :class:`SignalCounter`); each new request
+    ends the current stage at once, so a second Ctrl-C turns SIGINT into SIGTERM (the recorder then
+    closes its bag without draining) and a third one into SIGKILL."""
     how: dict[str, str] = {}
     alive = [c for c in children if c.proc is not None]
     for c in alive:
         if c.proc.poll() is None:
             c.stopped_by_us = True
+    level = 0
     for sig, timeout, label in (
         (signal.SIGINT, int_timeout_s, "SIGINT"),
         (signal.SIGTERM, term_timeout_s, "SIGTERM"),
@@ -155,6 +201,9 @@ def stop(
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if all(c.proc.poll() is not None and not _group_alive(c.proc.pid) for c in running):
+                break
+            if hurry is not None and sig != signal.SIGKILL and hurry() > level:
+                level = hurry()
                 break
             time.sleep(0.02)
     for c in alive:

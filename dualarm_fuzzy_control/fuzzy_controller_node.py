@@ -91,6 +91,8 @@ class FuzzyControllerNode(GraphNode):
         try:
             k = step_of(msg.header.stamp, self.dt)
             q, dq = read_joint_state(msg, JOINT_NAMES, ("position", "velocity"))
+            if k > self.n:  # never answered: a stamp past t_end is not of this run
+                raise MessageError("future", f"step {k} is past the last step {self.n}")
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return
@@ -108,6 +110,8 @@ class FuzzyControllerNode(GraphNode):
         try:
             k = step_of(msg.header.stamp, self.dt)
             qr, dqr, ff = read_joint_state(msg, JOINT_NAMES)
+            if k > self.n:  # never answered: a stamp past t_end is not of this run
+                raise MessageError("future", f"step {k} is past the last step {self.n}")
         except MessageError as exc:
             self.reject(REFERENCE_TOPIC, exc)
             return

@@ -35,8 +35,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from . import lifeline
 from .conversions import MessageError, diagnostic_msg
-from .names import DIAGNOSTICS_TOPIC
+from .guard import PublisherGuard, guarded, load_graph_publishers
+from .names import CLOCK_TOPIC, DIAGNOSTICS_TOPIC
 from .params import (
     ParamError,
     ParamSpec,
@@ -62,6 +64,8 @@ _PARAM_TYPES = {
 CLEANUP_LIMIT_S = 4.0
 #: Period (s, wall time) of the check of a node's writers' matched-subscriber counts.
 MATCH_WATCH_S = 0.05
+#: Period (s, wall time) of the publisher guard's check (sealing, foreign publishers).
+GUARD_WATCH_S = 0.05
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -116,6 +120,12 @@ class GraphNode(Node):
         if ros_args and ros_args[0] != "--ros-args":
             ros_args = ["--ros-args"] + ros_args
         name = node_name_from_args(ros_args, self.DEFAULT_NAME)
+        # Started by dualarm-run: messages only from the graph's own publishers (guard.py). Made
+        # before rclpy's Node, whose TimeSource already subscribes (create_subscription below).
+        pubs = load_graph_publishers()
+        self.guard: PublisherGuard | None = (
+            PublisherGuard(self, pubs) if pubs is not None else None
+        )
         self.schema = type(self).SCHEMA
         resolved = precheck(ros_args, name, self.schema)
         # Our resolution (files in order, ``/**`` then the node's section, then ``-p``) is the one
@@ -151,6 +161,41 @@ class GraphNode(Node):
         self._match_watch = self.create_timer(
             MATCH_WATCH_S, self._watch_matches, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
+        if self.guard is not None:
+            self._guard_timer = self.create_timer(
+                GUARD_WATCH_S, self._watch_guard, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
+
+    # -- only the graph's own publishers -------------------------------------------------------
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """rclpy's, behind the node's :class:`~dualarm_msgs_util.guard.PublisherGuard` when the
+        process was started by dualarm-run (the graph file in its environment)."""
+        g = getattr(self, "guard", None)
+        # /clock: rclpy's TimeSource; no node uses ROS time for its numerics
+        if g is None or topic == CLOCK_TOPIC or not g.guards(topic):
+            return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+        if kwargs.get("event_callbacks") is None:
+            kwargs["event_callbacks"] = g.event_callbacks(topic)
+        cb = guarded(g, topic, callback, self._refused)
+        sub = super().create_subscription(msg_type, topic, cb, qos_profile, **kwargs)
+        g.watch(topic, sub)
+        return sub
+
+    def _refused(self, topic: str) -> None:
+        why = "not from a publisher of this run's graph"
+        if not self.guard.sealed:
+            why = "before the graph's publishers were sealed"
+        self.reject(topic, MessageError("foreign", why))
+
+    def _watch_guard(self) -> None:
+        g = self.guard
+        was = g.sealed
+        failure = g.check()
+        if failure is not None and self.exit_request is None:
+            self.publish_diagnostics(message=failure, final=True)
+            self.request_exit(EXIT_RUN_FAILED, failure)
+        elif g.sealed != was:
+            self.publish_diagnostics(message="sealed")
 
     # -- publishing before everything is matched
     # ------------------------------------------------------
@@ -229,10 +274,13 @@ class GraphNode(Node):
 
     def diagnostics(self) -> dict:
         """Key values of this node's status (subclasses add theirs)."""
-        return {
+        d = {
             "rejected": dict(self.rejected),
             "rejected_total": int(sum(self.rejected.values())),
         }
+        if self.guard is not None:
+            d.update(self.guard.status())
+        return d
 
     def matched_counts(self) -> dict[str, int]:
         """{topic: subscriptions matched} of this node's publishers (ROS's own topics left out)."""
@@ -300,6 +348,8 @@ class StopFlag:
         for s in (signal.SIGINT, signal.SIGTERM):
             signal.signal(s, self._handler)
         install_stack_dump()
+        # Started by dualarm-run: die with it, even when it was SIGKILLed (nothing here to save).
+        lifeline.install(signal.SIGKILL)
 
     def _handler(self, signum, _frame):
         if self.signal is not None:  # second signal: leave at once

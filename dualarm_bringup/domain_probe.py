@@ -1,0 +1,82 @@
+"""Who is on a DDS domain? A short-lived participant per domain lists the ROS nodes it discovers.
+
+    python -m dualarm_bringup.domain_probe [--wait-s S] DOMAIN [DOMAIN ...]
+
+Prints one JSON object ``{"<domain>": ["/ns/node", ...], ...}`` on stdout. The orchestrator (which
+does not import rclpy) runs it before it starts a graph, so that a run never shares its domain with
+another graph (:func:`dualarm_bringup.orchestrator.claim_domain`). Discovery is localhost-only
+with the graph's transport (the caller's environment, :func:`dualarm_msgs_util.dds.graph_env`).
+
+A new participant announces itself at once and the others answer it directly, so a graph already
+on the domain shows up within a few hundred ms on localhost; ``--wait-s`` (default
+:data:`WAIT_S`) is the time the probe listens, and it returns early once every domain showed a
+node.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+__all__ = ["WAIT_S", "main", "probe"]
+
+#: How long the probe listens for participants (s).
+WAIT_S = 1.5
+
+
+def probe(domains, wait_s: float = WAIT_S) -> dict[int, list[str]]:
+    """{domain: sorted node names seen} after listening ``wait_s`` on every domain at once."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    ctxs, nodes = {}, {}
+    try:
+        for d in domains:
+            ctx = ctxs[d] = Context()
+            rclpy.init(
+                args=[],
+                context=ctx,
+                domain_id=int(d),
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
+            nodes[d] = Node(
+                "_dualarm_domain_probe",
+                context=ctx,
+                start_parameter_services=False,
+                enable_rosout=False,
+            )
+        seen: dict[int, list[str]] = {}
+        deadline = time.monotonic() + wait_s
+        while True:
+            for d, n in nodes.items():
+                names = sorted(
+                    f"{ns.rstrip('/')}/{name}"
+                    for name, ns in n.get_node_names_and_namespaces()
+                    if name != "_dualarm_domain_probe"
+                )
+                seen[d] = names
+            if time.monotonic() >= deadline or all(seen.values()):
+                return seen
+            time.sleep(0.05)
+    finally:
+        for d, n in nodes.items():
+            n.destroy_node()
+        for ctx in ctxs.values():
+            rclpy.try_shutdown(context=ctx)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="domain_probe", description=__doc__.split("\n\n")[0])
+    p.add_argument("domains", type=int, nargs="+")
+    p.add_argument("--wait-s", type=float, default=WAIT_S)
+    args = p.parse_args(argv)
+    print(json.dumps({str(d): v for d, v in probe(args.domains, args.wait_s).items()}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

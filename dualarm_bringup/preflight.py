@@ -1,0 +1,300 @@
+"""What ``dualarm-run`` checks before anything starts: the run directory, the domain, the options.
+
+Every check raises :class:`UsageError` with one line naming the option (or file), the key and the
+value; ``dualarm-run`` prints it and exits 2 before any process is started or any file written.
+No rclpy (the domain probe is a subprocess, :mod:`dualarm_bringup.domain_probe`).
+
+Run directory (``--out``):
+
+* a directory that holds an earlier run (:data:`RUN_MARKERS`) is refused unless ``--overwrite``,
+  which clears it first; a non-empty directory that is *not* a run directory is refused even with
+  ``--overwrite`` (clearing it could delete someone's files);
+* ``--out`` that is a file, or lies under a file, where a directory cannot be created or written
+  (no permission, read-only file system), or on a file system with less free space than the run
+  needs (:func:`run_bytes`), is refused.
+
+Domain (``--domain-id``): 0..232 (Fast DDS's ports 7400 + 250 d + offsets must stay below 65536),
+its discovery ports must be open-able, no other dualarm-run may hold it (a lock file per domain,
+held for the whole run) and no participant may be on it (:func:`claim_domain`).
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import math
+import os
+import random
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Iterable, Sequence
+
+__all__ = [
+    "DOMAIN_MAX",
+    "RUN_MARKERS",
+    "DomainClaim",
+    "UsageError",
+    "check_domain_id",
+    "check_out_dir",
+    "check_positive",
+    "claim_domain",
+    "fastdds_ports",
+    "prepare_out_dir",
+    "run_bytes",
+]
+
+#: Largest domain id Fast DDS accepts: its highest port, 7400 + 250 d + 11 + 2 p, must fit 16 bits.
+DOMAIN_MAX = 232
+#: Files or folders that mark a directory as a dualarm run directory.
+RUN_MARKERS = ("run.json", "metrics.json", "summary.json", "report.md", "logs", "bag")
+#: Bytes a run writes per control step and controller, measured (time series CSV ~1.4 kB, bag
+#: ~2.4 kB, logs), doubled for headroom.
+BYTES_PER_STEP = 8 * 1024
+
+
+class UsageError(ValueError):
+    """A bad option value or unusable path: one line, exit 2, before anything starts."""
+
+
+def check_positive(option: str, value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{option} {value!r}: must be a finite number > 0")
+
+
+# ---- run directory -----------------------------------------------------------------------------
+
+
+def _is_run_dir(path: Path) -> list[str]:
+    return [m for m in RUN_MARKERS if (path / m).exists()] + sorted(
+        p.name for p in path.glob("timeseries_*.csv")
+    )
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def run_bytes(n_steps: int, n_runs: int) -> int:
+    """Disk space (bytes), about, that ``n_runs`` runs (controller x plant) of ``n_steps`` need."""
+    return int(BYTES_PER_STEP * (n_steps + 1) * n_runs + 16 * 2**20)
+
+
+def check_out_dir(out: Path, *, overwrite: bool = False, need_bytes: int = 0) -> None:
+    """UsageError unless ``out`` can become this run's directory (see the module docstring)."""
+    out = Path(out)
+    opt = f"--out {out}"
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{opt}: is a file, not a directory")
+    base = _nearest_existing(out.absolute())
+    if not base.is_dir():
+        raise UsageError(f"{opt}: {base} is a file, not a directory")
+    if out.is_dir():
+        try:
+            entries = [p.name for p in out.iterdir()]
+        except OSError as exc:
+            raise UsageError(f"{opt}: cannot list it: {exc.strerror}") from None
+        if entries:
+            markers = _is_run_dir(out)
+            if not markers:
+                raise UsageError(
+                    f"{opt}: not empty and not a dualarm run directory ({len(entries)} entries, "
+                    f"e.g. {sorted(entries)[0]!r}); choose another --out"
+                )
+            if not overwrite:
+                raise UsageError(
+                    f"{opt}: holds an earlier run ({', '.join(markers[:3])}); give --overwrite to "
+                    "replace it, or choose another --out"
+                )
+    # Can we create and write there? (Root passes every permission check, so try it for real.)
+    probe_dir = out if out.is_dir() else base
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".dualarm-write-test-", dir=probe_dir)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        why = {
+            errno.EACCES: "no permission to write",
+            errno.EPERM: "no permission to write",
+            errno.EROFS: "read-only file system",
+            errno.ENOSPC: "no space left",
+        }.get(exc.errno, exc.strerror)
+        raise UsageError(f"{opt}: cannot write in {probe_dir}: {why}") from None
+    if need_bytes:
+        free = shutil.disk_usage(probe_dir).free
+        if free < need_bytes:
+            raise UsageError(
+                f"{opt}: {free / 2**20:.1f} MiB free on its file system, the run needs about "
+                f"{need_bytes / 2**20:.0f} MiB"
+            )
+
+
+def prepare_out_dir(out: Path, *, overwrite: bool, argv: Sequence[str]) -> None:
+    """Create ``out`` (cleared first when it holds an earlier run and ``overwrite``) and mark it
+    as a run directory (``run.json``: command line, start time, pid). After
+    :func:`check_out_dir`."""
+    out = Path(out)
+    if out.is_dir() and overwrite and _is_run_dir(out):
+        for p in out.iterdir():
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "run.json").write_text(
+        json.dumps(
+            {
+                "argv": list(argv),
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "pid": os.getpid(),
+            },
+            indent=1,
+        )
+        + "\n"
+    )
+
+
+# ---- domain ------------------------------------------------------------------------------------
+
+
+def fastdds_ports(domain: int) -> dict[str, int]:
+    """Fast DDS's well-known ports of ``domain`` (RTPS defaults: PB 7400, DG 250, d0 0, d1 10,
+    d2 1, d3 11; participant 0 for the unicast ones)."""
+    base = 7400 + 250 * int(domain)
+    return {
+        "discovery multicast": base,
+        "user multicast": base + 1,
+        "discovery unicast": base + 10,
+        "user unicast": base + 11,
+    }
+
+
+def _can_bind_udp(port: int) -> str | None:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.setsockopt(
+            socket.SOL_SOCKET, socket.SO_REUSEADDR, 1
+        )  # Fast DDS shares the multicast ports so
+        s.bind(("127.0.0.1", port))
+        return None
+    except OSError as exc:
+        return exc.strerror
+    finally:
+        s.close()
+
+
+def check_domain_id(domain: int, option: str = "--domain-id") -> None:
+    """0..:data:`DOMAIN_MAX` and its discovery ports can be opened (UsageError otherwise)."""
+    if isinstance(domain, bool) or not isinstance(domain, int) or not 0 <= domain <= DOMAIN_MAX:
+        raise UsageError(
+            f"{option} {domain!r}: must be an integer 0..{DOMAIN_MAX} (Fast DDS opens UDP ports "
+            f"7400 + 250 x id and up; above {DOMAIN_MAX} they pass 65535)"
+        )
+    for what, port in fastdds_ports(domain).items():
+        if "multicast" in what:
+            err = _can_bind_udp(port)
+            if err:
+                raise UsageError(
+                    f"{option} {domain}: Fast DDS cannot open its {what} port {port}: {err}"
+                )
+
+
+class DomainClaim:
+    """A domain held by this run: the lock file stays locked (flock) until :meth:`release`."""
+
+    def __init__(self, domain: int, fh):
+        self.domain, self._fh = domain, fh
+
+    def release(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+def _lock_path(domain: int) -> Path:
+    d = Path(tempfile.gettempdir()) / "dualarm-domains"
+    d.mkdir(exist_ok=True)
+    return d / f"{domain}.lock"
+
+
+def _try_lock(domain: int):
+    fh = open(_lock_path(domain), "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.seek(0)
+        holder = fh.read().strip()
+        fh.close()
+        return None, holder
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"{os.getpid()}\n")
+    fh.flush()
+    return fh, None
+
+
+def probe_domain(domain: int, env: dict, wait_s: float | None = None) -> list[str]:
+    """ROS nodes seen on ``domain`` (a probe subprocess with the graph's environment)."""
+    cmd = [sys.executable, "-m", "dualarm_bringup.domain_probe", str(domain)]
+    if wait_s is not None:
+        cmd += ["--wait-s", str(wait_s)]
+    env = dict(env, ROS_DOMAIN_ID=str(domain))
+    r = subprocess.run(
+        cmd, env=env, capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL
+    )
+    if r.returncode != 0:
+        raise RuntimeError(
+            f"domain probe failed ({r.returncode}): {r.stderr.strip().splitlines()[-1:]}"
+        )
+    return json.loads(r.stdout.strip().splitlines()[-1])[str(domain)]
+
+
+def claim_domain(
+    domain: int | None,
+    env_for,
+    candidates: Iterable[int] = range(100, 200),
+    wait_s: float | None = None,
+) -> DomainClaim:
+    """Hold a free domain for this run: ``domain`` (UsageError when another dualarm-run holds it or
+    any participant is on it) or, when None, the first free one of ``candidates`` (shuffled).
+    ``env_for(d)`` is the graph environment of domain d (the probe discovers as the graph will)."""
+    if domain is not None:
+        check_domain_id(domain)
+        fh, holder = _try_lock(domain)
+        if fh is None:
+            raise UsageError(
+                f"--domain-id {domain}: in use by another dualarm-run (pid {holder or '?'})"
+            )
+        seen = probe_domain(domain, env_for(domain), wait_s)
+        if seen:
+            fh.close()
+            raise UsageError(
+                f"--domain-id {domain}: not free, {len(seen)} ROS nodes are on it "
+                f"({', '.join(seen[:4])}{', ...' if len(seen) > 4 else ''}); choose another id"
+            )
+        return DomainClaim(domain, fh)
+    cands = list(candidates)
+    random.shuffle(cands)
+    tried = []
+    for d in cands:
+        fh, _ = _try_lock(d)
+        if fh is None:
+            continue
+        if not probe_domain(d, env_for(d), wait_s):
+            return DomainClaim(d, fh)
+        fh.close()
+        tried.append(d)
+        if len(tried) >= 8:
+            break
+    raise UsageError(
+        f"--domain-id: no free domain found (tried {', '.join(map(str, tried)) or 'none'}); "
+        "give one with --domain-id"
+    )
