@@ -262,7 +262,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _interrupt)
-    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1`: where is it stuck?
+    # `kill -USR1`: where is it stuck? (to the real stderr, whatever sys.stderr is now)
+    faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)
     from dualarm_trajectory.reference import TrajectoryError, TrajectoryGenerator
 
     from .preflight import check_out_dir, claim_domain, prepare_out_dir, run_bytes

@@ -57,6 +57,8 @@ OUR_PROGRAMS = (
     "dualarm_fuzzy_control.fuzzy_controller_node",
     "dualarm_hardware.effort_bridge_node",
     "ros_probe.py",
+    "intruder.py",
+    "dualarm_bringup.domain_probe",
 )
 
 # ---- domain ids
@@ -227,7 +229,11 @@ PROCESS_MODULES = {
 
 
 def pytest_collection_modifyitems(config, items):
+    # Long fault-injection cases and the soak run only when asked for (`make soak`: -m soak).
+    soak = "soak" in (config.option.markexpr or "")
     for item in items:
+        if item.get_closest_marker("soak") is not None and not soak:
+            item.add_marker(pytest.mark.skip(reason="soak case: make soak"))
         uses_ros = (
             item.get_closest_marker("ros") is not None
             or item.module.__name__.split(".")[-1] in PROCESS_MODULES

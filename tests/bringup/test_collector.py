@@ -57,8 +57,9 @@ def feed_row(col, k: int, skip: str = "") -> None:
     dt = col.dt
     ns, t = stamp_ns(k, dt), step_time(k, dt)
     q = np.full(4, 0.1 * k)
+    applied = np.full(4, 1.0 if k else 0.0)  # s_k's effort: the commands of row k-1 (1.0 N m)
     msgs = {
-        "state": (col._on_state, joint_state_msg(ns, JOINT_NAMES, q, q, q)),
+        "state": (col._on_state, joint_state_msg(ns, JOINT_NAMES, q, q, applied)),
         "reference": (col._on_reference, joint_state_msg(ns, JOINT_NAMES, q, q, q)),
         "disturbance": (col._on_disturbance, labelled_msg(DISTURBANCE_FIELDS, [t] + [0.0] * 8)),
         "interaction": (
@@ -99,6 +100,29 @@ def test_every_row_complete_ends_the_run_with_the_result(collector):
     with open(collector.cfg["result"], "rb") as fh:
         res = pickle.load(fh)
     assert len(res["series"]["t_s"]) == collector.n + 1 == 6
+
+
+def test_a_command_the_plant_did_not_apply_fails_the_run_instead_of_being_recorded(collector):
+    """Issue 11: the collector records what the plant applied (the effort of s_k+1), and a
+    command that differs from it (a foreign publisher's that got in) fails the run."""
+    for k in range(collector.n + 1):
+        feed_row(collector, k)
+        if k == 2:  # a second, different answer to s_2 arriving first
+            collector.cmd[1][3] = 1000.0
+    collector._on_event(
+        event_msg(step_time(collector.n, collector.dt), "run_complete", {"steps": collector.n})
+    )
+    (code, msg), _took = poll_until_exit(collector)
+    assert code == EXIT_RUN_FAILED
+    assert msg.startswith("row 3: the commands received (1.0, 1000.0, 1.0, 1.0 N m) differ"), msg
+    assert collector.next_row == 3
+
+
+def test_stamps_past_t_end_are_rejected_and_counted(collector):
+    ns = stamp_ns(collector.n + 100, collector.dt)
+    z = [0.0] * 4
+    collector._on_state(serialize_message(joint_state_msg(ns, JOINT_NAMES, z, z, z)))
+    assert collector.js == {} and collector.rejected == {"/joint_states: future": 1}
 
 
 def test_a_row_that_lost_a_message_fails_the_run_naming_row_and_topic(collector):
