@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results/latest
 
-.PHONY: run test bench surfaces figures clean venv
+.PHONY: run test soak bench surfaces figures clean venv
 
 # Editable installs copy the ament layout and params/ into the venv (setup.py), so a change there reinstalls.
 $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* ament/resource_index/packages/* params/*.yaml params/scenarios/*.yaml)
@@ -16,14 +16,22 @@ $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* a
 
 venv: $(STAMP)
 
-# The main job: control surfaces, then the paper scenario through the ROS graph (separate processes,
-# lockstep) for both controllers on both plant models, recorded (MCAP bags) and reported.
+# The main job: the paper scenario through the ROS graph (separate processes, lockstep) for both
+# controllers on both plant models, recorded (MCAP bags) and reported, then the control surfaces.
+# $(OUT) is overwritten on purpose (--overwrite: an earlier run there is cleared first).
 run: $(STAMP)
+	$(BIN)/dualarm-run --engine ros --controller both --plant both --out $(OUT) --overwrite
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
-	$(BIN)/dualarm-run --engine ros --controller both --plant both --out $(OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The long fault-injection cases (every garbage mode, separate and composed), then the memory
+# benchmark: 10 min of sim time per mode, RSS growth of every process after the first minute
+# (not a test; writes results/soak/soak.json).
+soak: $(STAMP)
+	$(BIN)/python -m pytest -q -m soak
+	$(BIN)/python -m tools.soak --t-end 600 --out results/soak
 
 surfaces: $(STAMP)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
@@ -31,7 +39,7 @@ surfaces: $(STAMP)
 # The PNGs embedded in the README (docs/figures/): from a default in-process run (bit-identical to
 # the lockstep ROS run, tests/test_ros_graph.py), so they can be regenerated in seconds.
 figures: $(STAMP)
-	$(BIN)/dualarm-run --engine inprocess --controller both --plant both --out results/figures --no-progress
+	$(BIN)/dualarm-run --engine inprocess --controller both --plant both --out results/figures --overwrite --no-progress
 	$(BIN)/python -m tools.readme_figures results/figures docs/figures
 
 # Wall time of the 4 s paper scenario per engine (not a test; writes results/bench/bench.json).

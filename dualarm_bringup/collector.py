@@ -65,7 +65,7 @@ from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
 from dualarm_msgs_util.timing import stamp_ns, step_index, step_time
 
 from .schemas import graph_schemas
-from .timeseries import TimeSeriesBuilder
+from .timeseries import CsvRowSink, TimeSeriesBuilder
 
 #: Event kinds of the node layer that are reported in ``info``, not in the run's event list.
 NODE_REPORT_KINDS = ("run_complete", "lockstep_timeout")
@@ -116,7 +116,9 @@ class Collector:
         self.cfg = dict(cfg)
         self.robot, self.task = robot_task(cfg["files"], cfg.get("overrides"))
         self.dt, self.n = self.task.dt, self.task.n_steps
-        self.builder = TimeSeriesBuilder(self.robot, self.task)
+        # Rows go to the CSV as they are assembled (flat memory), when the config names one.
+        self.sink = CsvRowSink(cfg["series_csv"]) if cfg.get("series_csv") else None
+        self.builder = TimeSeriesBuilder(self.robot, self.task, sink=self.sink)
         self.exit_request: tuple[int, str] | None = None
         self.done = False
         self.rejected: dict[str, int] = {}
@@ -551,7 +553,16 @@ class Collector:
             "incomplete_rows": self.filled_rows,
             "collector_max_lag_steps": self.max_lag,
         }
-        return {"series": self.builder.finish(), "events": self.events, "info": info}
+        series = self.builder.finish()
+        if self.sink is not None:
+            self.sink.close(complete=True)
+            return {
+                "series": None,
+                "series_csv": str(self.sink.path),
+                "events": self.events,
+                "info": info,
+            }
+        return {"series": series, "events": self.events, "info": info}
 
     def write_result(self) -> None:
         path = Path(self.cfg["result"])
@@ -563,6 +574,8 @@ class Collector:
         emit(f"@@done {path}")
 
     def destroy(self) -> None:
+        if self.sink is not None:
+            self.sink.close(complete=False)  # a run that did not finish leaves only <csv>.part
         self.node.destroy_node()
 
 

@@ -110,10 +110,12 @@ class EngineResult:
     """One controller's run: the time series ({column: array}), plant events (dicts), wall time
     (s)."""
 
-    series: dict[str, np.ndarray]
+    series: dict[str, np.ndarray] | None
     events: list[dict]
     wall_s: float
     info: dict = field(default_factory=dict)
+    #: The time-series CSV the run streamed its rows to (ROS engine), else None.
+    series_path: Path | None = None
 
 
 def event_dict(ev) -> dict:

@@ -22,7 +22,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from .timeseries import joint_columns
+from .timeseries import COLUMNS, iter_csv_blocks, joint_columns
 
 SLIP_KINDS = ("slip", "release")
 
@@ -31,35 +31,106 @@ def _finite_or_none(x: float):
     return float(x) if math.isfinite(x) else None
 
 
+class RowMetrics:
+    """The metrics of one run, accumulated row by row (memory independent of the run's length):
+    the in-process series, the ROS run's streamed CSV and any CSV give the same numbers to the last
+    bit. ``columns``: the column names of the rows :meth:`add` gets (default: the CSV's)."""
+
+    def __init__(self, task: TaskParams, columns: Sequence[str] = COLUMNS):
+        idx = {c: i for i, c in enumerate(columns)}
+        self._t, self._g = idx["t_s"], idx["grasped"]
+        self._e = [idx[c] for c in joint_columns("e")]
+        self._u = [idx[c] for c in joint_columns("u")]
+        self._m = idx["friction_margin_N"]
+        self._mm = (idx["mismatch_x_m"], idx["mismatch_y_m"])
+        self._f = {k: idx[f"{k}_N"] for k in ("F1", "F2", "Fs1y", "Fs2y")}
+        self.t_split = task.t_grasp - 0.5 * task.dt  # approach: t < t_grasp, transport: the rest
+        self.n = 0
+        self.sq = np.zeros(4)
+        self.max_u = np.zeros(4)
+        self.max_e = {"approach": None, "transport": None}
+        self.min_margin = math.inf
+        self.max_mismatch = None
+        self.last = None
+
+    def add(self, rows) -> None:
+        """Add rows: a (n, n_columns) array (or one row). Sums run row by row (``cumsum`` is
+        sequential), so blocks of any size give the same bits."""
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim == 1:
+            rows = rows[None, :]
+        if not len(rows):
+            return
+        e = rows[:, self._e]
+        abs_e = np.abs(e)
+        approach = rows[:, self._t] < self.t_split
+        for phase, sel in (("approach", approach), ("transport", ~approach)):
+            if sel.any():
+                m = abs_e[sel].max(axis=0)  # NaN propagates, as in a max over the whole run
+                old = self.max_e[phase]
+                self.max_e[phase] = m if old is None else np.maximum(old, m)
+        self.sq = np.cumsum(np.vstack([self.sq, e * e]), axis=0)[-1]
+        self.max_u = np.maximum(self.max_u, np.abs(rows[:, self._u]).max(axis=0))
+        grasped = rows[:, self._g] > 0.5
+        if grasped.any():
+            margin = rows[grasped, self._m]
+            margin = margin[np.isfinite(margin)]
+            if len(margin):
+                self.min_margin = min(self.min_margin, float(margin.min()))
+            mm = np.hypot(rows[grasped, self._mm[0]], rows[grasped, self._mm[1]]).max()
+            self.max_mismatch = (
+                mm if self.max_mismatch is None else np.maximum(self.max_mismatch, mm)
+            )
+        self.n += len(rows)
+        self.last = rows[-1]
+
+    def result(self, events: Sequence[Mapping]) -> dict:
+        """The metrics dict (see the module docstring) of the rows added."""
+        if self.last is None:
+            raise ValueError("no rows: a run has at least the row t = 0")
+        last = self.last
+        slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
+
+        def lst(a):
+            return a.tolist() if a is not None else [None] * 4
+
+        return {
+            "final_abs_error_rad": np.abs(last[self._e]).tolist(),
+            "max_abs_error_rad": {p: lst(self.max_e[p]) for p in ("approach", "transport")},
+            "rms_error_rad": np.sqrt(self.sq / self.n).tolist(),
+            "final_forces_N": {k: float(last[i]) for k, i in self._f.items()},
+            "min_friction_margin_N": (
+                _finite_or_none(self.min_margin) if math.isfinite(self.min_margin) else None
+            ),
+            "grasp_held": bool(last[self._g] > 0.5) and not slips,
+            "slip_events": len(slips),
+            "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
+            "max_abs_torque_Nm": self.max_u.tolist(),
+            "max_grasp_mismatch_m": (
+                float(self.max_mismatch) if self.max_mismatch is not None else 0.0
+            ),
+            "n_rows": int(self.n),
+        }
+
+
 def run_metrics(
     series: Mapping[str, np.ndarray], events: Sequence[Mapping], task: TaskParams
 ) -> dict:
     """Metrics of one controller's run. Approach = rows with t < t_grasp, transport = t >=
-    t_grasp."""
-    t = series["t_s"]
-    e = np.column_stack([series[c] for c in joint_columns("e")])
-    u = np.column_stack([series[c] for c in joint_columns("u")])
-    approach = t < task.t_grasp - 0.5 * task.dt
-    transport = ~approach
-    grasped = series["grasped"] > 0.5
-    margin = series["friction_margin_N"][grasped]
-    margin = margin[np.isfinite(margin)]
-    mismatch = np.hypot(series["mismatch_x_m"], series["mismatch_y_m"])[grasped]
-    slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
-    absmax = lambda a: np.abs(a).max(axis=0).tolist() if len(a) else [None] * 4  # noqa: E731
-    return {
-        "final_abs_error_rad": np.abs(e[-1]).tolist(),
-        "max_abs_error_rad": {"approach": absmax(e[approach]), "transport": absmax(e[transport])},
-        "rms_error_rad": np.sqrt(np.mean(e * e, axis=0)).tolist(),
-        "final_forces_N": {k: float(series[f"{k}_N"][-1]) for k in ("F1", "F2", "Fs1y", "Fs2y")},
-        "min_friction_margin_N": _finite_or_none(margin.min()) if len(margin) else None,
-        "grasp_held": bool(grasped[-1]) and not slips,
-        "slip_events": len(slips),
-        "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
-        "max_abs_torque_Nm": np.abs(u).max(axis=0).tolist(),
-        "max_grasp_mismatch_m": float(mismatch.max()) if len(mismatch) else 0.0,
-        "n_rows": int(len(t)),
-    }
+    t_grasp. (:class:`RowMetrics` over the rows of ``series``.)"""
+    cols = [c for c in COLUMNS if c in series]
+    acc = RowMetrics(task, cols)
+    acc.add(np.column_stack([np.asarray(series[c], dtype=float) for c in cols]))
+    return acc.result(events)
+
+
+def run_metrics_csv(path: str | Path, events: Sequence[Mapping], task: TaskParams) -> dict:
+    """:func:`run_metrics` of a time-series CSV, read one row at a time (flat memory)."""
+    header, blocks = iter_csv_blocks(path)
+    acc = RowMetrics(task, header)
+    for block in blocks:
+        acc.add(block)
+    return acc.result(events)
 
 
 def build_metrics(

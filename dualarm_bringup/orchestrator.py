@@ -72,6 +72,7 @@ from . import supervisor
 from .engine import EngineResult
 from .bag import bag_counts, bag_lost, graph_topics, wait_for_counts
 from .schemas import graph_schemas
+from .timeseries import read_csv
 
 #: The graph's nodes: name -> (console script, module).
 NODE_EXECUTABLES = {
@@ -272,12 +273,16 @@ def run_ros_graph(
     stall_timeout_s: float = STALL_TIMEOUT_S,
     namespace: str = "/",
     on_started: Callable[[dict[str, supervisor.Child]], None] | None = None,
+    load_series: bool = True,
 ) -> EngineResult:
     """Run ``controller`` on ``plant_model`` through the ROS graph; return the collected result.
 
     files: params files (later wins). overrides: ``{node or '/**': {param: value}}`` as
     :func:`dualarm_bringup.engine.node_overrides` gives. out_dir: logs go to
-    ``out_dir/logs/<controller>/``, the bag (``record``) to ``out_dir/bag/<controller>/``.
+    ``out_dir/logs/<controller>/``, the bag (``record``) to ``out_dir/bag/<controller>/``, the
+    time series, streamed row by row as the collector assembles it, to
+    ``out_dir/timeseries_<controller>.csv`` (``EngineResult.series_path``; ``load_series``: also
+    read it back into ``EngineResult.series``, else that is None and memory stays flat).
     domain_id: ROS_DOMAIN_ID of the run (default :func:`default_domain_id`). composed: every node
     in
     one process on one executor. timing_mode: ``lockstep`` | ``realtime``. run_timeout_s: wall-time
@@ -337,6 +342,8 @@ def run_ros_graph(
         "progress": True,
         "diagnostics_from": list(GRAPH_NODES),
         "timing_mode": timing_mode,
+        # rows streamed to the run directory as they are assembled (flat memory)
+        "series_csv": str(out_dir / f"timeseries_{controller}.csv"),
     }
 
     graph_file = log_dir / "graph.json"
@@ -558,8 +565,13 @@ def run_ros_graph(
             if short > 0:
                 lost[topic] = lost.get(topic, 0) + short
         ros_info["bag_lost_messages"] = lost
+    series_path = Path(res["series_csv"]) if res.get("series_csv") else None
+    series = res["series"]
+    if series is None and load_series:
+        series = read_csv(series_path)
     return EngineResult(
-        series=res["series"],
+        series=series,
+        series_path=series_path,
         events=res["events"],
         wall_s=float(info_in.get("loop_wall_s") or 0.0),
         info={"ros": ros_info},

@@ -24,7 +24,7 @@ from dualarm_msgs_util.params import ParamError, check_files
 from dualarm_msgs_util.param_files import default_param_files
 
 from .engine import Components, EngineResult, node_overrides, run_inprocess
-from .metrics import build_metrics, run_metrics, write_metrics
+from .metrics import build_metrics, run_metrics, run_metrics_csv, write_metrics
 from .timeseries import write_csv, write_events
 
 
@@ -228,6 +228,7 @@ def run_one(engine: str, files, plant: str, controller: str, out_dir: Path, args
         record=not args.no_record,
         progress=not args.no_progress,
         namespace=args.namespace,
+        load_series=False,  # the collector streamed it to the run directory: metrics from the file
     )
 
 
@@ -342,9 +343,13 @@ def _run(args, files, plants, controllers, comps, out: Path) -> int:
                     + ", ".join(f"{t} {n}" for t, n in lost.items()),
                     file=sys.stderr,
                 )
-            write_csv(res.series, pdir / f"timeseries_{c}.csv")
+            if res.series_path is None:
+                write_csv(res.series, pdir / f"timeseries_{c}.csv")
             write_events(res.events, pdir / f"events_{c}.json")
-            runs[c] = run_metrics(res.series, res.events, comps[plant, c].task)
+            if res.series is not None:
+                runs[c] = run_metrics(res.series, res.events, comps[plant, c].task)
+            else:
+                runs[c] = run_metrics_csv(res.series_path, res.events, comps[plant, c].task)
             runs[c]["wall_s"] = res.wall_s
             runs[c].update(res.info)
         comp = comps[plant, controllers[0]]

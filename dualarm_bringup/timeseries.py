@@ -9,6 +9,7 @@ read back bit-exact.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -60,14 +61,44 @@ def joint_columns(prefix: str) -> list[str]:
     return [f"{prefix}_{j}" for j in JOINT_NAMES]
 
 
+class CsvRowSink:
+    """Rows streamed to a time-series CSV as they are assembled (header first, ``repr`` values):
+    memory stays flat however long the run. Written to ``<path>.part`` and renamed to ``path`` by
+    :meth:`close` (``complete=True``), so an interrupted run leaves no CSV that looks complete."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.part = self.path.with_name(self.path.name + ".part")
+        self._fh = self.part.open("w", newline="")
+        self._w = csv.writer(self._fh)
+        self._w.writerow(COLUMNS)
+        self.rows = 0
+
+    def write(self, row) -> None:
+        self._w.writerow([repr(float(x)) for x in row])
+        self.rows += 1
+
+    def close(self, complete: bool = True) -> None:
+        if self._fh is None:
+            return
+        self._fh.close()
+        self._fh = None
+        if complete:
+            self.part.replace(self.path)
+
+
 class TimeSeriesBuilder:
     """Collects rows k = 0..N; :meth:`add_row` derives tips and the load reference from the
-    inputs."""
+    inputs. With a ``sink`` (:class:`CsvRowSink`) each row goes to it at once and nothing is kept
+    (:meth:`finish` then returns None)."""
 
-    def __init__(self, robot: RobotParams, task: TaskParams):
+    def __init__(self, robot: RobotParams, task: TaskParams, sink: CsvRowSink | None = None):
         self.robot, self.task = robot, task
         self._load_ref = LoadReference(task)
         self._rows: list[list[float]] = []
+        self.sink = sink
+        self._n = 0
 
     def add_row(
         self,
@@ -93,8 +124,8 @@ class TimeSeriesBuilder:
         load_pos,
     ) -> None:
         """Append row k. Arrays are (4,) in joint order (rad, rad/s, N m); forces N; lengths m."""
-        if k != len(self._rows):
-            raise ValueError(f"row {k} added out of order (expected row {len(self._rows)})")
+        if k != self._n:
+            raise ValueError(f"row {k} added out of order (expected row {self._n})")
         t = k * self.task.dt
         q = np.asarray(q, dtype=float)
         q_ref = np.asarray(q_ref, dtype=float)
@@ -128,13 +159,19 @@ class TimeSeriesBuilder:
                 lr[1],
             ]
         )
-        self._rows.append(row)
+        self._n += 1
+        if self.sink is not None:
+            self.sink.write(row)
+        else:
+            self._rows.append(row)
 
     def __len__(self) -> int:
-        return len(self._rows)
+        return self._n
 
-    def finish(self) -> dict[str, np.ndarray]:
-        """The series as {column: (n_rows,) array}."""
+    def finish(self) -> dict[str, np.ndarray] | None:
+        """The series as {column: (n_rows,) array} (None when the rows went to a sink)."""
+        if self.sink is not None:
+            return None
         data = np.array(self._rows, dtype=float).reshape(len(self._rows), len(COLUMNS))
         return {c: data[:, i].copy() for i, c in enumerate(COLUMNS)}
 
@@ -152,6 +189,25 @@ def write_csv(series: Mapping[str, np.ndarray], path: str | Path) -> Path:
         for i in range(n):
             w.writerow([repr(float(series[c][i])) for c in cols])
     return path
+
+
+def iter_csv_blocks(path: str | Path, rows: int = 20000):
+    """(header, iterator of (n, n_columns) float arrays of at most ``rows`` rows) of a time-series
+    CSV: the file read a block at a time (flat memory), values exact as written."""
+    fh = Path(path).open(newline="")
+    header = next(csv.reader([fh.readline()]))
+
+    def blocks():
+        with fh:
+            while True:
+                lines = list(itertools.islice(fh, rows))
+                if not lines:
+                    return
+                yield np.array(
+                    [[float(x) for x in row] for row in csv.reader(lines)], dtype=float
+                ).reshape(len(lines), len(header))
+
+    return header, blocks()
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

@@ -132,7 +132,8 @@ class PlantNode(GraphNode):
         self._tripped = [False] * 5
         self._late = [0] * 5
         self._trips = [0] * 5
-        self._periods: list[float] = []
+        # achieved periods: count, sum, max, missed deadlines (running: flat memory)
+        self._periods = [0, 0.0, 0.0, 0]
         self._last_tick = None
         self._rt_timer = None
         self._rt_wait_timer = None
@@ -445,7 +446,12 @@ class PlantNode(GraphNode):
 
     def _tick(self) -> None:
         now = time.monotonic()
-        self._periods.append(now - self._last_tick)
+        period = now - self._last_tick
+        ps = self._periods
+        ps[0] += 1
+        ps[1] += period
+        ps[2] = max(ps[2], period)
+        ps[3] += period > 1.5 * self.period_s  # more than half a period late: a deadline missed
         self._last_tick = now
         u = np.array([self._held(j, *self._latest_u[j]) for j in range(4)])
         d = np.asarray(self._held(4, *self._latest_d), dtype=float)
@@ -466,14 +472,14 @@ class PlantNode(GraphNode):
             "rejected": dict(self.rejected),
         }
         if self.mode == "realtime":
-            p = np.array(self._periods) if self._periods else np.zeros(1)
+            n_p, sum_p, max_p, missed = self._periods
             detail.update(
                 {
                     "period_target_s": self.period_s,
-                    "period_mean_s": float(p.mean()),
-                    "period_max_s": float(p.max()),
+                    "period_mean_s": float(sum_p / n_p) if n_p else 0.0,
+                    "period_max_s": float(max_p),
                     # a tick that came more than half a period late lost (at least) one deadline
-                    "missed_deadlines": int(np.count_nonzero(p > 1.5 * self.period_s)),
+                    "missed_deadlines": int(missed),
                     "late_answers": dict(zip(SOURCES, self._late)),
                     "watchdog_trips": dict(zip(SOURCES, self._trips)),
                     "sim_over_wall": float(self.n * self.dt / self._loop_wall)
