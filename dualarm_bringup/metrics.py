@@ -9,7 +9,13 @@ Schema of ``metrics.json`` (issue 3 item 5)::
                                "Fs2y"},
                                "min_friction_margin_N", "grasp_held", "slip_events",
                                "max_abs_torque_Nm": [4],
-                               "max_grasp_mismatch_m", ...}}}
+                               "max_grasp_mismatch_m", ...,
+                               chatter (issue 9, see chatter_metrics):
+                               "max_abs_torque_step_Nm": [4],
+                               "max_abs_torque_step_checked_Nm": [4],
+                               "torque_total_variation_Nm_per_s": [4],
+                               "torque_sign_reversal_fraction": [4], "limit_cycle"}},
+     "limit_cycle_criterion": {"max_abs_torque_step_Nm", "skip_start_s", "skip_after_grasp_s"}}
 """
 
 from __future__ import annotations
@@ -25,6 +31,14 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 from .timeseries import COLUMNS, iter_csv_blocks, joint_columns
 
 SLIP_KINDS = ("slip", "release")
+
+#: The sample-rate limit-cycle criterion (issue 9): after the first ``LIMIT_CYCLE_SKIP_START_S``
+#: and outside the ``LIMIT_CYCLE_SKIP_AFTER_GRASP_S`` after t_grasp (the two start transients: the
+#: run starts from rest, and the transport reference's acceleration jumps at t_grasp), a run has a
+#: limit cycle when abs(u(k+1) - u(k)) exceeds ``LIMIT_CYCLE_MAX_STEP_N_M`` on any joint.
+LIMIT_CYCLE_MAX_STEP_N_M = 60.0
+LIMIT_CYCLE_SKIP_START_S = 0.010
+LIMIT_CYCLE_SKIP_AFTER_GRASP_S = 0.010
 
 
 def _finite_or_none(x: float):
@@ -52,6 +66,17 @@ class RowMetrics:
         self.min_margin = math.inf
         self.max_mismatch = None
         self.last = None
+        self.first_t = None
+        self.task = task
+        # chatter (see chatter_metrics), carried across blocks: the last u and du
+        self._prev_u = None
+        self._prev_du = None
+        self.n_du = 0
+        self.max_step = np.zeros(4)
+        self.max_step_checked = np.zeros(4)
+        self.tv = np.zeros(4)
+        self.n_rev = 0
+        self.reversals = np.zeros(4)
 
     def add(self, rows) -> None:
         """Add rows: a (n, n_columns) array (or one row). Sums run row by row (``cumsum`` is
@@ -81,8 +106,56 @@ class RowMetrics:
             self.max_mismatch = (
                 mm if self.max_mismatch is None else np.maximum(self.max_mismatch, mm)
             )
+        self._chatter(rows)
+        if self.first_t is None:
+            self.first_t = float(rows[0, self._t])
         self.n += len(rows)
         self.last = rows[-1]
+
+    def _chatter(self, rows: np.ndarray) -> None:
+        u = rows[:, self._u]
+        t = rows[:, self._t]
+        if self._prev_u is not None:
+            du, t1 = np.diff(np.vstack([self._prev_u, u]), axis=0), t
+        else:
+            du, t1 = np.diff(u, axis=0), t[1:]
+        self._prev_u = u[-1]
+        if not len(du):
+            return
+        adu = np.abs(du)
+        self.max_step = np.maximum(self.max_step, adu.max(axis=0))
+        checked = _checked_at(t1, self.task)
+        if checked.any():
+            self.max_step_checked = np.maximum(self.max_step_checked, adu[checked].max(axis=0))
+        self.tv = np.cumsum(np.vstack([self.tv, adu]), axis=0)[-1]  # sequential, as by rows
+        dd = du if self._prev_du is None else np.vstack([self._prev_du, du])
+        rev = (dd[1:] * dd[:-1]) < 0.0
+        self.reversals += rev.sum(axis=0)
+        self.n_rev += len(rev)
+        self.n_du += len(du)
+        self._prev_du = du[-1]
+
+    def chatter(self) -> dict:
+        """:func:`chatter_metrics` of the rows added (the same definitions, row by row)."""
+        zeros = [0.0] * 4
+        if not self.n_du:
+            return {
+                "max_abs_torque_step_Nm": zeros,
+                "max_abs_torque_step_checked_Nm": zeros,
+                "torque_total_variation_Nm_per_s": zeros,
+                "torque_sign_reversal_fraction": zeros,
+                "limit_cycle": False,
+            }
+        span = float(self.last[self._t]) - self.first_t
+        return {
+            "max_abs_torque_step_Nm": self.max_step.tolist(),
+            "max_abs_torque_step_checked_Nm": self.max_step_checked.tolist(),
+            "torque_total_variation_Nm_per_s": (self.tv / span).tolist(),
+            "torque_sign_reversal_fraction": (self.reversals / self.n_rev).tolist()
+            if self.n_rev
+            else zeros,
+            "limit_cycle": bool(self.max_step_checked.max() > LIMIT_CYCLE_MAX_STEP_N_M),
+        }
 
     def result(self, events: Sequence[Mapping]) -> dict:
         """The metrics dict (see the module docstring) of the rows added."""
@@ -110,6 +183,7 @@ class RowMetrics:
                 float(self.max_mismatch) if self.max_mismatch is not None else 0.0
             ),
             "n_rows": int(self.n),
+            **self.chatter(),
         }
 
 
@@ -133,6 +207,68 @@ def run_metrics_csv(path: str | Path, events: Sequence[Mapping], task: TaskParam
     return acc.result(events)
 
 
+def limit_cycle_criterion() -> dict:
+    """The criterion of the ``limit_cycle`` flag, as ``metrics.json`` records it."""
+    return {
+        "max_abs_torque_step_Nm": LIMIT_CYCLE_MAX_STEP_N_M,
+        "skip_start_s": LIMIT_CYCLE_SKIP_START_S,
+        "skip_after_grasp_s": LIMIT_CYCLE_SKIP_AFTER_GRASP_S,
+    }
+
+
+def checked_steps(t: np.ndarray, task: TaskParams) -> np.ndarray:
+    """Mask (n - 1,) of the steps u(k) -> u(k+1) the limit-cycle criterion looks at: t_(k+1) after
+    the first skip window and outside [t_grasp, t_grasp + skip] (half a period of slack)."""
+    return _checked_at(np.asarray(t, dtype=float)[1:], task)
+
+
+def _checked_at(t1: np.ndarray, task: TaskParams) -> np.ndarray:
+    """:func:`checked_steps` of steps ending at times ``t1``."""
+    tol = 0.5 * task.dt
+    after_start = t1 > LIMIT_CYCLE_SKIP_START_S + tol
+    near_grasp = (t1 > task.t_grasp - tol) & (
+        t1 < task.t_grasp + LIMIT_CYCLE_SKIP_AFTER_GRASP_S + tol
+    )
+    return after_start & ~near_grasp
+
+
+def chatter_metrics(series: Mapping[str, np.ndarray], task: TaskParams) -> dict:
+    """Chatter of the applied torque u per joint (N m), from the raw samples (nothing filtered).
+
+    - ``max_abs_torque_step_Nm``: max over k of abs(u(k+1) - u(k)) (N m);
+    - ``max_abs_torque_step_checked_Nm``: the same over the steps :func:`checked_steps` keeps;
+    - ``torque_total_variation_Nm_per_s``: sum over k of abs(u(k+1) - u(k)), per second of run;
+    - ``torque_sign_reversal_fraction``: the share of consecutive steps (du(k), du(k+1)) with
+      du(k) du(k+1) < 0 (1.0: the torque changes direction on every sample; a smooth torque with
+      the white torque noise of the plant gives about 0.5, so this alone does not flag chatter);
+    - ``limit_cycle``: any joint's checked maximum above ``LIMIT_CYCLE_MAX_STEP_N_M``.
+    """
+    t = np.asarray(series["t_s"], dtype=float)
+    u = np.column_stack([series[c] for c in joint_columns("u")])
+    du = np.diff(u, axis=0)
+    zeros = [0.0] * u.shape[1]
+    if len(du) == 0:
+        return {
+            "max_abs_torque_step_Nm": zeros,
+            "max_abs_torque_step_checked_Nm": zeros,
+            "torque_total_variation_Nm_per_s": zeros,
+            "torque_sign_reversal_fraction": zeros,
+            "limit_cycle": False,
+        }
+    checked = checked_steps(t, task)
+    step_checked = np.abs(du[checked]).max(axis=0) if checked.any() else np.zeros(u.shape[1])
+    reversals = (du[1:] * du[:-1]) < 0.0
+    return {
+        "max_abs_torque_step_Nm": np.abs(du).max(axis=0).tolist(),
+        "max_abs_torque_step_checked_Nm": step_checked.tolist(),
+        "torque_total_variation_Nm_per_s": (np.abs(du).sum(axis=0) / (t[-1] - t[0])).tolist(),
+        "torque_sign_reversal_fraction": reversals.mean(axis=0).tolist()
+        if len(reversals)
+        else zeros,
+        "limit_cycle": bool(step_checked.max() > LIMIT_CYCLE_MAX_STEP_N_M),
+    }
+
+
 def build_metrics(
     runs: Mapping[str, dict],
     *,
@@ -152,6 +288,7 @@ def build_metrics(
         "t_end": task.t_end,
         "mg_over_2mu_N": robot.min_grip_force_N,
         "runs": dict(runs),
+        "limit_cycle_criterion": limit_cycle_criterion(),
     }
     if extra:
         doc.update(extra)
