@@ -191,7 +191,7 @@ def write_csv(series: Mapping[str, np.ndarray], path: str | Path) -> Path:
     return path
 
 
-def iter_csv_blocks(path: str | Path, rows: int = 2000):
+def iter_csv_blocks(path: str | Path, rows: int = 500):
     """(header, iterator of (n, n_columns) float arrays of at most ``rows`` rows) of a time-series
     CSV: the file read a block at a time (flat memory), values exact as written."""
     fh = Path(path).open(newline="")
