@@ -9,13 +9,17 @@ Schema of ``metrics.json`` (issue 3 item 5)::
                                "Fs2y"},
                                "min_friction_margin_N", "grasp_held", "slip_events",
                                "max_abs_torque_Nm": [4],
-                               "max_grasp_mismatch_m", ...,
+                               "max_grasp_mismatch_m", "load_drop_m", "drop_t_s", ...,
                                chatter (issue 9, see chatter_metrics):
                                "max_abs_torque_step_Nm": [4],
                                "max_abs_torque_step_checked_Nm": [4],
                                "torque_total_variation_Nm_per_s": [4],
                                "torque_sign_reversal_fraction": [4], "limit_cycle"}},
      "limit_cycle_criterion": {"max_abs_torque_step_Nm", "skip_start_s", "skip_after_grasp_s"}}
+
+``grasp_held``: grasped at the end with no slip, release or drop event. ``load_drop_m``: the
+largest fall of the load below its height at the grasp (m; 0 for the planar models, whose load
+stays in the plane); ``drop_t_s``: time of the first ``drop`` event (the mujoco model), else None.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 from .timeseries import COLUMNS, iter_csv_blocks, joint_columns
 
 SLIP_KINDS = ("slip", "release")
+DROP_KINDS = ("drop",)
 
 #: The sample-rate limit-cycle criterion (issue 9): after the first ``LIMIT_CYCLE_SKIP_START_S``
 #: and outside the ``LIMIT_CYCLE_SKIP_AFTER_GRASP_S`` after t_grasp (the two start transients: the
@@ -58,6 +63,9 @@ class RowMetrics:
         self._m = idx["friction_margin_N"]
         self._mm = (idx["mismatch_x_m"], idx["mismatch_y_m"])
         self._f = {k: idx[f"{k}_N"] for k in ("F1", "F2", "Fs1y", "Fs2y")}
+        self._z = idx.get("load_z_m")  # the load's height (mujoco; 0 in the planar models)
+        self.z_first = None  # at the first transport row
+        self.z_min = math.inf  # over the transport rows
         self.t_split = task.t_grasp - 0.5 * task.dt  # approach: t < t_grasp, transport: the rest
         self.n = 0
         self.sq = np.zeros(4)
@@ -95,6 +103,15 @@ class RowMetrics:
                 old = self.max_e[phase]
                 self.max_e[phase] = m if old is None else np.maximum(old, m)
         self.sq = np.cumsum(np.vstack([self.sq, e * e]), axis=0)[-1]
+        if (~approach).any():
+            z = (
+                rows[~approach, self._z]
+                if self._z is not None
+                else np.zeros(int((~approach).sum()))
+            )
+            if self.z_first is None:
+                self.z_first = float(z[0])
+            self.z_min = min(self.z_min, float(z.min()))
         self.max_u = np.maximum(self.max_u, np.abs(rows[:, self._u]).max(axis=0))
         grasped = rows[:, self._g] > 0.5
         if grasped.any():
@@ -163,6 +180,8 @@ class RowMetrics:
             raise ValueError("no rows: a run has at least the row t = 0")
         last = self.last
         slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
+        drops = [ev for ev in events if ev.get("kind") in DROP_KINDS]
+        load_drop = max(0.0, self.z_first - self.z_min) if self.z_first is not None else 0.0
 
         def lst(a):
             return a.tolist() if a is not None else [None] * 4
@@ -175,13 +194,15 @@ class RowMetrics:
             "min_friction_margin_N": (
                 _finite_or_none(self.min_margin) if math.isfinite(self.min_margin) else None
             ),
-            "grasp_held": bool(last[self._g] > 0.5) and not slips,
+            "grasp_held": bool(last[self._g] > 0.5) and not slips and not drops,
             "slip_events": len(slips),
             "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
             "max_abs_torque_Nm": self.max_u.tolist(),
             "max_grasp_mismatch_m": (
                 float(self.max_mismatch) if self.max_mismatch is not None else 0.0
             ),
+            "load_drop_m": float(load_drop),
+            "drop_t_s": float(drops[0]["t_s"]) if drops else None,
             "n_rows": int(self.n),
             **self.chatter(),
         }
