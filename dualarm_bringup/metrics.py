@@ -32,7 +32,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from .timeseries import joint_columns
+from .timeseries import COLUMNS, iter_csv_blocks, joint_columns
 
 SLIP_KINDS = ("slip", "release")
 DROP_KINDS = ("drop",)
@@ -50,42 +50,182 @@ def _finite_or_none(x: float):
     return float(x) if math.isfinite(x) else None
 
 
+class RowMetrics:
+    """The metrics of one run, accumulated row by row (memory independent of the run's length):
+    the in-process series, the ROS run's streamed CSV and any CSV give the same numbers to the last
+    bit. ``columns``: the column names of the rows :meth:`add` gets (default: the CSV's)."""
+
+    def __init__(self, task: TaskParams, columns: Sequence[str] = COLUMNS):
+        idx = {c: i for i, c in enumerate(columns)}
+        self._t, self._g = idx["t_s"], idx["grasped"]
+        self._e = [idx[c] for c in joint_columns("e")]
+        self._u = [idx[c] for c in joint_columns("u")]
+        self._m = idx["friction_margin_N"]
+        self._mm = (idx["mismatch_x_m"], idx["mismatch_y_m"])
+        self._f = {k: idx[f"{k}_N"] for k in ("F1", "F2", "Fs1y", "Fs2y")}
+        self._z = idx.get("load_z_m")  # the load's height (mujoco; 0 in the planar models)
+        self.z_first = None  # at the first transport row
+        self.z_min = math.inf  # over the transport rows
+        self.t_split = task.t_grasp - 0.5 * task.dt  # approach: t < t_grasp, transport: the rest
+        self.n = 0
+        self.sq = np.zeros(4)
+        self.max_u = np.zeros(4)
+        self.max_e = {"approach": None, "transport": None}
+        self.min_margin = math.inf
+        self.max_mismatch = None
+        self.last = None
+        self.first_t = None
+        self.task = task
+        # chatter (see chatter_metrics), carried across blocks: the last u and du
+        self._prev_u = None
+        self._prev_du = None
+        self.n_du = 0
+        self.max_step = np.zeros(4)
+        self.max_step_checked = np.zeros(4)
+        self.tv = np.zeros(4)
+        self.n_rev = 0
+        self.reversals = np.zeros(4)
+
+    def add(self, rows) -> None:
+        """Add rows: a (n, n_columns) array (or one row). Sums run row by row (``cumsum`` is
+        sequential), so blocks of any size give the same bits."""
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim == 1:
+            rows = rows[None, :]
+        if not len(rows):
+            return
+        e = rows[:, self._e]
+        abs_e = np.abs(e)
+        approach = rows[:, self._t] < self.t_split
+        for phase, sel in (("approach", approach), ("transport", ~approach)):
+            if sel.any():
+                m = abs_e[sel].max(axis=0)  # NaN propagates, as in a max over the whole run
+                old = self.max_e[phase]
+                self.max_e[phase] = m if old is None else np.maximum(old, m)
+        self.sq = np.cumsum(np.vstack([self.sq, e * e]), axis=0)[-1]
+        if (~approach).any():
+            z = (
+                rows[~approach, self._z]
+                if self._z is not None
+                else np.zeros(int((~approach).sum()))
+            )
+            if self.z_first is None:
+                self.z_first = float(z[0])
+            self.z_min = min(self.z_min, float(z.min()))
+        self.max_u = np.maximum(self.max_u, np.abs(rows[:, self._u]).max(axis=0))
+        grasped = rows[:, self._g] > 0.5
+        if grasped.any():
+            margin = rows[grasped, self._m]
+            margin = margin[np.isfinite(margin)]
+            if len(margin):
+                self.min_margin = min(self.min_margin, float(margin.min()))
+            mm = np.hypot(rows[grasped, self._mm[0]], rows[grasped, self._mm[1]]).max()
+            self.max_mismatch = (
+                mm if self.max_mismatch is None else np.maximum(self.max_mismatch, mm)
+            )
+        self._chatter(rows)
+        if self.first_t is None:
+            self.first_t = float(rows[0, self._t])
+        self.n += len(rows)
+        self.last = rows[-1]
+
+    def _chatter(self, rows: np.ndarray) -> None:
+        u = rows[:, self._u]
+        t = rows[:, self._t]
+        if self._prev_u is not None:
+            du, t1 = np.diff(np.vstack([self._prev_u, u]), axis=0), t
+        else:
+            du, t1 = np.diff(u, axis=0), t[1:]
+        self._prev_u = u[-1]
+        if not len(du):
+            return
+        adu = np.abs(du)
+        self.max_step = np.maximum(self.max_step, adu.max(axis=0))
+        checked = _checked_at(t1, self.task)
+        if checked.any():
+            self.max_step_checked = np.maximum(self.max_step_checked, adu[checked].max(axis=0))
+        self.tv = np.cumsum(np.vstack([self.tv, adu]), axis=0)[-1]  # sequential, as by rows
+        dd = du if self._prev_du is None else np.vstack([self._prev_du, du])
+        rev = (dd[1:] * dd[:-1]) < 0.0
+        self.reversals += rev.sum(axis=0)
+        self.n_rev += len(rev)
+        self.n_du += len(du)
+        self._prev_du = du[-1]
+
+    def chatter(self) -> dict:
+        """:func:`chatter_metrics` of the rows added (the same definitions, row by row)."""
+        zeros = [0.0] * 4
+        if not self.n_du:
+            return {
+                "max_abs_torque_step_Nm": zeros,
+                "max_abs_torque_step_checked_Nm": zeros,
+                "torque_total_variation_Nm_per_s": zeros,
+                "torque_sign_reversal_fraction": zeros,
+                "limit_cycle": False,
+            }
+        span = float(self.last[self._t]) - self.first_t
+        return {
+            "max_abs_torque_step_Nm": self.max_step.tolist(),
+            "max_abs_torque_step_checked_Nm": self.max_step_checked.tolist(),
+            "torque_total_variation_Nm_per_s": (self.tv / span).tolist(),
+            "torque_sign_reversal_fraction": (self.reversals / self.n_rev).tolist()
+            if self.n_rev
+            else zeros,
+            "limit_cycle": bool(self.max_step_checked.max() > LIMIT_CYCLE_MAX_STEP_N_M),
+        }
+
+    def result(self, events: Sequence[Mapping]) -> dict:
+        """The metrics dict (see the module docstring) of the rows added."""
+        if self.last is None:
+            raise ValueError("no rows: a run has at least the row t = 0")
+        last = self.last
+        slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
+        drops = [ev for ev in events if ev.get("kind") in DROP_KINDS]
+        load_drop = max(0.0, self.z_first - self.z_min) if self.z_first is not None else 0.0
+
+        def lst(a):
+            return a.tolist() if a is not None else [None] * 4
+
+        return {
+            "final_abs_error_rad": np.abs(last[self._e]).tolist(),
+            "max_abs_error_rad": {p: lst(self.max_e[p]) for p in ("approach", "transport")},
+            "rms_error_rad": np.sqrt(self.sq / self.n).tolist(),
+            "final_forces_N": {k: float(last[i]) for k, i in self._f.items()},
+            "min_friction_margin_N": (
+                _finite_or_none(self.min_margin) if math.isfinite(self.min_margin) else None
+            ),
+            "grasp_held": bool(last[self._g] > 0.5) and not slips and not drops,
+            "slip_events": len(slips),
+            "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
+            "max_abs_torque_Nm": self.max_u.tolist(),
+            "max_grasp_mismatch_m": (
+                float(self.max_mismatch) if self.max_mismatch is not None else 0.0
+            ),
+            "load_drop_m": float(load_drop),
+            "drop_t_s": float(drops[0]["t_s"]) if drops else None,
+            "n_rows": int(self.n),
+            **self.chatter(),
+        }
+
+
 def run_metrics(
     series: Mapping[str, np.ndarray], events: Sequence[Mapping], task: TaskParams
 ) -> dict:
     """Metrics of one controller's run. Approach = rows with t < t_grasp, transport = t >=
-    t_grasp."""
-    t = series["t_s"]
-    e = np.column_stack([series[c] for c in joint_columns("e")])
-    u = np.column_stack([series[c] for c in joint_columns("u")])
-    approach = t < task.t_grasp - 0.5 * task.dt
-    transport = ~approach
-    grasped = series["grasped"] > 0.5
-    margin = series["friction_margin_N"][grasped]
-    margin = margin[np.isfinite(margin)]
-    mismatch = np.hypot(series["mismatch_x_m"], series["mismatch_y_m"])[grasped]
-    slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
-    drops = [ev for ev in events if ev.get("kind") in DROP_KINDS]
-    z = series["load_z_m"] if "load_z_m" in series else np.zeros(len(t))
-    z_grasped = z[transport]
-    load_drop = float(max(0.0, z_grasped[0] - z_grasped.min())) if len(z_grasped) else 0.0
-    absmax = lambda a: np.abs(a).max(axis=0).tolist() if len(a) else [None] * 4  # noqa: E731
-    return {
-        "final_abs_error_rad": np.abs(e[-1]).tolist(),
-        "max_abs_error_rad": {"approach": absmax(e[approach]), "transport": absmax(e[transport])},
-        "rms_error_rad": np.sqrt(np.mean(e * e, axis=0)).tolist(),
-        "final_forces_N": {k: float(series[f"{k}_N"][-1]) for k in ("F1", "F2", "Fs1y", "Fs2y")},
-        "min_friction_margin_N": _finite_or_none(margin.min()) if len(margin) else None,
-        "grasp_held": bool(grasped[-1]) and not slips and not drops,
-        "slip_events": len(slips),
-        "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
-        "max_abs_torque_Nm": np.abs(u).max(axis=0).tolist(),
-        "max_grasp_mismatch_m": float(mismatch.max()) if len(mismatch) else 0.0,
-        "load_drop_m": load_drop,
-        "drop_t_s": float(drops[0]["t_s"]) if drops else None,
-        "n_rows": int(len(t)),
-        **chatter_metrics(series, task),
-    }
+    t_grasp. (:class:`RowMetrics` over the rows of ``series``.)"""
+    cols = [c for c in COLUMNS if c in series]
+    acc = RowMetrics(task, cols)
+    acc.add(np.column_stack([np.asarray(series[c], dtype=float) for c in cols]))
+    return acc.result(events)
+
+
+def run_metrics_csv(path: str | Path, events: Sequence[Mapping], task: TaskParams) -> dict:
+    """:func:`run_metrics` of a time-series CSV, read one row at a time (flat memory)."""
+    header, blocks = iter_csv_blocks(path)
+    acc = RowMetrics(task, header)
+    for block in blocks:
+        acc.add(block)
+    return acc.result(events)
 
 
 def limit_cycle_criterion() -> dict:
@@ -100,7 +240,11 @@ def limit_cycle_criterion() -> dict:
 def checked_steps(t: np.ndarray, task: TaskParams) -> np.ndarray:
     """Mask (n - 1,) of the steps u(k) -> u(k+1) the limit-cycle criterion looks at: t_(k+1) after
     the first skip window and outside [t_grasp, t_grasp + skip] (half a period of slack)."""
-    t1 = np.asarray(t, dtype=float)[1:]
+    return _checked_at(np.asarray(t, dtype=float)[1:], task)
+
+
+def _checked_at(t1: np.ndarray, task: TaskParams) -> np.ndarray:
+    """:func:`checked_steps` of steps ending at times ``t1``."""
     tol = 0.5 * task.dt
     after_start = t1 > LIMIT_CYCLE_SKIP_START_S + tol
     near_grasp = (t1 > task.t_grasp - tol) & (
