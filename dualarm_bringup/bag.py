@@ -88,6 +88,7 @@ def graph_topics(namespace: str = "/") -> tuple[TopicSpec, ...]:
         TopicSpec(names.HARDWARE_JOINT_STATES_TOPIC, js),
         TopicSpec(names.START_TOPIC, "std_msgs/msg/Empty", QOS_EVENTS),
         TopicSpec(names.DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray"),
+        TopicSpec(names.MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray"),
     ]
     return tuple(TopicSpec(names.resolve(t.name, namespace), t.msgtype, t.qos) for t in topics)
 

@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from dualarm_model.scene import marker_every, marker_steps
 from dualarm_msgs_util.dds import graph_env
 from dualarm_msgs_util.names import (
     COLLECTOR_NODE,
@@ -43,6 +44,7 @@ from dualarm_msgs_util.names import (
     DISTURBANCE_NODE,
     DISTURBANCE_TORQUES_TOPIC,
     EVENTS_TOPIC,
+    MARKERS_TOPIC,
     INTERACTION_TOPIC,
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
@@ -120,15 +122,31 @@ def _executable(script: str, module: str) -> list[str]:
     return [sys.executable, "-m", module]
 
 
-def recorded_counts(timing_mode: str, n_steps: int, namespace: str = "/") -> dict[str, int]:
+def recorded_counts(
+    timing_mode: str, n_steps: int, namespace: str = "/", marker_every: int = 0
+) -> dict[str, int]:
     """Messages per topic (fully qualified in ``namespace``, as the bag names them) a complete run
     publishes at least (steps 0..N; resends add more): in lockstep every data topic answers every
-    state, in realtime only the plant's topics are sure."""
+    state, in realtime only the plant's topics are sure; the plant's markers every
+    ``marker_every`` steps and at step N (``dualarm_model.scene.marker_steps``; 0: none)."""
     topics = [JOINT_STATES_TOPIC, INTERACTION_TOPIC]
     if timing_mode == "lockstep":
         topics += [REFERENCE_TOPIC, DISTURBANCE_TORQUES_TOPIC, DISTURBANCE_COMPONENTS_TOPIC]
         topics += [t for j in JOINT_NAMES for t in (command_topic(j), terms_topic(j))]
-    return {resolve(t, namespace): n_steps + 1 for t in topics}
+    out = {resolve(t, namespace): n_steps + 1 for t in topics}
+    frames = len(marker_steps(n_steps, marker_every))
+    if frames:
+        out[resolve(MARKERS_TOPIC, namespace)] = frames
+    return out
+
+
+def plant_marker_every(files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]]) -> int:
+    """Steps between two marker frames of the run's plant (its ``marker_period_s`` and dt)."""
+    schemas = graph_schemas()
+    v = resolve_node_params(
+        files, PLANT_NODE, schemas[PLANT_NODE], node_params(PLANT_NODE, overrides, schemas)
+    ).values
+    return marker_every(v["marker_period_s"], v["dt_s"])
 
 
 def expected_graph(
@@ -147,6 +165,7 @@ def expected_graph(
         DISTURBANCE_COMPONENTS_TOPIC: {"pub": [DISTURBANCE_NODE], "sub": []},
         INTERACTION_TOPIC: {"pub": [PLANT_NODE], "sub": []},
         EVENTS_TOPIC: {"pub": [PLANT_NODE], "sub": []},
+        MARKERS_TOPIC: {"pub": [PLANT_NODE], "sub": []},
         START_TOPIC: {"pub": [], "sub": [PLANT_NODE]},
     }
     for j, n in zip(JOINT_NAMES, ctrl):
@@ -459,7 +478,11 @@ def run_ros_graph(
         t_end_loop = time.monotonic()
         cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
         graph = [c for n, c in children.items() if n != RECORDER_NODE]
-        expected = recorded_counts(timing_mode, task.n_steps, namespace) if record else {}
+        expected = (
+            recorded_counts(timing_mode, task.n_steps, namespace, plant_marker_every(files, ov))
+            if record
+            else {}
+        )
         if (
             expected
             and failure is None

@@ -19,9 +19,11 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from visualization_msgs.msg import Marker, MarkerArray
 
 from .layouts import label
 from .timing import stamp_ns, step_index
@@ -375,3 +377,42 @@ def check_joint_arrays(got_names: Sequence[str], names: Sequence[str], *arrays) 
             raise MessageError("length", f"{len(a)} values for {len(names)} joints")
         if not np.isfinite(a).all():
             raise MessageError("non_finite", f"non-finite value in {a.tolist()}")
+
+
+# --- markers
+
+
+#: ``visualization_msgs/Marker`` type of each marker kind of ``dualarm_model.scene``.
+MARKER_TYPES = {
+    "line_strip": Marker.LINE_STRIP,
+    "sphere_list": Marker.SPHERE_LIST,
+    "cube": Marker.CUBE,
+    "arrow": Marker.ARROW,
+    "text": Marker.TEXT_VIEW_FACING,
+}
+MARKER_ACTIONS = {"add": Marker.ADD, "delete": Marker.DELETE}
+
+
+def marker_array_msg(markers: Iterable, ns: int, frame_id: str) -> MarkerArray:
+    """``visualization_msgs/MarkerArray`` of plain-data markers (``dualarm_model.scene.Marker``:
+    ``ns``, ``id``, ``kind``, ``points``, ``position``, ``scale``, ``color``, ``text``,
+    ``action``), every header stamped ``ns`` nanoseconds in ``frame_id``; identity orientation,
+    lifetime 0 (a marker stays until the next message with its ns and id replaces it)."""
+    stamp = time_msg(ns)
+    out = MarkerArray()
+    for m in markers:
+        msg = Marker()
+        msg.header.stamp = stamp
+        msg.header.frame_id = frame_id
+        msg.ns, msg.id = m.ns, int(m.id)
+        msg.type, msg.action = MARKER_TYPES[m.kind], MARKER_ACTIONS[m.action]
+        p = msg.pose.position
+        p.x, p.y, p.z = (float(v) for v in m.position)
+        msg.pose.orientation.w = 1.0
+        msg.scale.x, msg.scale.y, msg.scale.z = (float(v) for v in m.scale)
+        c = msg.color
+        c.r, c.g, c.b, c.a = (float(v) for v in m.color)
+        msg.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in m.points]
+        msg.text = m.text
+        out.markers.append(msg)
+    return out

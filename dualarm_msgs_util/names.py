@@ -51,6 +51,8 @@ EVENTS_TOPIC = "plant/events"
 START_TOPIC = "plant/start"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 EFFORT_COMMANDS_TOPIC = "effort_controller/commands"
+#: The robot as visualization_msgs/MarkerArray in frame ``world`` (plant; Foxglove, RViz).
+MARKERS_TOPIC = "visualization/markers"
 
 
 def command_topic(joint: str) -> str:

@@ -127,6 +127,15 @@ _NODE_ONLY = (
         min=0.0,
     ),
     ParamSpec(
+        "marker_period_s",
+        "double",
+        0.02,
+        "sim-time period of visualization/markers (s): the robot, the load and its paths are "
+        "published at step 0, at every step whose time is a multiple of it, and at t_end "
+        "(docs/interfaces.md); 0 publishes none",
+        min=0.0,
+    ),
+    ParamSpec(
         "match_timeout_s",
         "double",
         5.0,

@@ -4,8 +4,10 @@
                --params-file params/scenarios/paper.yaml [-p timing_mode:=realtime]
 
 Publishes ``/clock`` and ``/joint_states`` (s_k, stamp t_k), ``/plant/interaction`` (row k's
-contact forces) and ``/plant/events``; subscribes to the four ``/fuzzy/<joint>/command`` and
-``/disturbance/torques``. All numerics are the core :class:`~dualarm_sim.plant.Plant`'s.
+contact forces), ``/plant/events`` and ``visualization/markers`` (the scene of
+``dualarm_model.scene`` every ``marker_period_s`` of sim time); subscribes to the four
+``/fuzzy/<joint>/command`` and ``/disturbance/torques``. All numerics are the core
+:class:`~dualarm_sim.plant.Plant`'s.
 
 Timing (parameter ``timing_mode``, docs/interfaces.md):
 
@@ -34,6 +36,7 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
+from visualization_msgs.msg import MarkerArray
 
 from dualarm_msgs_util.conversions import (
     JointStateWriter,
@@ -41,6 +44,7 @@ from dualarm_msgs_util.conversions import (
     clock_msg,
     event_msg,
     labelled_msg,
+    marker_array_msg,
     read_joint_state,
     step_of,
 )
@@ -52,6 +56,7 @@ from dualarm_msgs_util.names import (
     INTERACTION_TOPIC,
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
+    MARKERS_TOPIC,
     PLANT_NODE,
     START_TOPIC,
     command_topic,
@@ -60,6 +65,7 @@ from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, EVENTS_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_RUN_FAILED, GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
+from dualarm_model.scene import FRAME_ID, SceneBuilder, marker_every
 
 from .params import PLANT_NODE_SCHEMA, PlantParams
 from .plant import make_plant
@@ -78,7 +84,8 @@ class PlantNode(GraphNode):
         v = self.values
         self.robot = RobotParams.from_values(v)
         self.task = TaskParams.from_values(v)
-        self.plant = make_plant(self.robot, self.task, PlantParams.from_values(v))
+        plant_params = PlantParams.from_values(v)
+        self.plant = make_plant(self.robot, self.task, plant_params)
         self.dt = self.task.dt
         self.n = self.task.n_steps
         self.mode = v["timing_mode"]
@@ -94,6 +101,11 @@ class PlantNode(GraphNode):
         self.pub_js = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.pub_inter = self.create_publisher(Float64MultiArray, INTERACTION_TOPIC, DATA_QOS)
         self.pub_events = self.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, MARKERS_TOPIC, DATA_QOS)
+        self.marker_every = marker_every(v["marker_period_s"], self.dt)
+        self.scene = SceneBuilder.for_robot(
+            self.robot, self.task, slip_tolerance_N=plant_params.slip_tolerance_N
+        )
         self._inter_msg = None
         self.subs = []
         for j, joint in enumerate(JOINT_NAMES):
@@ -234,6 +246,24 @@ class PlantNode(GraphNode):
         self._inter_msg = labelled_msg(INTERACTION_FIELDS, vals, self._inter_msg)
         self.pub_inter.publish(self._inter_msg)
 
+    def _publish_markers(self, k: int, inter, s) -> None:
+        """The scene of step k (state s_k, row k's forces) on visualization/markers."""
+        if k == 0:
+            self.scene.reset()
+        markers = self.scene.frame(
+            step_time(k, self.dt),
+            s.q,
+            s.load_pos,
+            s.grasped,
+            s.released,
+            inter.F1,
+            inter.F2,
+            inter.Fs1y,
+            inter.Fs2y,
+            inter.friction_margin,
+        )
+        self.pub_markers.publish(marker_array_msg(markers, stamp_ns(k, self.dt), FRAME_ID))
+
     def _event(self, t: float, kind: str, detail: dict) -> None:
         self.stats["events"] += 1
         self.pub_events.publish(event_msg(t, kind, detail))
@@ -326,6 +356,8 @@ class PlantNode(GraphNode):
         s = self.plant.state
         inter = self.plant.interaction(u, d)
         self._publish_interaction(k, inter, s)
+        if self.marker_every and (k % self.marker_every == 0 or k == self.n):
+            self._publish_markers(k, inter, s)
         if k < self.n:
             self._publish_step_events(self.plant.step(u, d))
             self.applied = u

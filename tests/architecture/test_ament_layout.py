@@ -46,6 +46,7 @@ PY_KEYS = {
     "python3-scipy": "scipy",
     "python3-yaml": "yaml",
     "python3-matplotlib": "matplotlib",
+    "python3-pil": "PIL",
     "python3-tqdm": "tqdm",
 }
 REINSTALL = "reinstall the project: .venv/bin/python -m pip install -e '.[test]' (make venv)"
