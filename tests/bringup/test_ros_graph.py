@@ -143,7 +143,8 @@ def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plan
 
 @pytest.mark.ros
 def test_composed_run_equals_the_inprocess_engine(tmp_path, ros_domain):
-    """--composed: every node and the collector in one process on one executor, the same rows."""
+    """--composed: every node and the collector in one process on one executor, the same rows;
+    recorded, with the markers of every friction state the run goes through."""
     from dualarm_bringup.orchestrator import run_ros_graph
 
     ov = node_overrides("closed_chain", "pi_pd", 2.3)  # through the grasp and the slip
@@ -157,16 +158,20 @@ def test_composed_run_equals_the_inprocess_engine(tmp_path, ros_domain):
         overrides=ov,
         domain_id=ros_domain,
         composed=True,
-        record=False,
+        record=True,
         progress=False,
         on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}),
     )
-    assert set(pids) == {"composed"} and res.info["ros"]["composed"] is True
+    assert set(pids) == {"composed", "recorder"} and res.info["ros"]["composed"] is True
     assert_reaped(pids)
     assert len(res.series["t_s"]) == 2301
     assert_series_equal(res.series, ref.series)
     plain = lambda evs: json.loads(json.dumps(evs, default=lambda o: o.tolist()))  # noqa: E731
     assert plain(res.events) == plain(ref.events) and any(e["kind"] == "slip" for e in ref.events)
+    # the markers through the grasp and the slip (recorded; the bag is complete)
+    assert res.info["ros"]["bag_lost_messages"] == {}
+    (mcap_file,) = (tmp_path / "bag" / "pi_pd").glob("*.mcap")
+    check_markers(mcap_file, res.series, {"free", "slipping"})
 
 
 # ---- failures and reaping
@@ -289,12 +294,69 @@ def test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_
         )
 
 
+def check_markers(mcap_file: Path, series, states: set[str]) -> None:
+    """visualization/markers of a recorded run, decoded by ``mcap_ros2`` from the ros2msg schemas
+    the bag holds: one MarkerArray every 20 steps and at step N, each with the namespaces and ids
+    of ``dualarm_model.scene.NAMESPACES`` in frame ``world`` stamped t_k; the fingertips are the
+    series' tips, the load is at the series' load centre in the colour of its friction state
+    (``states`` are those the run must show), the force arrows appear with the grasp, the path
+    so far grows by one point per frame."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from dualarm_model.scene import NAMESPACES, STATE_COLOR, friction_state, marker_steps
+
+    n = len(series["t_s"]) - 1
+    with mcap_file.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        arrays = [
+            (schema.name, msg)
+            for schema, _c, _m, msg in reader.iter_decoded_messages(
+                topics=["/visualization/markers"]
+            )
+        ]
+    ks = marker_steps(n, 20)
+    assert len(arrays) == len(ks) > 10
+    seen = set()
+    for i, ((schema, arr), k) in enumerate(zip(arrays, ks)):
+        assert schema == "visualization_msgs/msg/MarkerArray"
+        assert [(m.ns, m.id) for m in arr.markers] == [
+            (ns, j) for ns, c in NAMESPACES.items() for j in range(c)
+        ]
+        for m in arr.markers:
+            assert m.header.frame_id == "world"
+            assert (m.header.stamp.sec, m.header.stamp.nanosec) == divmod(k * 1_000_000, 10**9)
+        mk = {(m.ns, m.id): m for m in arr.markers}
+        tips = [(p.x, p.y) for p in mk["fingertips", 0].points]
+        assert tips == [
+            (series["tip1_x_m"][k], series["tip1_y_m"][k]),
+            (series["tip2_x_m"][k], series["tip2_y_m"][k]),
+        ], k
+        load = mk["load", 0]
+        assert (load.pose.position.x, load.pose.position.y) == (
+            series["load_x_m"][k],
+            series["load_y_m"][k],
+        )
+        band = 0.1 * 1.5 * 9.81 / 2.0
+        state = friction_state(
+            series["friction_margin_N"][k], bool(series["grasped"][k]), False, band
+        )
+        seen.add(state)
+        c = load.color
+        assert (c.r, c.g, c.b, c.a) == pytest.approx(STATE_COLOR[state], abs=1e-7), (k, state)
+        grasped = bool(series["grasped"][k])
+        assert [mk["contact_forces", j].action for j in (0, 1)] == [0 if grasped else 2] * 2, k
+        assert len(mk["load_path", 0].points) == max(2, i + 1)
+        assert len(mk["load_reference", 0].points) == 101
+    assert seen == states, seen
+
+
 @pytest.mark.ros
 def test_a_recorded_run_bag_holds_every_step_with_the_time_series_values(tmp_path, ros_domain):
     """Read back with the ``mcap`` package (decoded with the rosbags type store, not our code):
-    every
-    data topic holds steps 0..N, the values equal the time series, and the run reports the bag
-    complete (the orchestrator lets the recorder take the tail before stopping the publishers)."""
+    every data topic holds steps 0..N, the values equal the time series, and the run reports the
+    bag complete (the orchestrator lets the recorder take the tail before stopping the
+    publishers); the markers too (decoded a second way: ``check_markers``)."""
     from mcap.reader import make_reader
     from rosbags.typesys import Stores, get_typestore
 
@@ -327,6 +389,7 @@ def test_a_recorded_run_bag_holds_every_step_with_the_time_series_values(tmp_pat
             )
     for topic, want in recorded_counts("lockstep", n).items():
         assert len(by_topic.get(topic, [])) >= want == n + 1, topic
+    check_markers(mcap_file, res.series, {"free"})
 
     def step(m):
         return round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
