@@ -1,15 +1,14 @@
-"""``dualarm-report DIR``: the paper's figures (Figs. 7-12) and ``DIR/report.md`` of a run
-directory.
+"""``dualarm-report DIR``: the paper's figures (Figs. 7-12), the animation (``animation.gif``)
+and ``DIR/report.md`` of a run directory.
 
 A run directory (docs/architecture.md "Run directory") holds ``metrics.json``,
 ``timeseries_<controller>.csv``, ``events_<controller>.json`` and possibly ``bag/<controller>/``.
 Each controller's series comes from its CSV, or, when there is none, is rebuilt from its bag
-(decoded
-with rosbags; see :func:`series_from_bag`). The metrics table shows ``metrics.json``; without one,
-the metrics are computed from the series with :func:`dualarm_bringup.metrics.run_metrics` and
-written to ``metrics_from_bag.json``. ``DIR`` may also be a parent with ``paper/`` and
-``closed_chain/`` subdirectories: each is reported, and ``DIR/report.md`` links both.
-No rclpy.
+(decoded with rosbags; see :func:`series_from_bag`). The metrics table shows ``metrics.json``;
+without one, the metrics are computed from the series with
+:func:`dualarm_bringup.metrics.run_metrics` and written to ``metrics_from_bag.json``. ``DIR`` may
+also be a parent with ``paper/`` and ``closed_chain/`` subdirectories: each is reported, and
+``DIR/report.md`` links both. No rclpy.
 """
 
 from __future__ import annotations
@@ -28,11 +27,14 @@ from dualarm_msgs_util import layouts, names
 from dualarm_msgs_util.names import CONTROLLER_TYPES, JOINT_NAMES, PLANT_MODELS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
+from .animation import FPS, FRAME_PERIOD_S, Animation, write_animation
 from .figures import FIGURES, LABEL, save_all
 from .metrics import run_metrics
 from .timeseries import COLUMNS, read_csv
 
 SLIP_KINDS = ("slip", "release")
+#: The animation of a run directory (``dualarm_bringup.animation``).
+ANIMATION = "animation.gif"
 
 
 class ReportError(RuntimeError):
@@ -184,22 +186,29 @@ class RunData:
     sources: dict  # {controller: "CSV file name" | "bag directory"}
     robot: RobotParams
     task: TaskParams
+    slip_tolerance_N: float = 1e-6  # the plant's (N): the slipping threshold of the animation
 
 
-def _params(scenario: str | None, extra: Sequence[Path]) -> tuple[RobotParams, TaskParams]:
-    """Robot and task of the run: the scenario's default params files (+ ``extra``), else
-    defaults."""
+def _params(scenario: str | None, extra: Sequence[Path]) -> tuple[RobotParams, TaskParams, float]:
+    """Robot, task and the plant's slip tolerance (N) of the run: the scenario's default params
+    files (+ ``extra``), else defaults."""
+    from dualarm_sim.params import PlantParams
+
     try:
         from dualarm_msgs_util.param_files import default_param_files
 
         files = [f for f in default_param_files(scenario or "paper") if Path(f).exists()] + list(
             extra
         )
-        return RobotParams.from_files(files), TaskParams.from_files(files)
+        return (
+            RobotParams.from_files(files),
+            TaskParams.from_files(files),
+            PlantParams.from_files(files).slip_tolerance_N,
+        )
     except Exception:  # noqa: BLE001 - the report still works with the paper's defaults
         if extra:
             raise
-        return RobotParams.default(), TaskParams.default()
+        return RobotParams.default(), TaskParams.default(), PlantParams.default().slip_tolerance_N
 
 
 def load_run(directory: str | Path, params: Sequence[Path] = ()) -> RunData:
@@ -208,7 +217,7 @@ def load_run(directory: str | Path, params: Sequence[Path] = ()) -> RunData:
     d = Path(directory)
     mpath = d / "metrics.json"
     metrics = json.loads(mpath.read_text()) if mpath.exists() else None
-    robot, task = _params(metrics.get("scenario") if metrics else None, params)
+    robot, task, slip_tol = _params(metrics.get("scenario") if metrics else None, params)
     if metrics:
         task = dataclasses.replace(
             task,
@@ -271,7 +280,7 @@ def load_run(directory: str | Path, params: Sequence[Path] = ()) -> RunData:
         }
         mfile = "metrics_from_bag.json"
         (d / mfile).write_text(json.dumps(metrics, indent=2) + "\n")
-    return RunData(d, model, metrics, mfile, series, events, sources, robot, task)
+    return RunData(d, model, metrics, mfile, series, events, sources, robot, task, slip_tol)
 
 
 # ---- report.md
@@ -388,14 +397,33 @@ def _recording_lines(d: Path, ctrls: Sequence[str]) -> list[str]:
     return [""] + out if out else []
 
 
-def write_run_report(run: RunData) -> Path:
-    """Figures into ``run.directory/figures/`` and ``run.directory/report.md``; returns the report
-    path."""
-    d = run.directory
-    m = run.metrics
-    ctrls = [c for c in CONTROLLER_TYPES if c in run.series] + [
+def write_run_animation(run: RunData) -> Animation:
+    """``run.directory/animation.gif`` (and ``.mp4`` where ffmpeg exists) of the run's first
+    controller (PI+PD when it is there)."""
+    c = _controllers(run)[0]
+    return write_animation(
+        run.series[c],
+        run.events[c],
+        run.robot,
+        run.task,
+        run.directory / ANIMATION,
+        title=f"{run.plant_model} plant model, {LABEL.get(c, c)} ({c})",
+        slip_tolerance_N=run.slip_tolerance_N,
+    )
+
+
+def _controllers(run: RunData) -> list[str]:
+    return [c for c in CONTROLLER_TYPES if c in run.series] + [
         c for c in run.series if c not in CONTROLLER_TYPES
     ]
+
+
+def write_run_report(run: RunData, animation: bool = True) -> Path:
+    """Figures into ``run.directory/figures/``, the animation (unless ``animation`` is false) and
+    ``run.directory/report.md``; returns the report path."""
+    d = run.directory
+    m = run.metrics
+    ctrls = _controllers(run)
     closed = run.plant_model == "closed_chain" or any(
         e.get("kind") in SLIP_KINDS for evs in run.events.values() for e in evs
     )
@@ -432,6 +460,19 @@ def write_run_report(run: RunData) -> Path:
     lines.append("")
     lines += metrics_table(m, ctrls, run.metrics_file)
     lines += ["", "## Events", ""] + _events_lines({c: run.events[c] for c in ctrls})
+    if animation:
+        anim = write_run_animation(run)
+        c0 = ctrls[0]
+        lines += ["", "## Animation", ""]
+        lines.append(
+            f"The {LABEL.get(c0, c0)} run, one frame per {FRAME_PERIOD_S * 1e3:g} ms of sim time "
+            f"at {FPS} frames/s (real time): arms, tips, the load coloured by its friction state "
+            "(held / at the limit / slipping), the tip forces on the load, the load reference "
+            f"and its path; {anim.frames} frames"
+            + (f", also as [MP4]({anim.mp4.name})" if anim.mp4 else "")
+            + "."
+        )
+        lines += ["", f"![animation of the {LABEL.get(c0, c0)} run]({ANIMATION})"]
     lines += ["", "## Figures", ""]
     for name, path in figs.items():
         lines += [f"### {FIGURES[name]}", "", f"![{FIGURES[name]}](figures/{path.name})", ""]
@@ -463,6 +504,12 @@ def write_parent_report(
                 f"{fmt(r.get('min_friction_margin_N'))} | {fmt(r.get('grasp_held'))} | "
                 f"{fmt(r.get('slip_events'))} |"
             )
+    anims = [(m, r) for m, r in reports.items() if (r.parent / ANIMATION).exists()]
+    if anims:
+        lines += ["", "## Animations", ""]
+    for model, rep in anims:
+        gif = (rep.parent / ANIMATION).relative_to(parent).as_posix()
+        lines += [f"`{model}` model:", "", f"![animation, {model} model]({gif})", ""]
     lines += ["", "## Interaction forces", ""]
     for model, rep in reports.items():
         fig = (
@@ -480,14 +527,16 @@ def _is_run_dir(d: Path) -> bool:
     return (d / "metrics.json").exists() or any(d.glob("timeseries_*.csv")) or (d / "bag").is_dir()
 
 
-def build_report(directory: str | Path, params: Sequence[Path] = ()) -> Path:
+def build_report(
+    directory: str | Path, params: Sequence[Path] = (), animation: bool = True
+) -> Path:
     """Report a run directory, or a parent of plant-model run directories; returns the top
-    report.md."""
+    report.md. ``animation``: write each run directory's ``animation.gif`` too."""
     d = Path(directory)
     if not d.is_dir():
         raise ReportError(f"{d}: not a directory")
     if _is_run_dir(d):
-        return write_run_report(load_run(d, params))
+        return write_run_report(load_run(d, params), animation)
     subs = [d / m for m in PLANT_MODELS if _is_run_dir(d / m)]
     if not subs:
         raise ReportError(
@@ -495,7 +544,7 @@ def build_report(directory: str | Path, params: Sequence[Path] = ()) -> Path:
             f"of {', '.join(f'{m}/' for m in PLANT_MODELS)}"
         )
     runs = {s.name: load_run(s, params) for s in subs}
-    reports = {name: write_run_report(run) for name, run in runs.items()}
+    reports = {name: write_run_report(run, animation) for name, run in runs.items()}
     return write_parent_report(d, reports, runs)
 
 
@@ -511,9 +560,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=[],
         help="params file with the run's robot/task values (default: the scenario's files)",
     )
+    p.add_argument(
+        "--no-animation",
+        action="store_true",
+        help="do not write animation.gif (the figures and report.md only)",
+    )
     a = p.parse_args(argv)
     try:
-        report = build_report(a.dir, a.params)
+        report = build_report(a.dir, a.params, animation=not a.no_animation)
     except (ReportError, FileNotFoundError, ValueError) as exc:
         print(f"dualarm-report: error: {exc}", file=sys.stderr)
         return 2

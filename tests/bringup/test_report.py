@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import struct
 import subprocess
 import sys
@@ -360,6 +361,7 @@ def check_table_matches(report: Path, doc: dict, controllers) -> int:
 
 def check_figures(d: Path, report: Path):
     _, images, _ = parse_report(report)
+    images = [i for i in images if i != "animation.gif"]
     assert [Path(i).stem for i in images] == list(FIG_NAMES)
     for i in images:
         assert not Path(i).is_absolute()
@@ -369,6 +371,27 @@ def check_figures(d: Path, report: Path):
 
     img = mpimg.imread(d / "figures" / "fig10_tracking_errors.png")
     assert img.ndim == 3 and img.std() > 0.05  # not a blank canvas
+
+
+def check_animation(d: Path, report: Path):
+    """animation.gif: linked from the report, one frame per 40 ms of sim time from 0 to 4 s
+    (101), 40 ms each (real time) and the last held 2 s, looping, under 5 MB, and moving."""
+    from PIL import Image, ImageChops
+
+    _, images, _ = parse_report(report)
+    assert "animation.gif" in images
+    gif = d / "animation.gif"
+    assert 0 < gif.stat().st_size < 5_000_000
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.size == (800, 400) and im.info.get("loop") == 0
+        assert im.n_frames == int(round(T_END / 0.04)) + 1 == 101
+        durations, first = [], im.convert("RGB")
+        for i in range(im.n_frames):
+            im.seek(i)
+            durations.append(im.info["duration"])
+        last = im.convert("RGB")
+    assert durations == [40] * 100 + [2000]
+    assert ImageChops.difference(first, last).getbbox() is not None  # the robot moved
 
 
 # ---- tests
@@ -399,6 +422,7 @@ def test_report_both_controllers(tmp_path):
     report = d / "report.md"
     assert check_table_matches(report, doc, ["pi_pd", "pd"]) == 2 * (5 * 4 + 9)
     check_figures(d, report)
+    check_animation(d, report)
     text = report.read_text()
     assert "`slip` x1 (first at 3.000 s)" in text  # the pd run's slip event
 
@@ -455,7 +479,7 @@ def test_report_says_per_bag_whether_the_recorder_missed_messages(tmp_path):
     make_run(d, bag=True, lost={"pd": {"/joint_states": 7, "/plant/interaction": 2}})
     assert bag_lost(d / "bag" / "pd") == {"/joint_states": 7, "/plant/interaction": 2}
     assert bag_lost(d / "bag" / "pi_pd") == {}
-    text = build_report(d).read_text()
+    text = build_report(d, animation=False).read_text()
     assert "**Warning:** `bag/pd` lacks 9 messages that never reached the recorder" in text
     assert "`/joint_states` 7" in text and "`/plant/interaction` 2" in text
     assert (
@@ -468,7 +492,7 @@ def test_report_says_per_bag_whether_the_recorder_missed_messages(tmp_path):
         + "\n"
     )
     assert bag_lost(d / "bag" / "pi_pd") is None
-    assert "`bag/pi_pd`" not in build_report(d).read_text()
+    assert "`bag/pi_pd`" not in build_report(d, animation=False).read_text()
 
 
 def test_report_cli_errors(tmp_path):
@@ -487,3 +511,25 @@ def test_report_cli_errors(tmp_path):
         timeout=60,
     )
     assert r.returncode == 2 and "nothing to report" in r.stderr
+
+
+def test_report_without_animation(tmp_path):
+    from dualarm_bringup.report import main
+
+    d = tmp_path / "run"
+    make_run(d, controllers=("pd",))
+    assert main([str(d), "--no-animation"]) == 0
+    assert not (d / "animation.gif").exists()
+    assert "animation" not in (d / "report.md").read_text()
+
+
+@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="no ffmpeg on PATH")
+def test_animation_mp4_where_ffmpeg_exists(tmp_path):
+    """With ffmpeg on PATH the same frames also go into animation.mp4 (an ISO media file)."""
+    from dualarm_bringup.report import load_run, write_run_animation
+
+    d = tmp_path / "run"
+    make_run(d, controllers=("pi_pd",))
+    anim = write_run_animation(load_run(d))
+    assert anim.mp4 == d / "animation.mp4" and anim.frames == 101
+    assert anim.mp4.read_bytes()[4:8] == b"ftyp"
