@@ -1,10 +1,12 @@
-"""dualarm_model: The arms' kinematics and the load's reference motion (no rclpy).
+"""dualarm_model: The arms' kinematics, the load's reference motion and the scene's markers (no
+rclpy).
 
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
 from .kinematics import WorkspaceError, fk, ik, jacobian, jacobian_dot
 from .load_reference import LoadReference, min_grip_forces
+from .scene import FRAME_ID, NAMESPACES, Marker, SceneBuilder, friction_state, marker_steps
 
 __all__ = [
     "WorkspaceError",
@@ -14,4 +16,10 @@ __all__ = [
     "jacobian_dot",
     "LoadReference",
     "min_grip_forces",
+    "FRAME_ID",
+    "NAMESPACES",
+    "Marker",
+    "SceneBuilder",
+    "friction_state",
+    "marker_steps",
 ]

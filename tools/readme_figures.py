@@ -1,9 +1,11 @@
-"""Copy a run's figures into ``docs/figures/`` for the README (``make figures``). No rclpy.
+"""Copy a run's figures and animations into ``docs/figures/`` for the README (``make figures``).
+No rclpy.
 
     python -m tools.readme_figures RUN_DIR DEST_DIR
 
-RUN_DIR is a ``dualarm-run --plant both`` directory (``paper/figures``, ``closed_chain/figures``);
-each PNG lands in DEST_DIR as ``<plant>_<figure>.png``.
+RUN_DIR is a ``dualarm-run --plant both`` directory (``paper/figures``, ``closed_chain/figures``,
+``<plant>/animation.gif``); each PNG lands in DEST_DIR as ``<plant>_<figure>.png``, each animation
+as ``<plant>_animation.gif``.
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ def copy_figures(run_dir: str | Path, dest: str | Path) -> list[Path]:
             raise FileNotFoundError(
                 f"{run_dir / plant / 'figures'}: no figures (run dualarm-run --plant both first)"
             )
-        for png in pngs:
-            target = dest / f"{plant}_{png.name}"
-            shutil.copyfile(png, target)
+        gifs = sorted((run_dir / plant).glob("animation.gif"))
+        for f in pngs + gifs:
+            target = dest / f"{plant}_{f.name}"
+            shutil.copyfile(f, target)
             out.append(target)
     return out
 
