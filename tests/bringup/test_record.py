@@ -66,6 +66,7 @@ def publisher_main(argv) -> int:
     from sensor_msgs.msg import JointState
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from std_msgs.msg import Empty, Float64MultiArray, String
+    from visualization_msgs.msg import Marker, MarkerArray
 
     from dualarm_bringup.bag import graph_topics
 
@@ -89,6 +90,7 @@ def publisher_main(argv) -> int:
         "std_msgs/msg/String": String,
         "std_msgs/msg/Empty": Empty,
         "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
+        "visualization_msgs/msg/MarkerArray": MarkerArray,
     }
     pubs = {
         t.name: node.create_publisher(classes[t.msgtype], t.name, _pub_qos(t.qos, a.depth))
@@ -127,6 +129,12 @@ def publisher_main(argv) -> int:
                         continue
                     msg = DiagnosticArray(status=[DiagnosticStatus(name="test", message=str(k))])
                     msg.header.stamp = stamp
+                elif t.msgtype == "visualization_msgs/msg/MarkerArray":
+                    if k % 20:
+                        continue
+                    m = Marker(ns="test", id=k, type=Marker.SPHERE_LIST, text=str(k))
+                    m.header.stamp, m.header.frame_id = stamp, "world"
+                    msg = MarkerArray(markers=[m])
                 else:
                     if k % 100:
                         continue
@@ -254,6 +262,10 @@ def check_prefix(msgs: dict, topic_counts: dict | None = None) -> dict:
             assert ks == list(range(0, 100 * len(ks), 100)), (topic, ks[:5])
         elif topic == "/plant/start":
             assert len(items) == 1
+        elif topic == "/visualization/markers":
+            ks = [m.markers[0].id for _t, m in items]
+            assert ks == list(range(0, 20 * len(ks), 20)), (topic, ks[:5])
+            assert all(m.markers[0].header.frame_id == "world" for _t, m in items)
         else:
             ks = []
             for _t, m in items:
@@ -554,7 +566,7 @@ def test_select_topics():
     from dualarm_bringup.bag import graph_topics, select_topics
 
     allt = graph_topics()
-    assert len(allt) == 19 and len({t.name for t in allt}) == 19
+    assert len(allt) == 20 and len({t.name for t in allt}) == 20
     assert select_topics(None) == allt
     assert [t.name for t in select_topics(["/clock", "/x:std_msgs/msg/String"])] == [
         "/clock",
