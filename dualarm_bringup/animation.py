@@ -66,8 +66,9 @@ def frame_rows(t: np.ndarray, period_s: float = FRAME_PERIOD_S) -> np.ndarray:
 
 
 def release_time(events: Sequence[Mapping]) -> float:
-    """Sim time of the first ``release`` event (s), +inf without one."""
-    ts = [float(e["t_s"]) for e in events if e.get("kind") == "release"]
+    """Sim time of the first ``release`` (or, mujoco model, ``drop``) event (s), +inf without
+    one: from then on the load is drawn as released."""
+    ts = [float(e["t_s"]) for e in events if e.get("kind") in ("release", "drop")]
     return min(ts) if ts else math.inf
 
 
@@ -87,7 +88,7 @@ def render_frames(
     rows = frame_rows(t, period_s)
     q = np.column_stack([s[f"q_{j}"] for j in JOINT_NAMES])
     t_rel = release_time(events)
-    slips = sorted(float(e["t_s"]) for e in events if e.get("kind") in ("slip", "release"))
+    slips = sorted(float(e["t_s"]) for e in events if e.get("kind") in ("slip", "release", "drop"))
     pts = np.concatenate(
         [sc.arm_points(builder.bases, builder.L, q[k]).reshape(-1, 2) for k in rows]
     )
@@ -221,6 +222,7 @@ def render_frames(
             s["Fs1y_N"][k],
             s["Fs2y_N"][k],
             s["friction_margin_N"][k],
+            float(s["load_z_m"][k]) if "load_z_m" in s else 0.0,
         )
         m = {(x.ns, x.id): x for x in markers}
         fig.canvas.restore_region(background)

@@ -213,10 +213,12 @@ class SceneBuilder:
         Fs1y: float,
         Fs2y: float,
         friction_margin: float,
+        load_z: float = 0.0,
     ) -> list[Marker]:
-        """The :data:`MARKERS_PER_FRAME` markers at time t (s), in :data:`NAMESPACES` order."""
+        """The :data:`MARKERS_PER_FRAME` markers at time t (s), in :data:`NAMESPACES` order;
+        ``load_z`` (m): the load's height above the plane (the mujoco model's load can fall)."""
         geo = arm_points(self.bases, self.L, q)
-        load = _p3(load_pos)
+        load = (float(load_pos[0]), float(load_pos[1]), float(load_z))
         self.path.append(load)
         state = friction_state(
             friction_margin, grasped, released, self.band_N, self.slip_tolerance_N

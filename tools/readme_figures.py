@@ -3,9 +3,9 @@ No rclpy.
 
     python -m tools.readme_figures RUN_DIR DEST_DIR
 
-RUN_DIR is a ``dualarm-run --plant both`` directory (``paper/figures``, ``closed_chain/figures``,
-``<plant>/animation.gif``); each PNG lands in DEST_DIR as ``<plant>_<figure>.png``, each animation
-as ``<plant>_animation.gif``.
+RUN_DIR is a ``dualarm-run --plant all`` directory (``paper/figures``, ``closed_chain/figures``,
+``mujoco/figures``, ``<plant>/animation.gif``); each PNG lands in DEST_DIR as
+``<plant>_<figure>.png``, each animation as ``<plant>_animation.gif``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ def copy_figures(run_dir: str | Path, dest: str | Path) -> list[Path]:
         pngs = sorted((run_dir / plant / "figures").glob("*.png"))
         if not pngs:
             raise FileNotFoundError(
-                f"{run_dir / plant / 'figures'}: no figures (run dualarm-run --plant both first)"
+                f"{run_dir / plant / 'figures'}: no figures (run dualarm-run --plant all first)"
             )
         gifs = sorted((run_dir / plant).glob("animation.gif"))
         for f in pngs + gifs:
