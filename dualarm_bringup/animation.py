@@ -92,9 +92,9 @@ def render_frames(
     pts = np.concatenate(
         [sc.arm_points(builder.bases, builder.L, q[k]).reshape(-1, 2) for k in rows]
     )
-    allp = np.concatenate(
-        [pts, np.column_stack([s["load_x_m"], s["load_y_m"]]), builder.reference]
-    )
+    held = t <= t_rel  # a load let go (or dropped and flung) leaves the view rather than zoom it
+    load_xy = np.column_stack([s["load_x_m"], s["load_y_m"]])[held]
+    allp = np.concatenate([pts, load_xy, builder.reference])
     lo, hi = allp.min(axis=0) - 0.12, allp.max(axis=0) + 0.12
 
     fig = plt.figure(figsize=FIGSIZE_IN, dpi=dpi)
