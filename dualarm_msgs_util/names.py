@@ -55,6 +55,8 @@ EFFORT_COMMANDS_TOPIC = "effort_controller/commands"
 ARM1_TIP_WRENCH_TOPIC = "arm1/tip_wrench"
 ARM2_TIP_WRENCH_TOPIC = "arm2/tip_wrench"
 TIP_WRENCH_TOPICS = (ARM1_TIP_WRENCH_TOPIC, ARM2_TIP_WRENCH_TOPIC)
+#: The robot as visualization_msgs/MarkerArray in frame ``world`` (plant; Foxglove, RViz).
+MARKERS_TOPIC = "visualization/markers"
 
 
 def command_topic(joint: str) -> str:

@@ -6,8 +6,10 @@
 Publishes ``/clock`` and ``/joint_states`` (s_k, stamp t_k), ``/plant/interaction`` (row k's
 contact forces), the tip force/torque sensors ``arm1/tip_wrench`` and ``arm2/tip_wrench`` (with
 s_k, stamp t_k: the load's force on each tip over the period that ended at t_k,
-``dualarm_sim.sensing``) and ``/plant/events``; subscribes to the four ``/fuzzy/<joint>/command``
-and ``/disturbance/torques``. All numerics are the core :class:`~dualarm_sim.plant.Plant`'s.
+``dualarm_sim.sensing``), ``/plant/events`` and ``visualization/markers`` (the scene of
+``dualarm_model.scene`` every ``marker_period_s`` of sim time); subscribes to the four
+``/fuzzy/<joint>/command`` and ``/disturbance/torques``. All numerics are the core
+:class:`~dualarm_sim.plant.Plant`'s.
 
 Timing (parameter ``timing_mode``, docs/interfaces.md):
 
@@ -37,6 +39,7 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
+from visualization_msgs.msg import MarkerArray
 
 from dualarm_msgs_util.conversions import (
     JointStateWriter,
@@ -44,6 +47,7 @@ from dualarm_msgs_util.conversions import (
     clock_msg,
     event_msg,
     labelled_msg,
+    marker_array_msg,
     read_joint_state,
     step_of,
     wrench_msg,
@@ -58,6 +62,7 @@ from dualarm_msgs_util.names import (
     INTERACTION_TOPIC,
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
+    MARKERS_TOPIC,
     PLANT_NODE,
     START_TOPIC,
     command_topic,
@@ -66,6 +71,7 @@ from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, EVENTS_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_RUN_FAILED, GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
+from dualarm_model.scene import FRAME_ID, SceneBuilder, marker_every
 
 from .params import PLANT_NODE_SCHEMA, PlantParams
 from .plant import make_plant
@@ -103,6 +109,11 @@ class PlantNode(GraphNode):
         self.pub_js = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.pub_inter = self.create_publisher(Float64MultiArray, INTERACTION_TOPIC, DATA_QOS)
         self.pub_events = self.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, MARKERS_TOPIC, DATA_QOS)
+        self.marker_every = marker_every(v["marker_period_s"], self.dt)
+        self.scene = SceneBuilder.for_robot(
+            self.robot, self.task, slip_tolerance_N=plant_params.slip_tolerance_N
+        )
         self.pub_wrench = (
             self.create_publisher(WrenchStamped, ARM1_TIP_WRENCH_TOPIC, DATA_QOS),
             self.create_publisher(WrenchStamped, ARM2_TIP_WRENCH_TOPIC, DATA_QOS),
@@ -256,6 +267,25 @@ class PlantNode(GraphNode):
         self._inter_msg = labelled_msg(INTERACTION_FIELDS, vals, self._inter_msg)
         self.pub_inter.publish(self._inter_msg)
 
+    def _publish_markers(self, k: int, inter, s) -> None:
+        """The scene of step k (state s_k, row k's forces) on visualization/markers."""
+        if k == 0:
+            self.scene.reset()
+        markers = self.scene.frame(
+            step_time(k, self.dt),
+            s.q,
+            s.load_pos,
+            s.grasped,
+            s.released,
+            inter.F1,
+            inter.F2,
+            inter.Fs1y,
+            inter.Fs2y,
+            inter.friction_margin,
+            s.load_z,
+        )
+        self.pub_markers.publish(marker_array_msg(markers, stamp_ns(k, self.dt), FRAME_ID))
+
     def _event(self, t: float, kind: str, detail: dict) -> None:
         self.stats["events"] += 1
         self.pub_events.publish(event_msg(t, kind, detail))
@@ -348,6 +378,8 @@ class PlantNode(GraphNode):
         s = self.plant.state
         inter = self.plant.interaction(u, d)
         self._publish_interaction(k, inter, s)
+        if self.marker_every and (k % self.marker_every == 0 or k == self.n):
+            self._publish_markers(k, inter, s)
         if k < self.n:
             self._publish_step_events(self.plant.step(u, d))
             self.applied = u
