@@ -26,7 +26,8 @@ from dualarm_sim.plant import make_plant
 from dualarm_trajectory.params import TrajectoryParams
 from dualarm_trajectory.reference import TrajectoryGenerator
 
-from .timeseries import TimeSeriesBuilder
+from . import fused
+from .timeseries import COLUMNS, TimeSeriesBuilder
 
 
 def node_overrides(
@@ -128,8 +129,136 @@ def run_inprocess(
 ) -> EngineResult:
     """Run the closed loop from t = 0 to t_end in this process.
 
-    ``progress``, when given, is called with the sim time (s) every 100 steps.
+    Runs the fused loop (:func:`run_fused`: every step compiled, calling the kernels the nodes
+    call) for every configuration it covers (:func:`fused_supported`), else :func:`run_stepwise`
+    (the classes the nodes wrap, one call per component and step). Both give the same bits.
+    ``progress``, when given, is called with the sim time (s) every 100 steps (500 when fused).
     """
+    if fused_supported(comp):
+        return run_fused(comp, progress)
+    return run_stepwise(comp, progress)
+
+
+def fused_supported(comp: Components) -> bool:
+    """Whether the fused loop covers this run: plant model paper or closed_chain, one fuzzy
+    universe size for all joints, and a noise seed below 2**32 (or no noise)."""
+    d = comp.disturbance_params
+    sizes = {p.universe_points for p in comp.controller_params}
+    return (
+        comp.plant_params.model in ("paper", "closed_chain")
+        and len(sizes) == 1
+        and (not (d.noise_enabled and d.noise_std > 0.0) or 0 <= d.seed < 2**32)
+    )
+
+
+def run_fused(
+    comp: Components, progress: Callable[[float], None] | None = None, chunk: int = 500
+) -> EngineResult:
+    """The closed loop in the compiled core (``fused.run_loop``); the plant object's own code
+    engages the grasp. Same rows and events as :func:`run_stepwise`, bit for bit."""
+    robot, task = comp.robot, comp.task
+    trajectory = TrajectoryGenerator(robot, task, comp.trajectory_params)
+    trajectory.check()
+    plant = make_plant(robot, task, comp.plant_params)
+    disturbance = DisturbanceGenerator(robot, task, comp.disturbance_params)
+    controllers = [FuzzyJointController(p) for p in comp.controller_params]
+    plant.reset()
+    disturbance.reset()
+    pp = comp.plant_params
+    pc = np.array(
+        [
+            1.0 if pp.model == "closed_chain" else 0.0,
+            pp.substeps,
+            plant.h,
+            pp.slip_tolerance_N,
+            1.0 if pp.slip_policy == "release" else 0.0,
+            plant.k_grasp,
+        ]
+    )
+    ctl = np.array([c.kernel_constants() for c in controllers])
+    tabs = [c.fuzzy._tables for c in controllers]
+    width = max(t[2].shape[1] for t in tabs)
+    fz = [np.ascontiguousarray(np.stack([t[i] for t in tabs])) for i in (0, 1)]
+    rules = np.full((4, tabs[0][2].shape[0], width), -1, dtype=np.int64)
+    for j, t in enumerate(tabs):
+        rules[j, :, : t[2].shape[1]] = t[2]
+    fz += [rules] + [np.ascontiguousarray(np.stack([t[i] for t in tabs])) for i in (3, 4, 5)]
+    n = task.n_steps
+    series = np.empty((n + 1, fused.NCOL))
+    evbuf = np.zeros((64, 11))
+    flags = np.array([0, 0, 0, 1], dtype=np.int64)  # grasped, released, engaged, holding
+    dstate = np.array([np.nan, -1.0])  # the spring's natural length, its step
+    u_pi = np.zeros(4)
+    p = np.zeros(4)  # the closed chain's load state once grasped
+    dc = disturbance._dc
+    events: list[dict] = []
+    k = 0
+    wall0 = time.perf_counter()
+    while True:
+        code, k, nev = fused.run_loop(
+            k, k + chunk, n, plant._c, plant._tc, trajectory._trc, dc, pc, ctl, *fz,
+            plant._x, plant._load, p, flags, dstate, u_pi, series, evbuf, 0,
+        )  # fmt: skip
+        events.extend(_fused_events(evbuf[:nev], task.dt, pp.slip_policy))
+        if code == fused.EXIT_ENGAGE:
+            plant._k = k
+            events.append(event_dict(plant._engage_now()))
+            if plant.model == "closed_chain":
+                p = plant._p
+            flags[:] = (1, 0, 1, 1)
+        elif code == fused.EXIT_WORKSPACE:
+            # a target out of reach: the step-wise classes raise the error that names it
+            run_stepwise(comp)
+            raise RuntimeError(f"fused loop: out of reach at step {k}, the step-wise path not")
+        elif code == fused.EXIT_DONE:
+            break
+        if progress is not None:
+            progress(step_time(min(k, n), task.dt))
+    wall = time.perf_counter() - wall0
+    return EngineResult(
+        series={c: series[:, i].copy() for i, c in enumerate(COLUMNS)},
+        events=events,
+        wall_s=wall,
+        info={"engine_path": "fused"},
+    )
+
+
+def _fused_events(rows, dt: float, policy: str) -> list[dict]:
+    """The fused loop's event records as the plant's event dicts (same keys, same values)."""
+    out = []
+    for ev in rows:
+        t = step_time(int(ev[0]), dt)
+        kind = int(ev[1])
+        if kind == 1:
+            detail = {
+                "F1_N": float(ev[2]),
+                "F2_N": float(ev[3]),
+                "Fs1y_N": float(ev[4]),
+                "Fs2y_N": float(ev[5]),
+                "friction_margin_N": float(ev[6]),
+                "separation": bool(ev[2] < 0.0 or ev[3] < 0.0),
+                "policy": policy,
+            }
+            out.append({"t_s": t, "kind": "slip", "detail": detail})
+        elif kind == 2:
+            out.append(
+                {"t_s": t, "kind": "slip_end", "detail": {"friction_margin_N": float(ev[6])}}
+            )
+        else:
+            detail = {
+                "load_pos_m": [float(ev[7]), float(ev[8])],
+                "load_vel_m_s": [float(ev[9]), float(ev[10])],
+                "friction_margin_N": float(ev[6]),
+            }
+            out.append({"t_s": t, "kind": "release", "detail": detail})
+    return out
+
+
+def run_stepwise(
+    comp: Components, progress: Callable[[float], None] | None = None
+) -> EngineResult:
+    """The closed loop one component call at a time: the classes the nodes wrap, in the order of
+    docs/architecture.md, "One control step"."""
     robot, task = comp.robot, comp.task
     trajectory = TrajectoryGenerator(robot, task, comp.trajectory_params)
     trajectory.check()

@@ -84,6 +84,20 @@ class FuzzyJointController:
         self._u_pi = float(u_pi) if self._use_pi else 0.0
         self._k = int(samples)
 
+    def kernel_constants(self) -> list[float]:
+        """The fused engine loop's view of this controller: SF1 SF2 SFu SF3 SF4 SFdu, PI on (0/1),
+        PD and PI share their inputs (0/1). The loop does this class's arithmetic, in its order."""
+        return [
+            self._sf1,
+            self._sf2,
+            self._sfu,
+            self._sf3,
+            self._sf4,
+            self._sfdu,
+            1.0 if self._use_pi else 0.0,
+            1.0 if self._shared_inputs else 0.0,
+        ]
+
     def step(self, e: float, de: float, u_ff: float = 0.0) -> ControlOutput:
         """One sample: error ``e`` (rad), error rate ``de`` (rad/s), feed-forward ``u_ff`` (N
         m)."""

@@ -13,16 +13,15 @@ kinks. At the default resolution the crisp output is within 1e-3 of the exact co
 over the whole input square (``tests/fuzzy_control/test_fuzzy.py`` checks it against a closed-form
 reference).
 
-Two evaluation paths, pure deterministic numpy (same inputs, bit-identical outputs):
-
-- :meth:`FuzzySystem.evaluate` takes arrays of any broadcastable shapes (a whole grid, all joints);
-- :meth:`FuzzySystem.evaluate_scalar` takes two floats, for the per-sample controller: input
-  memberships with ``math.exp``, rule strengths per output term in plain Python, then one pass over
-  the precomputed (7, N) output-membership table.
-
-Both paths do the same floating-point operations (np.exp, min/max, numpy's row-wise pairwise sums,
-no BLAS), so a point gives the same bits whichever path and however many points are evaluated
-together (``tests/fuzzy_control/test_fuzzy.py`` checks it).
+Evaluation is compiled (``kernels.py``, numba): :meth:`FuzzySystem.evaluate_scalar` takes two
+floats, for the per-sample controller; :meth:`FuzzySystem.evaluate` takes arrays of any
+broadcastable shapes (a whole grid, all joints) and runs the same scalar kernel on every point, so
+a point gives the same bits whichever path and however many points are evaluated together. The
+kernel clips the inputs, takes the Gaussian memberships with the C library's exp, the rule
+strengths by min/max, one pass over the precomputed (7, N) output-membership table, and the two
+centroid sums in numpy's pairwise order. :meth:`FuzzySystem.firing` and
+:meth:`FuzzySystem.aggregated` are the same inference in numpy, for inspection and plots; tests
+check the kernel against them (``tests/fuzzy_control/test_fuzzy.py``).
 """
 
 from __future__ import annotations
@@ -32,6 +31,8 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+
+from . import kernels
 
 #: Labels of the five input terms (e_N and de_N), in order of their centres.
 INPUT_LABELS = ("NB", "NS", "Z", "PS", "PB")
@@ -69,9 +70,6 @@ DEFAULT_OUTPUT_SIGMA = 0.1415
 # : Default number of points of the discretized output universe (max centroid error ~1e-4, see
 # module doc).
 DEFAULT_UNIVERSE_POINTS = 201
-
-# Rows of the vectorized path are processed in chunks to bound memory to ~ chunk * N doubles.
-_CHUNK = 4096
 
 
 @dataclass(frozen=True)
@@ -172,6 +170,7 @@ class FuzzySystem:
         self._ci2 = np.concatenate([ci, ci])
         self._ki2 = np.concatenate([self._ki, self._ki])
         self._rules_py = [list(r) for r in self._rules_of]
+        self._tables = kernels.fuzzy_tables(self)  # the compiled path's arrays
 
     @staticmethod
     def _terms_arrays(which, centers, sigmas, n):
@@ -252,24 +251,20 @@ class FuzzySystem:
         return out
 
     def evaluate(self, e_n, de_n) -> np.ndarray:
-        """Crisp output u_N = centroid of the aggregated membership; shape of ``broadcast(e_n,
-        de_n)``.
+        """Crisp output u_N = centroid of the aggregated membership, of shape
+        ``broadcast(e_n, de_n)``.
 
-        ``e_n``, ``de_n``: normalized inputs (arrays of any broadcastable shapes; clipped to [-1,
-        1]).
-        Returns a float ndarray (0-d for scalar inputs). NaN inputs give NaN.
+        ``e_n``, ``de_n``: normalized inputs (arrays of any broadcastable shapes; clipped to
+        [-1, 1]).
+        Returns a float ndarray (0-d for scalar inputs). NaN inputs give NaN. Every point goes
+        through the compiled scalar path, so any batching gives the bits of
+        :meth:`evaluate_scalar`.
         """
         e, de = np.broadcast_arrays(np.asarray(e_n, dtype=float), np.asarray(de_n, dtype=float))
         shape = e.shape
-        e, de = e.reshape(-1), de.reshape(-1)
+        e, de = np.ascontiguousarray(e.reshape(-1)), np.ascontiguousarray(de.reshape(-1))
         out = np.empty(e.size)
-        for a in range(0, e.size, _CHUNK):
-            b = min(a + _CHUNK, e.size)
-            A = self.aggregated(e[a:b], de[a:b])  # (rows, N)
-            out[a:b] = (A * self._wy).sum(axis=-1) / (A * self._w).sum(axis=-1)
-        bad = np.isnan(e) | np.isnan(de)
-        if bad.any():
-            out[bad] = np.nan
+        kernels.fuzzy_eval_many(*self._tables, e, de, out)
         return out.reshape(shape)
 
     __call__ = evaluate
@@ -277,19 +272,5 @@ class FuzzySystem:
     # ------------------------------------------------------------------ inference, one point
     def evaluate_scalar(self, e_n: float, de_n: float) -> float:
         """Crisp output u_N for one pair of floats (the per-sample controller path); NaN in, NaN
-        out."""
-        if e_n != e_n or de_n != de_n:
-            return math.nan
-        e = -1.0 if e_n < -1.0 else (1.0 if e_n > 1.0 else float(e_n))
-        d = -1.0 if de_n < -1.0 else (1.0 if de_n > 1.0 else float(de_n))
-        # Input memberships with np.exp (not math.exp, which differs in the last bit for ~5% of
-        # arguments): the same arithmetic as the vectorized path, so both paths give the same bits.
-        x = np.array((e, e, e, e, e, d, d, d, d, d)) - self._ci2
-        m = np.exp(-(x * x) * self._ki2).tolist()
-        me, md = m[:5], m[5:]
-        w = [a if a < b else b for a in me for b in md]  # min(mu_e_i, mu_de_j), flat i*5 + j
-        W = np.array([max([w[f] for f in idx]) for idx in self._rules_py])
-        buf = self._buf
-        np.minimum(W[:, None], self._mu_out, out=buf)
-        A = buf.max(axis=0)
-        return float((A * self._wy).sum() / (A * self._w).sum())
+        out. Compiled (``kernels.fuzzy_eval``, numba): the function the fused engine loop calls."""
+        return kernels.fuzzy_eval(*self._tables, float(e_n), float(de_n))

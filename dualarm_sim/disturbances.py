@@ -33,6 +33,8 @@ from dualarm_msgs_util.params import ParamSpec, merge_schemas, resolve_node_para
 from dualarm_msgs_util.robot import ROBOT_SCHEMA, TASK_SCHEMA, RobotParams, TaskParams
 from dualarm_msgs_util.timing import step_time
 
+from . import kernels
+
 DISTURBANCE_SCHEMA = (
     ParamSpec(
         "noise_enabled", "bool", True, "add Gaussian torque noise on every joint (paper Fig. 7a)"
@@ -165,7 +167,14 @@ class SpringState:
 
 
 def noise_sample(seed: int, k: int, std: float) -> np.ndarray:
-    """Noise torques (4,) N m of control step k: a function of (seed, k) only."""
+    """Noise torques (4,) N m of control step k, ``std * default_rng([seed, k])
+    .standard_normal(4)``: a function of (seed, k) only. For seed, k < 2**32 the compiled core
+    draws the same numbers (``kernels.noise_into``: numpy's SeedSequence, PCG64 and ziggurat
+    re-implemented; tests compare every bit)."""
+    if 0 <= seed < 2**32 and 0 <= k < 2**32:
+        out = np.empty(4)
+        kernels.noise_into(int(seed), int(k), float(std), out)
+        return out
     return std * np.random.default_rng([int(seed), int(k)]).standard_normal(4)
 
 
@@ -185,6 +194,11 @@ class DisturbanceGenerator:
         self.anchor = np.array(params.anchor, dtype=float)  # (2,) m
         self.natural_length: float | None = None  # m, L0; set at the first step at/after the onset
         self.onset_k: int | None = None  # the step L0 was taken at
+        self._dc = kernels.dist_constants(self)  # the compiled core's constants
+        # The compiled noise covers seeds below 2**32 (one SeedSequence word); numpy the others.
+        self._numpy_noise = self._dc[kernels.D_NOISE] != 0.0 and not 0 <= params.seed < 2**32
+        if self._numpy_noise:
+            self._dc[kernels.D_NOISE] = 0.0
 
     def reset(self) -> None:
         """Forget the spring's natural length (a new run)."""
@@ -231,18 +245,19 @@ class DisturbanceGenerator:
 
     def step(self, k: int, q, dq) -> DisturbanceOutput:
         """Disturbance torques (N m) of control step k at joint angles q (4,) rad, velocities dq
-        (4,) rad/s."""
-        p = self.params
-        noise = (
-            noise_sample(p.seed, k, p.noise_std)
-            if p.noise_enabled and p.noise_std > 0.0
-            else np.zeros(4)
+        (4,) rad/s. Computed by the compiled core (``kernels.dist_step``), as in the in-process
+        engine's fused loop."""
+        st = np.array(
+            [
+                math.nan if self.natural_length is None else self.natural_length,
+                -1.0 if self.onset_k is None else float(self.onset_k),
+            ]
         )
-        elastic = np.zeros(4)
-        if self.active(k):
-            q1 = float(q[0])
-            if self.natural_length is None:
-                self.natural_length = self.attachment_distance(q1)
-                self.onset_k = int(k)
-            elastic[0] = self.spring(q1, self.natural_length).torque
+        noise, elastic = np.empty(4), np.empty(4)
+        kernels.dist_step(self._dc, self.task.dt, int(k), float(q[0]), st, noise, elastic)
+        if self._numpy_noise:
+            noise = noise_sample(self.params.seed, k, self.params.noise_std)
+        if st[0] == st[0]:
+            self.natural_length = float(st[0])
+            self.onset_k = int(st[1])
         return DisturbanceOutput(noise=noise, elastic=elastic, total=noise + elastic)

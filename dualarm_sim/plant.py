@@ -15,8 +15,10 @@ faces
   projected onto the constraint by an inelastic impact. Every step checks F_i >= 0 and Eqs. 12-13.
 
 Torques are held over the control period (zero-order hold) and integrated with ``substeps`` fixed
-RK4 steps. Time is t_k = k dt from the step counter. Sign conventions (MODEL-NOTES): the load
-exerts phi_1 = (F1, -Fs1y) on tip 1 and phi_2 = (-F2, -Fs2y) on tip 2; F1, F2 > 0 squeeze.
+RK4 steps, in the compiled core (``kernels.py``, numba) that the in-process engine's fused loop
+calls too, so a plant node and the engine agree to the last bit. Time is t_k = k dt from the step
+counter. Sign conventions (MODEL-NOTES): the load exerts phi_1 = (F1, -Fs1y) on tip 1 and
+phi_2 = (-F2, -Fs2y) on tip 2; F1, F2 > 0 squeeze.
 """
 
 from __future__ import annotations
@@ -28,9 +30,11 @@ import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.timing import step_time
-from dualarm_model.kinematics import fk, jacobian
-from dualarm_model.load_reference import LoadReference, min_grip_forces
+from dualarm_model import kernels as model_kernels
+from dualarm_model.kinematics import WorkspaceError, fk, jacobian
+from dualarm_model.load_reference import LoadReference
 
+from . import kernels
 from .dynamics import ArmModel, mass_matrix
 from .params import PlantParams
 
@@ -94,19 +98,6 @@ def _tau4(tau_c, tau_d) -> tuple[float, float, float, float]:
     )
 
 
-def _rk4_step(f, x, h, t):
-    """One classical RK4 step of dx/dt = f(t, x) for a tuple of floats."""
-    h2 = 0.5 * h
-    k1 = f(t, x)
-    k2 = f(t + h2, tuple(a + h2 * b for a, b in zip(x, k1)))
-    k3 = f(t + h2, tuple(a + h2 * b for a, b in zip(x, k2)))
-    k4 = f(t + h, tuple(a + h * b for a, b in zip(x, k3)))
-    h6 = h / 6.0
-    return tuple(
-        a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)
-    )
-
-
 class Plant:
     """Common part: state, free-arm integration, grasp timing, friction check and slip policy.
 
@@ -121,6 +112,8 @@ class Plant:
             raise ValueError(f"substeps = {params.substeps!r}: must be >= 1")
         self.robot, self.task, self.params = robot, task, params
         self.arms = (ArmModel(robot, 0), ArmModel(robot, 1))
+        self._c = model_kernels.arm_constants(robot)  # the compiled core's constants
+        self._tc = model_kernels.task_constants(robot, task)
         self.dt = float(task.dt)
         self.h = self.dt / params.substeps
         # first step index whose state is grasped: the end of the step that arrives at t >= t_grasp
@@ -133,8 +126,9 @@ class Plant:
         """Initial state: q0 from the task, at rest, load at rest at load_initial, not grasped."""
         q0 = self.task.q0
         self._k = 0
-        self._x = (float(q0[0]), float(q0[1]), float(q0[2]), float(q0[3]), 0.0, 0.0, 0.0, 0.0)
-        self._load = (float(self.task.load_initial[0]), float(self.task.load_initial[1]), 0.0, 0.0)
+        self._x = np.array([q0[0], q0[1], q0[2], q0[3], 0.0, 0.0, 0.0, 0.0], dtype=float)
+        li = self.task.load_initial
+        self._load = np.array([li[0], li[1], 0.0, 0.0], dtype=float)
         self._grasped = False
         self._released = False
         self._engaged = False  # the grasp has engaged once (no re-grasp after a release)
@@ -167,9 +161,9 @@ class Plant:
         engaged."""
         self._k = int(state.k)
         q, dq = np.asarray(state.q, dtype=float), np.asarray(state.dq, dtype=float)
-        self._x = tuple(float(v) for v in q) + tuple(float(v) for v in dq)
-        self._load = tuple(float(v) for v in state.load_pos) + tuple(
-            float(v) for v in state.load_vel
+        self._x = np.concatenate([q, dq])
+        self._load = np.concatenate(
+            [np.asarray(state.load_pos, dtype=float), np.asarray(state.load_vel, dtype=float)]
         )
         self._grasped, self._released = bool(state.grasped), bool(state.released)
         self._engaged = self._grasped or self._released
@@ -217,8 +211,7 @@ class Plant:
     def friction_margin(self, F1, F2, Fs1y, Fs2y) -> float:
         """min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) in N (Eqs. 12-13; negative: the grasp cannot
         hold)."""
-        mu, hz = self.robot.mu, self._half_mg
-        return min(mu * F1 - math.hypot(Fs1y, hz), mu * F2 - math.hypot(Fs2y, hz))
+        return kernels.friction_margin(self.robot.mu, self._half_mg, F1, F2, Fs1y, Fs2y)
 
     # --- stepping ------------------------------------------------------------------------------
     def step(self, tau_c, tau_d) -> list[Event]:
@@ -241,11 +234,15 @@ class Plant:
         self._k += 1
         self._cache_key = None
         if not self._engaged and self._k >= self.k_grasp:
-            self._engaged = True
-            self._grasped = True
-            self._holding = True
-            events.append(self._engage())
+            events.append(self._engage_now())
         return events
+
+    def _engage_now(self) -> Event:
+        """The grasp engages at the current state (the end of the step that reaches t_grasp)."""
+        self._engaged = True
+        self._grasped = True
+        self._holding = True
+        return self._engage()
 
     def _check_grasp(self, tau, events) -> None:
         it = self._interaction(tau)
@@ -265,7 +262,7 @@ class Plant:
             events.append(Event(self.t, "slip", detail))
             if self.params.slip_policy == "release":
                 lp = self._load_now()
-                self._load = (lp[0], lp[1], 0.0, 0.0)
+                self._load = np.array([lp[0], lp[1], 0.0, 0.0], dtype=float)
                 self._grasped = False
                 self._released = True
                 self._cache_key = None
@@ -285,21 +282,10 @@ class Plant:
             events.append(Event(self.t, "slip_end", {"friction_margin_N": it.friction_margin}))
 
     def _integrate_free(self, tau) -> None:
-        a0, a1 = self.arms
-        t1, t2, t3, t4 = tau
-        acc0, acc1 = a0.accel, a1.accel
+        kernels.free_integrate(
+            self._c, self._x, np.array(tau, dtype=float), self.h, self.params.substeps
+        )
 
-        def f(_t, x):
-            dd1, dd2 = acc0(x[0], x[1], x[4], x[5], t1, t2, 0.0, 0.0)
-            dd3, dd4 = acc1(x[2], x[3], x[6], x[7], t3, t4, 0.0, 0.0)
-            return (x[4], x[5], x[6], x[7], dd1, dd2, dd3, dd4)
-
-        x, h, t0 = self._x, self.h, self.t
-        for s in range(self.params.substeps):
-            x = _rk4_step(f, x, h, t0 + s * h)
-        self._x = x
-
-    # subclass hooks
     def _forces_now(self, tau):  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -318,76 +304,37 @@ class PaperPlant(Plant):
 
     def __init__(self, robot: RobotParams, task: TaskParams, params: PlantParams):
         self.reference = LoadReference(task)
-        self._phi_t = None
-        self._phi = None
         super().__init__(robot, task, params)
 
     def _grip(self, t: float):
         """(F1, F2, Fs1y, Fs2y) N of the minimum-grip law at the reference acceleration at time
-        t."""
-        g = min_grip_forces(self.robot, self.reference.acceleration(t))
-        return g.F1, g.F2, g.Fs1y, g.Fs2y
-
-    def _phi_at(self, t: float):
-        """Load forces on the tips (phi_1x, phi_1y, phi_2x, phi_2y) N at time t (cached for the
-        last t)."""
-        if t != self._phi_t:
-            F1, F2, Fs1y, Fs2y = self._grip(t)
-            self._phi_t, self._phi = t, (F1, -Fs1y, -F2, -Fs2y)
-        return self._phi
+        t (s)."""
+        ax, ay = model_kernels.ref_acceleration(self._tc, t)
+        return model_kernels.min_grip(self._tc, ax, ay)
 
     def _load_now(self):
         if self._grasped:
-            p, v = self.reference.position(self.t), self.reference.velocity(self.t)
-            return (float(p[0]), float(p[1]), float(v[0]), float(v[1]))
+            t = self.t
+            return model_kernels.ref_position(self._tc, t) + model_kernels.ref_velocity(
+                self._tc, t
+            )
         return self._load
 
     def _forces_now(self, tau):
         return self._grip(self.t)
 
     def _integrate_grasped(self, tau) -> None:
-        a0, a1 = self.arms
-        t1, t2, t3, t4 = tau
-        acc0, acc1, phi_at = a0.accel, a1.accel, self._phi_at
-
-        def f(t, x):
-            p1x, p1y, p2x, p2y = phi_at(t)
-            dd1, dd2 = acc0(x[0], x[1], x[4], x[5], t1, t2, p1x, p1y)
-            dd3, dd4 = acc1(x[2], x[3], x[6], x[7], t3, t4, p2x, p2y)
-            return (x[4], x[5], x[6], x[7], dd1, dd2, dd3, dd4)
-
-        x, h, t0 = self._x, self.h, self.t
-        ax = self.reference.acceleration
-        for s in range(self.params.substeps):
-            ta = t0 + s * h
-            tb = ta + h
-            # The law has a kink where the reference x-acceleration changes sign (the squeezing arm
-            # switches); split that substep at the root so that RK4 keeps its order.
-            if ax(ta)[0] * ax(tb)[0] < 0.0:
-                tk = self._root_ax(ta, tb)
-                x = _rk4_step(f, x, tk - ta, ta)
-                x = _rk4_step(f, x, tb - tk, tk)
-            else:
-                x = _rk4_step(f, x, h, ta)
-        self._x = x
-
-    def _root_ax(self, ta: float, tb: float) -> float:
-        """Time in (ta, tb) s where the reference x-acceleration is zero (bisection to
-        rounding)."""
-        ax = lambda t: self.reference.acceleration(t)[0]  # noqa: E731
-        fa = ax(ta)
-        for _ in range(200):
-            tm = 0.5 * (ta + tb)
-            if tm <= ta or tm >= tb:
-                break
-            fm = ax(tm)
-            if fm == 0.0:
-                return tm
-            if (fm < 0.0) == (fa < 0.0):
-                ta, fa = tm, fm
-            else:
-                tb = tm
-        return 0.5 * (ta + tb)
+        # The law has a kink where the reference x-acceleration changes sign (the squeezing arm
+        # switches); the kernel splits that substep at the root so that RK4 keeps its order.
+        kernels.paper_integrate(
+            self._c,
+            self._tc,
+            self._x,
+            np.array(tau, dtype=float),
+            self.t,
+            self.h,
+            self.params.substeps,
+        )
 
     def _engage(self) -> Event:
         mm = self.mismatch()
@@ -421,8 +368,8 @@ class ClosedChainPlant(Plant):
         super().set_state(state)
         self._p = None
         if self._grasped:
-            self._p = tuple(float(v) for v in state.load_pos) + tuple(
-                float(v) for v in state.load_vel
+            self._p = np.concatenate(
+                [np.asarray(state.load_pos, dtype=float), np.asarray(state.load_vel, dtype=float)]
             )
             self._sync_joints()
 
@@ -435,44 +382,35 @@ class ClosedChainPlant(Plant):
         Returns (ax, ay, q(4), dq(4), forces (F1, F2, Fs1y, Fs2y) N).
         (M I + Lambda_1 + Lambda_2) p'' = h_1 + h_2, phi_i = Lambda_i p'' - h_i.
         """
-        a0, a1 = self.arms
+        qw, forces = np.empty(8), np.empty(4)
+        tau = np.array(tau, dtype=float)
+        ax, ay, ok = kernels.cc_solve(self._c, self._tc, px, py, vx, vy, tau, qw, forces)
+        if not ok:
+            self._workspace_error(px, py)
+        return ax, ay, tuple(qw[:4]), tuple(qw[4:]), tuple(forces)
+
+    def _workspace_error(self, px, py):
         half = 0.5 * self.robot.d1
-        q1, q2 = a0.ik(px + half, py)
-        q3, q4 = a1.ik(px - half, py)
-        w1, w2, la11, la12, la22, ha1, ha2 = a0.constrained_terms(q1, q2, vx, vy, tau[0], tau[1])
-        w3, w4, lb11, lb12, lb22, hb1, hb2 = a1.constrained_terms(q3, q4, vx, vy, tau[2], tau[3])
-        M = self.robot.load_mass
-        m11, m12, m22 = M + la11 + lb11, la12 + lb12, M + la22 + lb22
-        r1, r2 = ha1 + hb1, ha2 + hb2
-        det = m11 * m22 - m12 * m12
-        ax = (m22 * r1 - m12 * r2) / det
-        ay = (m11 * r2 - m12 * r1) / det
-        p1x, p1y = la11 * ax + la12 * ay - ha1, la12 * ax + la22 * ay - ha2
-        p2x, p2y = lb11 * ax + lb12 * ay - hb1, lb12 * ax + lb22 * ay - hb2
-        return ax, ay, (q1, q2, q3, q4), (w1, w2, w3, w4), (p1x, -p2x, -p1y, -p2y)
+        self.arms[0].ik(px + half, py)  # raises WorkspaceError naming the arm and the point
+        self.arms[1].ik(px - half, py)
+        raise WorkspaceError(f"load at ({px:.6g}, {py:.6g}) m: a face is out of reach")
 
     def _sync_joints(self) -> None:
         """q, dq of the arms from the load state (constraint exact to IK precision)."""
         px, py, vx, vy = self._p
         _, _, q, dq, _ = self._solve(px, py, vx, vy, (0.0, 0.0, 0.0, 0.0))
-        self._x = q + dq
+        self._x = np.array(q + dq, dtype=float)
 
     def _forces_now(self, tau):
         px, py, vx, vy = self._p
         return self._solve(px, py, vx, vy, tau)[4]
 
     def _integrate_grasped(self, tau) -> None:
-        solve = self._solve
-
-        def f(_t, s):
-            ax, ay, _, _, _ = solve(s[0], s[1], s[2], s[3], tau)
-            return (s[2], s[3], ax, ay)
-
-        p, h, t0 = self._p, self.h, self.t
-        for k in range(self.params.substeps):
-            p = _rk4_step(f, p, h, t0 + k * h)
-        self._p = p
-        self._sync_joints()
+        tau = np.array(tau, dtype=float)
+        if not kernels.cc_integrate(
+            self._c, self._tc, self._p, tau, self.h, self.params.substeps, self._x
+        ):
+            self._workspace_error(self._p[0], self._p[1])
 
     def _engage(self) -> Event:
         """Project onto the constraint: the load stays where it rests, q_i = IK of its faces, and
@@ -512,7 +450,7 @@ class ClosedChainPlant(Plant):
             impulses.append(
                 Jinv[i].T @ Ms[i] @ (dq_plus - dq_minus[i])
             )  # impulse of the load on tip i
-        self._p = (px, py, float(dp[0]), float(dp[1]))
+        self._p = np.array([px, py, dp[0], dp[1]], dtype=float)
         self._sync_joints()
         ke_after = 0.5 * float(dp @ A @ dp)
         faces = np.array([[px + half, py], [px - half, py]])

@@ -22,9 +22,12 @@ import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
-from .grip import GripFeedForward
+from dualarm_model import kernels as model_kernels
 from dualarm_model.kinematics import WorkspaceError, fk, ik, jacobian, jacobian_dot
 from dualarm_model.load_reference import LoadReference
+
+from . import kernels as K
+from .grip import GripFeedForward
 from .params import TrajectoryParams
 
 PHASES = ("approach", "transport")
@@ -137,6 +140,9 @@ class TrajectoryGenerator:
         self.grasp_tips = np.array([p_i + half, p_i - half])
         self._half = half
         _profile(params.approach_profile, 0.5)  # fail early on a bad name
+        self._arms = model_kernels.arm_constants(robot)  # the compiled core's constants
+        self._tc = model_kernels.task_constants(robot, task)
+        self._trc = K.traj_constants(self)
 
     # -- tip space
     # ---------------------------------------------------------------------------------
@@ -183,33 +189,29 @@ class TrajectoryGenerator:
         return q, dq, ddq
 
     def sample(self, t: float) -> Reference:
-        """Reference at time t (s). Raises TrajectoryError if a tip target is out of reach."""
-        tips, vel, acc, lp, lv, la, phase = self.tip_targets(t)
-        q = np.empty(4)
-        dq = np.empty(4)
-        ddq = np.empty(4)
-        for arm in (0, 1):
-            qa, dqa, ddqa = self._arm_joints(t, arm, tips[arm], vel[arm], acc[arm])
-            j = 2 * arm
-            q[j : j + 2] = qa
-            dq[j], dq[j + 1] = dqa
-            ddq[j], ddq[j + 1] = ddqa
-        f = self.grip.squeeze(t, la)
-        tau_ff = self.grip.torques(t, q, la) if f != 0.0 else np.zeros(4)
+        """Reference at time t (s). Raises TrajectoryError if a tip target is out of reach.
+
+        Computed by the compiled core (``kernels.traj_sample``, numba), the function the in-process
+        engine's fused loop calls, so a trajectory node and the engine give the same bits."""
+        o = np.empty(K.O_N)
+        arm = K.traj_sample(self._arms, self._tc, self._trc, float(t), o)
+        if arm >= 0:
+            tips = self.tip_targets(t)[0]
+            self._arm_joints(t, arm, tips[arm], (0.0, 0.0), (0.0, 0.0))  # raises TrajectoryError
         return Reference(
-            q=q,
-            dq=dq,
-            ddq=ddq,
-            tau_ff=tau_ff,
-            load_pos=lp,
-            load_vel=lv,
-            load_acc=la,
-            tips=tips,
-            phase=phase,
+            q=o[K.O_Q : K.O_Q + 4].copy(),
+            dq=o[K.O_DQ : K.O_DQ + 4].copy(),
+            ddq=o[K.O_DDQ : K.O_DDQ + 4].copy(),
+            tau_ff=o[K.O_FF : K.O_FF + 4].copy(),
+            load_pos=o[K.O_LP : K.O_LP + 2].copy(),
+            load_vel=o[K.O_LV : K.O_LV + 2].copy(),
+            load_acc=o[K.O_LA : K.O_LA + 2].copy(),
+            tips=o[K.O_TIPS : K.O_TIPS + 4].reshape(2, 2).copy(),
+            phase=PHASES[int(o[K.O_PHASE])],
             t=float(t),
-            tip_vel=vel,
-            tip_acc=acc,
-            squeeze=f,
+            tip_vel=o[K.O_TV : K.O_TV + 4].reshape(2, 2).copy(),
+            tip_acc=o[K.O_TA : K.O_TA + 4].reshape(2, 2).copy(),
+            squeeze=float(o[K.O_SQ]),
         )
 
     # -- pre-run check
@@ -233,10 +235,38 @@ class TrajectoryGenerator:
 
     def check(self) -> CheckReport:
         """Sample the whole run; raise TrajectoryError (time, point, margin) at the first sample
-        whose
-        tip target is closer to the reach boundary than ``workspace_margin`` or whose elbow is
-        closer
-        to a singularity than ``singularity_margin``. Returns what it saw."""
+        whose tip target is closer to the reach boundary than ``workspace_margin`` or whose elbow
+        is closer to a singularity than ``singularity_margin``. Returns what it saw.
+
+        The compiled core computes every sample at once; when one fails, the sample-by-sample
+        loop (:meth:`check_stepwise`) runs to name it."""
+        pr = self.params
+        ts = np.ascontiguousarray(self.check_times(), dtype=float)
+        o = np.empty((len(ts), K.O_N))
+        if K.traj_batch(self._arms, self._tc, self._trc, ts, o) >= 0:
+            return self.check_stepwise()
+        w = np.empty((len(ts), 2))
+        s = np.abs(np.sin(o[:, [K.O_Q + 1, K.O_Q + 3]]))
+        for arm in (0, 1):
+            L1, L2 = float(self.robot.L[2 * arm]), float(self.robot.L[2 * arm + 1])
+            b = self.robot.base(arm)
+            r = np.hypot(o[:, K.O_TIPS + 2 * arm] - b[0], o[:, K.O_TIPS + 2 * arm + 1] - b[1])
+            w[:, arm] = np.minimum(r - abs(L1 - L2), (L1 + L2) - r)
+        if np.any(w < pr.workspace_margin) or np.any(s < pr.singularity_margin):
+            return self.check_stepwise()
+        i_s, i_w = np.argmin(s, axis=0), np.argmin(w, axis=0)
+        return CheckReport(
+            times=len(ts),
+            min_singularity_margin=tuple(float(s[i_s[a], a]) for a in (0, 1)),
+            t_min_singularity_margin=tuple(float(ts[i_s[a]]) for a in (0, 1)),
+            min_workspace_margin=tuple(float(w[i_w[a], a]) for a in (0, 1)),
+            t_min_workspace_margin=tuple(float(ts[i_w[a]]) for a in (0, 1)),
+            max_abs_dq=np.abs(o[:, K.O_DQ : K.O_DQ + 4]).max(axis=0),
+            max_abs_ddq=np.abs(o[:, K.O_DDQ : K.O_DDQ + 4]).max(axis=0),
+        )
+
+    def check_stepwise(self) -> CheckReport:
+        """:meth:`check` one sample at a time in Python: names the first failing sample."""
         pr = self.params
         ts = self.check_times()
         min_s = [math.inf, math.inf]

@@ -7,7 +7,7 @@
   <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- params installed to share/dualarm_bringup/params; also needs the PyPI package rosbags (recording; no rosdep key), installed by pip with the project -->
+  <!-- params installed to share/dualarm_bringup/params; also needs the PyPI packages rosbags (recording), dask[distributed] and optuna (dualarm-sweep), which have no rosdep keys and are installed by pip with the project -->
   <exec_depend>dualarm_msgs_util</exec_depend>
   <exec_depend>dualarm_model</exec_depend>
   <exec_depend>dualarm_sim</exec_depend>
@@ -19,6 +19,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

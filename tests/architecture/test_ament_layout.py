@@ -57,6 +57,7 @@ PY_KEYS = {
     "python3-yaml": "yaml",
     "python3-matplotlib": "matplotlib",
     "python3-tqdm": "tqdm",
+    "python3-numba": "numba",
 }
 REINSTALL = "reinstall the project: .venv/bin/python -m pip install -e '.[test]' (make venv)"
 
