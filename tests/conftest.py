@@ -57,6 +57,10 @@ OUR_PROGRAMS = (
     "dualarm_fuzzy_control.fuzzy_controller_node",
     "dualarm_hardware.effort_bridge_node",
     "ros_probe.py",
+    "dualarm-sweep",
+    "bin/dask ",
+    "multiprocessing.spawn",
+    "multiprocessing.forkserver",
 )
 
 # ---- domain ids
