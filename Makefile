@@ -12,6 +12,7 @@ $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* a
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -c "from dualarm_bringup.engine import warm_up; print(f'compiled core ready ({warm_up():.0f} s)')"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -34,9 +35,11 @@ figures: $(STAMP)
 	$(BIN)/dualarm-run --engine inprocess --controller both --plant both --out results/figures --no-progress
 	$(BIN)/python -m tools.readme_figures results/figures docs/figures
 
-# Wall time of the 4 s paper scenario per engine (not a test; writes results/bench/bench.json).
+# Wall time of the 4 s paper scenario per engine (results/bench/bench.json); the in-process engine
+# against today's pure-Python one and the sweep's throughput (bench_engine.json). Not tests.
 bench: $(STAMP)
 	$(BIN)/python -m tools.bench --out results/bench
+	$(BIN)/python -m tools.bench_engine --out results/bench
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -223,6 +223,28 @@ def run_fused(
     )
 
 
+def warm_up() -> float:
+    """Compile (or load from numba's disk cache) every kernel of the compiled core, on both plant
+    models, both paths and every entry point the nodes use. Returns the wall time (s).
+
+    ``make venv`` calls it once after installing, and the test session before its first test, so
+    that node processes started in parallel load the machine code instead of each compiling it."""
+    from dualarm_msgs_util.param_files import default_param_files
+    from dualarm_sim.disturbances import noise_sample
+
+    t0 = time.perf_counter()
+    files = default_param_files("paper")
+    for model in ("paper", "closed_chain"):
+        ov = node_overrides(model, "pi_pd", 0.012)
+        ov["/**"]["t_grasp_s"] = 0.005
+        comp = Components.from_files(files, ov)
+        run_fused(comp)
+        run_stepwise(comp)
+    noise_sample(1, 2, 1.0)
+    FuzzyJointController(comp.controller_params[0]).fuzzy.evaluate([0.1, 0.2], [0.3, -0.1])
+    return time.perf_counter() - t0
+
+
 def _fused_events(rows, dt: float, policy: str) -> list[dict]:
     """The fused loop's event records as the plant's event dicts (same keys, same values)."""
     out = []

@@ -171,6 +171,9 @@ class FuzzySystem:
         self._ki2 = np.concatenate([self._ki, self._ki])
         self._rules_py = [list(r) for r in self._rules_of]
         self._tables = kernels.fuzzy_tables(self)  # the compiled path's arrays
+        kernels.fuzzy_eval(
+            *self._tables, 0.0, 0.0
+        )  # compiled or loaded now, not at a first sample
 
     @staticmethod
     def _terms_arrays(which, centers, sigmas, n):

@@ -199,6 +199,9 @@ class DisturbanceGenerator:
         self._numpy_noise = self._dc[kernels.D_NOISE] != 0.0 and not 0 <= params.seed < 2**32
         if self._numpy_noise:
             self._dc[kernels.D_NOISE] = 0.0
+        # compiled or loaded now (up to a second), not at the first control step
+        scratch = np.array([math.nan, -1.0])
+        kernels.dist_step(self._dc, float(task.dt), 0, 0.0, scratch, np.empty(4), np.empty(4))
 
     def reset(self) -> None:
         """Forget the spring's natural length (a new run)."""

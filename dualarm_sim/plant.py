@@ -120,6 +120,24 @@ class Plant:
         self.k_grasp = int(math.ceil(task.t_grasp / task.dt - 1e-9))
         self._half_mg = 0.5 * robot.load_mass * robot.g
         self.reset()
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:
+        """Call every kernel of this model once on scratch data: numba compiles or loads them
+        from its cache now (up to a second), not at the first control step of a run."""
+        x, tau, z = self._x.copy(), np.zeros(4), np.zeros(4)
+        kernels.free_integrate(self._c, x, tau, self.h, 0)
+        kernels.friction_margin(1.0, 1.0, 1.0, 1.0, 0.0, 0.0)
+        model_kernels.min_grip(self._tc, 0.0, 0.0)
+        model_kernels.ref_position(self._tc, 0.0)
+        model_kernels.ref_velocity(self._tc, 0.0)
+        model_kernels.ref_acceleration(self._tc, 0.0)
+        li = self.task.load_initial
+        if self.model == "closed_chain":
+            kernels.cc_solve(self._c, self._tc, li[0], li[1], 0.0, 0.0, tau, np.empty(8), z)
+            kernels.cc_integrate(self._c, self._tc, z.copy(), tau, self.h, 0, x)
+        elif self.model == "paper":
+            kernels.paper_integrate(self._c, self._tc, x, tau, 0.0, self.h, 0)
 
     # --- state -------------------------------------------------------------------------------
     def reset(self) -> PlantState:

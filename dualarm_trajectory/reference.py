@@ -143,6 +143,7 @@ class TrajectoryGenerator:
         self._arms = model_kernels.arm_constants(robot)  # the compiled core's constants
         self._tc = model_kernels.task_constants(robot, task)
         self._trc = K.traj_constants(self)
+        K.traj_sample(self._arms, self._tc, self._trc, 0.0, np.empty(K.O_N))  # load the kernel now
 
     # -- tip space
     # ---------------------------------------------------------------------------------

@@ -230,6 +230,14 @@ PROCESS_MODULES = {
 }
 
 
+def pytest_sessionstart(session):
+    """The compiled core's machine code on disk before any test: node processes that a test starts
+    in parallel then load it instead of each compiling it (a minute each on a busy machine)."""
+    from dualarm_bringup.engine import warm_up
+
+    warm_up()
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         uses_ros = (

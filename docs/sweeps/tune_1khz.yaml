@@ -1,0 +1,18 @@
+# Scaling factors of the PI+PD controllers at 1 kHz (dt pinned to 1 ms), paper plant, searched
+# with Optuna for RMS tracking error plus a torque-chatter penalty:
+#   dualarm-sweep docs/sweeps/tune_1khz.yaml --out results/sweeps/tune_1khz \
+#       --optimize "rms_error_rad + 1e-7*torque_tv_N_m" --minimize --trials 80
+# The best values land in results/sweeps/tune_1khz/best_params.yaml (a params file for
+# dualarm-run --params). The same axes as a random sweep: drop --optimize.
+base:
+  scenario: paper
+  plant: paper
+  controller: pi_pd
+  overrides: {/**.dt_s: 0.001}
+samples: 100
+seed: 2
+axes:
+  /**.pd_sf_e: {loguniform: [3.0, 30.0]}
+  /**.pd_sf_de: {loguniform: [0.3, 3.0]}
+  /**.pd_sf_u_N_m: {loguniform: [500.0, 3000.0]}
+  /**.pi_sf_du_N_m: {loguniform: [5.0, 60.0]}
