@@ -18,7 +18,9 @@ Exit codes: 0 normal (also after SIGINT/SIGTERM), 2 bad parameters, 3 run-time f
 from __future__ import annotations
 
 import copy
+import ctypes
 import faulthandler
+import os
 import signal
 import sys
 import time
@@ -385,7 +387,8 @@ def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> in
     """``main()`` of a node module: parse ROS args, check params, spin, exit cleanly on signals.
 
     A bad parameter prints one line ``<node>: error: <file>: <node>.<key> = <value>: <why>`` on
-    stderr and returns 2 (no traceback).
+    stderr and returns 2 (no traceback). Once the node ran, the process exits with the code right
+    after its bounded clean-up (``os._exit``), without the interpreter's own teardown.
     """
     argv = list(sys.argv if argv is None else argv)
     ros_args = ros_args_of(argv[1:])
@@ -423,4 +426,10 @@ def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> in
         elif node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    # The node is cleaned up. What the interpreter's exit would still do -- tear down modules and
+    # run the shared libraries' C destructors (numba's LLVM: ~0.3 s of CPU, seconds of wall time
+    # on a loaded machine, past a supervisor's SIGINT grace period) -- serves nothing here.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    ctypes.CDLL(None).fflush(None)  # C stdio too (rcutils logging)
+    os._exit(code)
