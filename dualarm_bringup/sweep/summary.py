@@ -106,6 +106,10 @@ def build_summary(out: str | Path) -> Path:
             ]
             cnt = [int(np.sum(idx == i)) for i in range(len(labels))]
             ax.bar(range(len(labels)), frac, color="tab:green")
+            for i, (fr, c) in enumerate(zip(frac, cnt)):  # held / runs, readable at 0 % too
+                held_n = int(round(fr * c)) if c else 0
+                y = 0.85 if c and fr >= 0.9 else 0.02
+                ax.text(i, y, f"{held_n}/{c}", ha="center", fontsize=7)
             ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=7)
             ax.set_ylim(0, 1)
             ax.set_title(key, fontsize=8)
