@@ -1,7 +1,7 @@
 # Scaling factors of the PI+PD controllers at 1 kHz (dt pinned to 1 ms), paper plant, searched
 # with Optuna for RMS tracking error plus a torque-chatter penalty:
 #   dualarm-sweep docs/sweeps/tune_1khz.yaml --out results/sweeps/tune_1khz \
-#       --optimize "rms_error_rad + 1e-7*torque_tv_N_m" --minimize --trials 80
+#       --optimize "rms_error_rad + 1e-6*torque_tv_N_m_per_s" --minimize --trials 80
 # The best values land in results/sweeps/tune_1khz/best_params.yaml (a params file for
 # dualarm-run --params). The same axes as a random sweep: drop --optimize.
 base:

@@ -258,7 +258,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         metavar="OBJECTIVE",
         default=None,
         help="search the axes with Optuna for the best OBJECTIVE (a metric, or a weighted sum "
-        "'rms_error_rad + 0.001*torque_tv_N_m')",
+        "'rms_error_rad + 1e-6*torque_tv_N_m_per_s')",
     )
     g = p.add_mutually_exclusive_group()
     g.add_argument("--minimize", dest="direction", action="store_const", const="minimize")

@@ -12,15 +12,15 @@ from typing import Any, Iterable, Mapping, Sequence
 from .runner import METRIC_COLUMNS
 
 #: Metric columns holding booleans / integers (the rest are floats; empty = none).
-BOOL_COLUMNS = ("grasp_held", "load_dropped")
-INT_COLUMNS = ("slip_events", "torque_sign_changes")
+BOOL_COLUMNS = ("grasp_held", "load_dropped", "limit_cycle")
+INT_COLUMNS = ("slip_events",)
 #: Statuses of a finished run (skipped on resume). "lost": its worker died more often than the
 #: scheduler retries; it is run again on resume.
 FINISHED = ("ok", "error")
 
 
 def columns(axis_keys: Sequence[str]) -> list[str]:
-    return ["run_id", *axis_keys, "status", "error", *METRIC_COLUMNS, "wall_s"]
+    return ["run_id", *axis_keys, "status", "error", *METRIC_COLUMNS, "wall_s", "cpu_s"]
 
 
 def _text(v: Any) -> str:

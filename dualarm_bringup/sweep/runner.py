@@ -31,9 +31,12 @@ METRIC_COLUMNS = (
     "final_F1_N",
     "final_F2_N",  # contact normal forces at t_end
     "max_abs_torque_N_m",  # max over joints and time of |u|
-    "torque_tv_N_m",  # total variation sum_k |u(k+1) - u(k)| summed over joints (chatter)
-    "max_torque_step_N_m",  # max over joints of |u(k+1) - u(k)| (chatter)
-    "torque_sign_changes",  # sign changes of u(k+1) - u(k), summed over joints (chatter)
+    # chatter (dualarm_bringup.metrics.chatter_metrics, flattened over the joints):
+    "max_torque_step_N_m",  # max of max_abs_torque_step_Nm: max |u(k+1) - u(k)|
+    "max_torque_step_checked_N_m",  # max of max_abs_torque_step_checked_Nm
+    "torque_tv_N_m_per_s",  # sum of torque_total_variation_Nm_per_s
+    "max_sign_reversal_fraction",  # max of torque_sign_reversal_fraction
+    "limit_cycle",  # the limit-cycle flag
     "max_grasp_mismatch_m",
 )
 
@@ -44,10 +47,7 @@ def flat_metrics(series: Mapping[str, np.ndarray], events, task) -> dict[str, An
     from dualarm_bringup.timeseries import joint_columns
 
     m = run_metrics(series, events, task)
-    u = np.column_stack([series[c] for c in joint_columns("u")])
     e = np.column_stack([series[c] for c in joint_columns("e")])
-    du = np.diff(u, axis=0)
-    sd = np.sign(du)
     releases = [ev for ev in events if ev.get("kind") == "release"]
 
     def mx(vals):
@@ -68,9 +68,11 @@ def flat_metrics(series: Mapping[str, np.ndarray], events, task) -> dict[str, An
         "final_F1_N": m["final_forces_N"]["F1"],
         "final_F2_N": m["final_forces_N"]["F2"],
         "max_abs_torque_N_m": mx(m["max_abs_torque_Nm"]),
-        "torque_tv_N_m": float(np.abs(du).sum()),
-        "max_torque_step_N_m": float(np.abs(du).max()) if len(du) else 0.0,
-        "torque_sign_changes": int(np.sum((sd[1:] * sd[:-1]) < 0)),
+        "max_torque_step_N_m": mx(m["max_abs_torque_step_Nm"]),
+        "max_torque_step_checked_N_m": mx(m["max_abs_torque_step_checked_Nm"]),
+        "torque_tv_N_m_per_s": float(sum(m["torque_total_variation_Nm_per_s"])),
+        "max_sign_reversal_fraction": mx(m["torque_sign_reversal_fraction"]),
+        "limit_cycle": bool(m["limit_cycle"]),
         "max_grasp_mismatch_m": float(m["max_grasp_mismatch_m"]),
     }
 
@@ -87,7 +89,7 @@ def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
     from dualarm_bringup.schemas import graph_schemas
 
     row: dict[str, Any] = {"run_id": payload["run_id"], **payload["values"]}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         with tempfile.TemporaryDirectory(prefix="dualarm-sweep-") as tmp:
             tmp = Path(tmp)
@@ -120,5 +122,6 @@ def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
         row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500]
         row["traceback"] = traceback.format_exc()
     row["wall_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - c0
     row["worker_pid"] = os.getpid()
     return row

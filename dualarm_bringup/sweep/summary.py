@@ -19,7 +19,7 @@ SCATTER_METRICS = (
     "max_final_abs_error_rad",
     "max_transport_error_rad",
     "max_abs_torque_N_m",
-    "torque_tv_N_m",
+    "torque_tv_N_m_per_s",
 )
 N_BINS = 5
 N_WORST = 10

@@ -45,9 +45,10 @@ pytestmark = pytest.mark.slow
 
 
 def comparable(rows):
-    """Rows without the wall time (the only column that depends on the machine's load)."""
+    """Rows without the wall and CPU times (the columns that depend on the machine's load)."""
     return sorted(
-        ({k: v for k, v in r.items() if k != "wall_s"} for r in rows), key=lambda r: r["run_id"]
+        ({k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows),
+        key=lambda r: r["run_id"],
     )
 
 

@@ -24,7 +24,7 @@ from dualarm_msgs_util.robot import TaskParams
 
 VENV_BIN = Path(sys.executable).parent
 T_END = 2.2
-OBJECTIVE = "rms_error_rad + 1e-9*torque_tv_N_m"
+OBJECTIVE = "rms_error_rad + 1e-8*torque_tv_N_m_per_s"
 SPEC = f"""
 base: {{scenario: paper, plant: paper, controller: pi_pd, t_end_s: {T_END}}}
 seed: 3
@@ -35,16 +35,16 @@ axes:
 
 
 def test_objective_terms():
-    assert parse_objective("rms_error_rad + 0.5*torque_tv_N_m - 2*max_abs_torque_N_m") == [
+    assert parse_objective("rms_error_rad + 0.5*torque_tv_N_m_per_s - 2*max_abs_torque_N_m") == [
         (1.0, "rms_error_rad"),
-        (0.5, "torque_tv_N_m"),
+        (0.5, "torque_tv_N_m_per_s"),
         (-2.0, "max_abs_torque_N_m"),
     ]
-    assert parse_objective("1e-3 * torque_tv_N_m") == [(1e-3, "torque_tv_N_m")]
+    assert parse_objective("1e-3 * torque_tv_N_m_per_s") == [(1e-3, "torque_tv_N_m_per_s")]
     with pytest.raises(SpecError, match="unknown metric 'rms_err'"):
         parse_objective("rms_err")
-    row = {"status": "ok", "rms_error_rad": 0.5, "torque_tv_N_m": 10.0, "grasp_held": True}
-    assert objective_value(row, parse_objective("rms_error_rad + 0.1*torque_tv_N_m")) == 1.5
+    row = {"status": "ok", "rms_error_rad": 0.5, "torque_tv_N_m_per_s": 10.0, "grasp_held": True}
+    assert objective_value(row, parse_objective("rms_error_rad + 0.1*torque_tv_N_m_per_s")) == 1.5
     assert objective_value(row, parse_objective("grasp_held")) == 1.0
     assert objective_value({**row, "status": "error"}, parse_objective("rms_error_rad")) is None
     assert (
