@@ -7,8 +7,8 @@ finish), ``DIR/best_params.yaml`` (a params file ``dualarm-run --params`` takes)
 The objective is a metric column of results.csv or a weighted sum of them, e.g.
 ``rms_error_rad + 1e-6*torque_tv_N_m_per_s`` (terms ``[w*]metric`` joined by ``+`` or
 ``-``). A trial whose run fails, or whose objective metric is empty (e.g. no friction margin
-when never grasped), is a failed trial. A stopped search resumes: the trials in DIR/trials.csv are given back to the
-study, and only the remaining ones run.
+when never grasped), is a failed trial. A stopped search resumes: the trials in DIR/trials.csv
+are given back to the study, and only the remaining ones run.
 """
 
 from __future__ import annotations
