@@ -19,6 +19,7 @@ Results go to ``DIR/bench_engine.json`` and a table on stdout.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import platform
@@ -128,9 +129,15 @@ def bench_sweep(n_runs: int, workers: int) -> dict:
             ]
         )
         wall = time.monotonic() - t0
-        rows = (Path(tmp) / "out" / "results.csv").read_text().splitlines()[1:]
-    ok = sum(",ok," in r for r in rows)
+        with (Path(tmp) / "out" / "results.csv").open() as fh:
+            rows = list(csv.DictReader(fh))
+    ok = sum(r["status"] == "ok" for r in rows)
+    # cpu_s: each run's CPU time in its worker. On a machine shared with other work the wall time
+    # says how much of the machine the sweep got; the CPU time what a core of its own does.
+    cpu = sum(float(r["cpu_s"]) for r in rows)
     return {
+        "cpu_s_per_run": cpu / max(1, len(rows)),
+        "cpu_bound_wall_s": cpu / workers,
         "runs": n_runs,
         "workers": workers,
         "rc": rc,
@@ -207,7 +214,8 @@ def main(argv=None) -> int:
             f"sweep: {s['runs']} runs of the 4 s scenario on {s['workers']} workers: "
             f"{s['wall_s']:.1f} s wall (target {SWEEP_TARGET_S:g} s), "
             f"{s['runs_per_s']:.2f} runs/s, {s['runs_per_s_per_core']:.2f} runs/s per core, "
-            f"{s['ok']} ok"
+            f"{s['ok']} ok; {1e3 * s['cpu_s_per_run']:.0f} ms of CPU per run "
+            f"({s['cpu_bound_wall_s']:.0f} s on {s['workers']} cores of its own)"
         )
     (a.out / "bench_engine.json").write_text(json.dumps(doc, indent=2) + "\n")
     print(f"written: {a.out / 'bench_engine.json'}")

@@ -1,14 +1,14 @@
-# Scaling factors of the PI+PD controllers at 1 kHz (dt pinned to 1 ms), paper plant, searched
-# with Optuna for RMS tracking error plus a torque-chatter penalty:
+# Scaling factors of the PI+PD controllers of the 1 kHz scenario (params/scenarios/paper_1khz.yaml,
+# dt = 1 ms; dualarm-tune-rate's grid found its factors), paper plant, searched with Optuna for RMS
+# tracking error plus a torque-chatter penalty:
 #   dualarm-sweep docs/sweeps/tune_1khz.yaml --out results/sweeps/tune_1khz \
 #       --optimize "rms_error_rad + 1e-6*torque_tv_N_m_per_s" --minimize --trials 80
 # The best values land in results/sweeps/tune_1khz/best_params.yaml (a params file for
 # dualarm-run --params). The same axes as a random sweep: drop --optimize.
 base:
-  scenario: paper
+  scenario: paper_1khz
   plant: paper
   controller: pi_pd
-  overrides: {/**.dt_s: 0.001}
 samples: 100
 seed: 2
 axes:
