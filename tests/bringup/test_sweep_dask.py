@@ -103,6 +103,26 @@ def test_every_run_is_a_row_and_a_failing_run_is_a_row_with_its_error(local):
     ]
 
 
+def test_summary_counts_what_the_table_holds(local):
+    """summary.md: the held count of the table, the per-value bins of the values axis, the worst
+    run by margin first, the failed runs listed, and a scatter figure per metric."""
+    out, rows = local
+    text = (out / "summary.md").read_text()
+    ok = [r for r in rows if r["status"] == "ok"]
+    held = sum(r["grasp_held"] for r in ok)
+    assert f"Grasp held in {held} of {len(ok)} runs" in text
+    n_bad = sum(r["status"] != "ok" for r in rows)
+    assert text.count("TrajectoryError") == n_bad > 0
+    worst = min(ok, key=lambda r: r["min_friction_margin_N"])
+    section = text.split("## Worst runs (smallest minimum friction margin)")[1]
+    first_row = [line for line in section.splitlines() if line.startswith("| r0")][0]
+    assert first_row.startswith(f"| {worst['run_id']} |")
+    n002 = sum(r["trajectory.workspace_margin_m"] == 0.02 for r in ok)
+    assert f"0.02: {100 * held / max(1, n002):.0f} % of {n002}" in text
+    for m in ("min_friction_margin_N", "max_final_abs_error_rad", "torque_tv_N_m_per_s"):
+        assert (out / "figures" / f"scatter_{m}.png").stat().st_size > 1000
+
+
 def test_three_rows_equal_dualarm_run_inprocess(local, tmp_path):
     """Each run gets exactly the parameters dualarm-run gives it: re-run three rows with the CLI
     and its params file; every metric column is equal (bit for bit)."""
