@@ -43,7 +43,7 @@ P_MODEL, P_SUB, P_H, P_TOL, P_REL, P_KG = range(6)
 #: Plant flags: grasped, released, engaged, holding.
 F_GR, F_REL, F_ENG, F_HOLD = range(4)
 #: Columns of a row (dualarm_bringup.timeseries.COLUMNS).
-NCOL = 65
+NCOL = 68
 EXIT_DONE, EXIT_ENGAGE, EXIT_EVENTS, EXIT_WORKSPACE, EXIT_CHUNK = 0, 1, 2, 3, 4
 EV_SLIP, EV_SLIP_END, EV_RELEASE = 1.0, 2.0, 3.0
 
@@ -103,6 +103,7 @@ def run_loop(
     tau = np.empty(4)
     forces = np.empty(4)
     qw = np.empty(8)
+    wr = np.zeros((2, 6))  # the tip wrench (not a series column; the plant node publishes it)
     subs = int(pc[P_SUB])
     h = pc[P_H]
     kg = int(pc[P_KG])
@@ -173,6 +174,9 @@ def run_loop(
         row[61], row[62] = lx, ly
         rx, ry = ref_position(tc, t)
         row[63], row[64] = rx, ry
+        fsz = half_mg if flags[F_GR] != 0 else 0.0  # out-of-plane friction, Mg/2 each (Eq. 2)
+        row[65], row[66] = fsz, fsz
+        row[67] = 0.0  # load_z: the load stays in the plane in these models
         if k == n:
             return EXIT_DONE, k + 1, n_ev
         # plant.step
@@ -210,10 +214,10 @@ def run_loop(
                 n_ev += 1
         if flags[F_GR] != 0:
             if pc[P_MODEL] == 1.0:
-                if not cc_integrate(arms, tc, p, tau, h, subs, x):
+                if not cc_integrate(arms, tc, p, tau, h, subs, x, wr, dt):
                     return EXIT_WORKSPACE, k, n_ev
             else:
-                paper_integrate(arms, tc, x, tau, t, h, subs)
+                paper_integrate(arms, tc, x, tau, t, h, subs, wr, dt)
         else:
             free_integrate(arms, x, tau, h, subs)
         k += 1

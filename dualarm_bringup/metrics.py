@@ -9,13 +9,17 @@ Schema of ``metrics.json`` (issue 3 item 5)::
                                "Fs2y"},
                                "min_friction_margin_N", "grasp_held", "slip_events",
                                "max_abs_torque_Nm": [4],
-                               "max_grasp_mismatch_m", ...,
+                               "max_grasp_mismatch_m", "load_drop_m", "drop_t_s", ...,
                                chatter (issue 9, see chatter_metrics):
                                "max_abs_torque_step_Nm": [4],
                                "max_abs_torque_step_checked_Nm": [4],
                                "torque_total_variation_Nm_per_s": [4],
                                "torque_sign_reversal_fraction": [4], "limit_cycle"}},
      "limit_cycle_criterion": {"max_abs_torque_step_Nm", "skip_start_s", "skip_after_grasp_s"}}
+
+``grasp_held``: grasped at the end with no slip, release or drop event. ``load_drop_m``: the
+largest fall of the load below its height at the grasp (m; 0 for the planar models, whose load
+stays in the plane); ``drop_t_s``: time of the first ``drop`` event (the mujoco model), else None.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 from .timeseries import joint_columns
 
 SLIP_KINDS = ("slip", "release")
+DROP_KINDS = ("drop",)
 
 #: The sample-rate limit-cycle criterion (issue 9): after the first ``LIMIT_CYCLE_SKIP_START_S``
 #: and outside the ``LIMIT_CYCLE_SKIP_AFTER_GRASP_S`` after t_grasp (the two start transients: the
@@ -60,6 +65,10 @@ def run_metrics(
     margin = margin[np.isfinite(margin)]
     mismatch = np.hypot(series["mismatch_x_m"], series["mismatch_y_m"])[grasped]
     slips = [ev for ev in events if ev.get("kind") in SLIP_KINDS]
+    drops = [ev for ev in events if ev.get("kind") in DROP_KINDS]
+    z = series["load_z_m"] if "load_z_m" in series else np.zeros(len(t))
+    z_grasped = z[transport]
+    load_drop = float(max(0.0, z_grasped[0] - z_grasped.min())) if len(z_grasped) else 0.0
     absmax = lambda a: np.abs(a).max(axis=0).tolist() if len(a) else [None] * 4  # noqa: E731
     return {
         "final_abs_error_rad": np.abs(e[-1]).tolist(),
@@ -67,11 +76,13 @@ def run_metrics(
         "rms_error_rad": np.sqrt(np.mean(e * e, axis=0)).tolist(),
         "final_forces_N": {k: float(series[f"{k}_N"][-1]) for k in ("F1", "F2", "Fs1y", "Fs2y")},
         "min_friction_margin_N": _finite_or_none(margin.min()) if len(margin) else None,
-        "grasp_held": bool(grasped[-1]) and not slips,
+        "grasp_held": bool(grasped[-1]) and not slips and not drops,
         "slip_events": len(slips),
         "first_slip_t_s": float(slips[0]["t_s"]) if slips else None,
         "max_abs_torque_Nm": np.abs(u).max(axis=0).tolist(),
         "max_grasp_mismatch_m": float(mismatch.max()) if len(mismatch) else 0.0,
+        "load_drop_m": load_drop,
+        "drop_t_s": float(drops[0]["t_s"]) if drops else None,
         "n_rows": int(len(t)),
         **chatter_metrics(series, task),
     }

@@ -39,6 +39,7 @@ from dualarm_model.kernels import (
     L1,
     L2,
     R_D1,
+    R_G,
     R_M,
     arm_ik,
     min_grip,
@@ -144,19 +145,58 @@ def _paper_phi(tc, t, phi):
 
 
 @njit(**JIT)
-def _paper_rk4(arms, tc, x, tau, h, t, k1, k2, k3, k4, y, phi):
+def _stage_row(tc, t, x, st, i):
+    """Stage i of the paper model's RK4 for the tip wrench: (F1, F2, Fs1y, Fs2y) of the grip law at
+    t, and the link-2 directions q11 + q12, q21 + q22 of the stage's state x."""
+    ax, ay = ref_acceleration(tc, t)
+    F1, F2, Fs1y, Fs2y = min_grip(tc, ax, ay)
+    st[i, 0], st[i, 1], st[i, 2], st[i, 3] = F1, F2, Fs1y, Fs2y
+    st[i, 4], st[i, 5] = x[0] + x[1], x[2] + x[3]
+
+
+@njit(**JIT)
+def add_stage_wrench(wr, st, h, dt, half_mg):
+    """Add h/6 (p1 + 2 p2 + 2 p3 + p4) / dt of the RK4 stage forces st (4, 6) to the tip wrench
+    wr (2, 6) (``Plant._add_stage_wrench``'s arithmetic: forces in each tip's sensor frame)."""
+    w = h / (6.0 * dt)
+    f0x = 0.0
+    f0y = 0.0
+    f1x = 0.0
+    f1y = 0.0
+    for i in range(4):
+        c = 1.0 if i == 0 or i == 3 else 2.0
+        F1, F2, Fs1y, Fs2y, th1, th2 = st[i, 0], st[i, 1], st[i, 2], st[i, 3], st[i, 4], st[i, 5]
+        c1, s1, c2, s2 = math.cos(th1), math.sin(th1), math.cos(th2), math.sin(th2)
+        f0x += c * (c1 * F1 - s1 * Fs1y)
+        f0y += c * (-s1 * F1 - c1 * Fs1y)
+        f1x += c * (-c2 * F2 - s2 * Fs2y)
+        f1y += c * (s2 * F2 - c2 * Fs2y)
+    wr[0, 0] += w * f0x
+    wr[0, 1] += w * f0y
+    wr[1, 0] += w * f1x
+    wr[1, 1] += w * f1y
+    wr[0, 2] -= 6.0 * w * half_mg
+    wr[1, 2] -= 6.0 * w * half_mg
+
+
+@njit(**JIT)
+def _paper_rk4(arms, tc, x, tau, h, t, k1, k2, k3, k4, y, phi, st):
     h2 = 0.5 * h
+    _stage_row(tc, t, x, st, 0)
     _paper_phi(tc, t, phi)
     _paper_f(arms, x, tau, phi, k1)
     for i in range(8):
         y[i] = x[i] + h2 * k1[i]
+    _stage_row(tc, t + h2, y, st, 1)
     _paper_phi(tc, t + h2, phi)
     _paper_f(arms, y, tau, phi, k2)
     for i in range(8):
         y[i] = x[i] + h2 * k2[i]
+    _stage_row(tc, t + h2, y, st, 2)
     _paper_f(arms, y, tau, phi, k3)
     for i in range(8):
         y[i] = x[i] + h * k3[i]
+    _stage_row(tc, t + h, y, st, 3)
     _paper_phi(tc, t + h, phi)
     _paper_f(arms, y, tau, phi, k4)
     h6 = h / 6.0
@@ -182,22 +222,30 @@ def _root_ax(tc, ta, tb):
 
 
 @njit(**JIT)
-def paper_integrate(arms, tc, x, tau, t0, h, substeps):
+def paper_integrate(arms, tc, x, tau, t0, h, substeps, wr, dt):
+    """x (8,) in place over ``substeps`` RK4 steps of h s from t0 (a substep that straddles a sign
+    change of the reference x-acceleration is split at its root); the stage forces' quadrature
+    is added to the tip wrench wr (2, 6) (per control period dt)."""
     k1 = np.empty(8)
     k2 = np.empty(8)
     k3 = np.empty(8)
     k4 = np.empty(8)
     y = np.empty(8)
     phi = np.empty(4)
+    st = np.empty((4, 6))
+    half_mg = 0.5 * tc[R_M] * tc[R_G]
     for s in range(substeps):
         ta = t0 + s * h
         tb = ta + h
         if ref_acceleration(tc, ta)[0] * ref_acceleration(tc, tb)[0] < 0.0:
             tk = _root_ax(tc, ta, tb)
-            _paper_rk4(arms, tc, x, tau, tk - ta, ta, k1, k2, k3, k4, y, phi)
-            _paper_rk4(arms, tc, x, tau, tb - tk, tk, k1, k2, k3, k4, y, phi)
+            _paper_rk4(arms, tc, x, tau, tk - ta, ta, k1, k2, k3, k4, y, phi, st)
+            add_stage_wrench(wr, st, tk - ta, dt, half_mg)
+            _paper_rk4(arms, tc, x, tau, tb - tk, tk, k1, k2, k3, k4, y, phi, st)
+            add_stage_wrench(wr, st, tb - tk, dt, half_mg)
         else:
-            _paper_rk4(arms, tc, x, tau, h, ta, k1, k2, k3, k4, y, phi)
+            _paper_rk4(arms, tc, x, tau, h, ta, k1, k2, k3, k4, y, phi, st)
+            add_stage_wrench(wr, st, h, dt, half_mg)
 
 
 # ---------------------------------------------------------------- closed chain
@@ -231,31 +279,45 @@ def cc_solve(arms, tc, px, py, vx, vy, tau, qw, forces):
 
 
 @njit(**JIT)
-def cc_integrate(arms, tc, p, tau, h, substeps, x):
-    """p (4,) in place; x (8,) gets q, dq synced from the final p. Returns ok."""
+def _cc_stage(st, i, fo, qw):
+    st[i, 0], st[i, 1], st[i, 2], st[i, 3] = fo[0], fo[1], fo[2], fo[3]
+    st[i, 4], st[i, 5] = qw[0] + qw[1], qw[2] + qw[3]
+
+
+@njit(**JIT)
+def cc_integrate(arms, tc, p, tau, h, substeps, x, wr, dt):
+    """p (4,) in place; x (8,) gets q, dq synced from the final p; the stage forces' quadrature is
+    added to the tip wrench wr (2, 6) (per control period dt). Returns ok."""
     qw = np.empty(8)
     fo = np.empty(4)
+    st = np.empty((4, 6))
     zero = np.zeros(4)
+    half_mg = 0.5 * tc[R_M] * tc[R_G]
     h2 = 0.5 * h
     h6 = h / 6.0
     for _ in range(substeps):
         a1x, a1y, ok = cc_solve(arms, tc, p[0], p[1], p[2], p[3], tau, qw, fo)
         if not ok:
             return False
+        _cc_stage(st, 0, fo, qw)
         y0, y1, y2, y3 = p[0] + h2 * p[2], p[1] + h2 * p[3], p[2] + h2 * a1x, p[3] + h2 * a1y
         a2x, a2y, ok = cc_solve(arms, tc, y0, y1, y2, y3, tau, qw, fo)
         if not ok:
             return False
+        _cc_stage(st, 1, fo, qw)
         k2_0, k2_1 = y2, y3
         y0, y1, y2, y3 = p[0] + h2 * k2_0, p[1] + h2 * k2_1, p[2] + h2 * a2x, p[3] + h2 * a2y
         a3x, a3y, ok = cc_solve(arms, tc, y0, y1, y2, y3, tau, qw, fo)
         if not ok:
             return False
+        _cc_stage(st, 2, fo, qw)
         k3_0, k3_1 = y2, y3
         y0, y1, y2, y3 = p[0] + h * k3_0, p[1] + h * k3_1, p[2] + h * a3x, p[3] + h * a3y
         a4x, a4y, ok = cc_solve(arms, tc, y0, y1, y2, y3, tau, qw, fo)
         if not ok:
             return False
+        _cc_stage(st, 3, fo, qw)
+        add_stage_wrench(wr, st, h, dt, half_mg)
         k4_0, k4_1 = y2, y3
         n0 = p[0] + h6 * (p[2] + 2.0 * (k2_0 + k3_0) + k4_0)
         n1 = p[1] + h6 * (p[3] + 2.0 * (k2_1 + k3_1) + k4_1)

@@ -47,8 +47,8 @@ class PlantState:
     m/s.
 
     ``grasped``: the load is held (forces act); ``released``: it was let go after a slip (it has
-    left
-    the plane; its position is frozen where it was released).
+    left the plane; its position is frozen where it was released). ``load_z`` (m): the height of
+    the load's centre above the arms' plane (0 except in the mujoco model, where it can fall).
     """
 
     t: float
@@ -59,6 +59,7 @@ class PlantState:
     load_vel: np.ndarray
     grasped: bool
     released: bool
+    load_z: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,8 @@ class Interaction:
     friction on the load; friction_margin = min_i (mu F_i - sqrt(Fs_iy^2 + (Mg/2)^2)) (N, +inf
     when not
     grasped); mismatch (2,) m = (tip1.x - tip2.x - d1, tip1.y - tip2.y), geometric, at every
-    state."""
+    state; Fs1z, Fs2z (N) the out-of-plane friction on the load, upwards > 0 (Mg/2 each while
+    grasped in the paper and closed_chain models, Eq. 2; contact forces in the mujoco model)."""
 
     F1: float
     F2: float
@@ -76,12 +78,14 @@ class Interaction:
     Fs2y: float
     friction_margin: float
     mismatch: np.ndarray
+    Fs1z: float = 0.0
+    Fs2z: float = 0.0
 
 
 @dataclass(frozen=True)
 class Event:
     """Something the plant did at sim time t (s): kind "grasp_engaged" | "slip" | "slip_end" |
-    "release"."""
+    "release" | "drop" (mujoco)."""
 
     t: float
     kind: str
@@ -135,9 +139,13 @@ class Plant:
         li = self.task.load_initial
         if self.model == "closed_chain":
             kernels.cc_solve(self._c, self._tc, li[0], li[1], 0.0, 0.0, tau, np.empty(8), z)
-            kernels.cc_integrate(self._c, self._tc, z.copy(), tau, self.h, 0, x)
+            kernels.cc_integrate(
+                self._c, self._tc, z.copy(), tau, self.h, 0, x, self._wrench.copy(), self.dt
+            )
         elif self.model == "paper":
-            kernels.paper_integrate(self._c, self._tc, x, tau, 0.0, self.h, 0)
+            kernels.paper_integrate(
+                self._c, self._tc, x, tau, 0.0, self.h, 0, self._wrench.copy(), self.dt
+            )
 
     # --- state -------------------------------------------------------------------------------
     def reset(self) -> PlantState:
@@ -153,6 +161,7 @@ class Plant:
         self._holding = True  # friction condition currently met (slip onset detection)
         self._cache_key = None
         self._cache_val = None
+        self._wrench = np.zeros((2, 6))
         return self.state
 
     @property
@@ -187,6 +196,15 @@ class Plant:
         self._engaged = self._grasped or self._released
         self._holding = True
         self._cache_key = None
+        self._wrench = np.zeros((2, 6))
+
+    def tip_wrench(self) -> np.ndarray:
+        """(2, 6) [fx, fy, fz, tx, ty, tz]: the force (N) the load exerted on tip 1 and tip 2 and
+        its moment about the tip point (N m; 0 for these point contacts), in each tip's sensor
+        frame (``dualarm_sim.sensing``), averaged over the last control period (the RK4
+        quadrature of the stage forces, plus an engagement impulse / dt); 0 at k = 0 and while not
+        grasped."""
+        return self._wrench.copy()
 
     def _load_now(self):
         """(x, y, vx, vy) of the load at the current state."""
@@ -217,11 +235,19 @@ class Plant:
         if self._grasped:
             F1, F2, Fs1y, Fs2y = self._forces_now(tau)
             margin = self.friction_margin(F1, F2, Fs1y, Fs2y)
+            Fsz = self._half_mg
         else:
-            F1 = F2 = Fs1y = Fs2y = 0.0
+            F1 = F2 = Fs1y = Fs2y = Fsz = 0.0
             margin = INF
         out = Interaction(
-            F1=F1, F2=F2, Fs1y=Fs1y, Fs2y=Fs2y, friction_margin=margin, mismatch=self.mismatch()
+            F1=F1,
+            F2=F2,
+            Fs1y=Fs1y,
+            Fs2y=Fs2y,
+            friction_margin=margin,
+            mismatch=self.mismatch(),
+            Fs1z=Fsz,
+            Fs2z=Fsz,
         )
         self._cache_key, self._cache_val = key, out
         return out
@@ -245,6 +271,7 @@ class Plant:
         events: list[Event] = []
         if self._grasped:
             self._check_grasp(tau, events)
+        self._wrench = np.zeros((2, 6))
         if self._grasped:
             self._integrate_grasped(tau)
         else:
@@ -343,7 +370,8 @@ class PaperPlant(Plant):
 
     def _integrate_grasped(self, tau) -> None:
         # The law has a kink where the reference x-acceleration changes sign (the squeezing arm
-        # switches); the kernel splits that substep at the root so that RK4 keeps its order.
+        # switches); the kernel splits that substep at the root so that RK4 keeps its order. The
+        # stage forces' quadrature goes into the tip wrench (tip_wrench()).
         kernels.paper_integrate(
             self._c,
             self._tc,
@@ -352,6 +380,8 @@ class PaperPlant(Plant):
             self.t,
             self.h,
             self.params.substeps,
+            self._wrench,
+            self.dt,
         )
 
     def _engage(self) -> Event:
@@ -426,8 +456,9 @@ class ClosedChainPlant(Plant):
     def _integrate_grasped(self, tau) -> None:
         tau = np.array(tau, dtype=float)
         if not kernels.cc_integrate(
-            self._c, self._tc, self._p, tau, self.h, self.params.substeps, self._x
-        ):
+            self._c, self._tc, self._p, tau, self.h, self.params.substeps, self._x, self._wrench,
+            self.dt,
+        ):  # fmt: skip
             self._workspace_error(self._p[0], self._p[1])
 
     def _engage(self) -> Event:
@@ -473,6 +504,12 @@ class ClosedChainPlant(Plant):
         ke_after = 0.5 * float(dp @ A @ dp)
         faces = np.array([[px + half, py], [px - half, py]])
         corr = faces - tips_before
+        for i in range(2):  # the impulse belongs to the period that ended here (sensor frame)
+            th = float(q_new[i][0] + q_new[i][1])
+            c, sn = math.cos(th), math.sin(th)
+            jx, jy = float(impulses[i][0]) / self.dt, float(impulses[i][1]) / self.dt
+            self._wrench[i, 0] += c * jx + sn * jy
+            self._wrench[i, 1] += -sn * jx + c * jy
         return Event(
             self.t,
             "grasp_engaged",
@@ -497,9 +534,14 @@ class ClosedChainPlant(Plant):
 
 
 def make_plant(robot: RobotParams, task: TaskParams, params: PlantParams) -> Plant:
-    """The plant of ``params.model``: "paper" -> PaperPlant, "closed_chain" -> ClosedChainPlant."""
+    """The plant of ``params.model``: "paper" -> PaperPlant, "closed_chain" -> ClosedChainPlant,
+    "mujoco" -> :class:`dualarm_sim.mujoco_plant.MujocoPlant` (imports mujoco)."""
     if params.model == "paper":
         return PaperPlant(robot, task, params)
     if params.model == "closed_chain":
         return ClosedChainPlant(robot, task, params)
-    raise ValueError(f"plant model {params.model!r}: must be one of paper, closed_chain")
+    if params.model == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant(robot, task, params)
+    raise ValueError(f"plant model {params.model!r}: must be one of paper, closed_chain, mujoco")
