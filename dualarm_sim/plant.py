@@ -124,7 +124,8 @@ class Plant:
         self.k_grasp = int(math.ceil(task.t_grasp / task.dt - 1e-9))
         self._half_mg = 0.5 * robot.load_mass * robot.g
         self.reset()
-        self._load_kernels()
+        if self.model in ("paper", "closed_chain"):  # the models the compiled core runs
+            self._load_kernels()
 
     def _load_kernels(self) -> None:
         """Call every kernel of this model once on scratch data: numba compiles or loads them
