@@ -144,6 +144,8 @@ def fused_supported(comp: Components) -> bool:
     universe size for all joints, and a noise seed below 2**32 (or no noise)."""
     d = comp.disturbance_params
     sizes = {p.universe_points for p in comp.controller_params}
+    if getattr(comp, "grip_params", None) is not None:  # a grip-force loop: not in the fused core
+        return False
     return (
         comp.plant_params.model in ("paper", "closed_chain")
         and len(sizes) == 1
