@@ -59,6 +59,10 @@ OUR_PROGRAMS = (
     "ros_probe.py",
     "intruder.py",
     "dualarm_bringup.domain_probe",
+    "dualarm-sweep",
+    "bin/dask ",
+    "multiprocessing.spawn",
+    "multiprocessing.forkserver",
 )
 
 # ---- domain ids
@@ -226,6 +230,14 @@ PROCESS_MODULES = {
     "test_stamp_relay",
     "test_ament_layout",
 }
+
+
+def pytest_sessionstart(session):
+    """The compiled core's machine code on disk before any test: node processes that a test starts
+    in parallel then load it instead of each compiling it (a minute each on a busy machine)."""
+    from dualarm_bringup.engine import warm_up
+
+    warm_up()
 
 
 def pytest_collection_modifyitems(config, items):
