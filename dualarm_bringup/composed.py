@@ -12,11 +12,13 @@ A node failure is reported on stdout as ``@@failed <node>: <message>``.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from dualarm_msgs_util.params import ParamError
@@ -49,12 +51,32 @@ def node_class(role: str):
         from dualarm_fuzzy_control.fuzzy_controller_node import FuzzyControllerNode
 
         return FuzzyControllerNode
+    if role == "relay":
+        from dualarm_hardware.stamp_relay_node import StampRelayNode
+
+        return StampRelayNode
+    if role == "bridge":
+        from dualarm_hardware.effort_bridge_node import EffortBridgeNode
+
+        return EffortBridgeNode
     raise ValueError(f"unknown node role {role!r}")
 
 
 def main(argv=None) -> int:
     argv = list(sys.argv if argv is None else argv)
     cfg = json.loads(Path(argv[1]).read_text())
+    prio = int(cfg.get("fifo_priority") or 0)
+    if prio > 0:
+        # Before rclpy starts its middleware threads, so that they inherit the policy.
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            print(f"composed: SCHED_FIFO priority {prio}", file=sys.stderr, flush=True)
+        except OSError as exc:
+            print(
+                f"composed: warning: SCHED_FIFO {prio} not permitted ({exc}); default policy",
+                file=sys.stderr,
+                flush=True,
+            )
     stop = StopFlag()
     stop.install()
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
@@ -70,7 +92,12 @@ def main(argv=None) -> int:
                 print(f"{spec['name']}: error: {msg}", file=sys.stderr, flush=True)
                 emit(f"@@failed {spec['name']}: {msg}")
                 return EXIT_BAD_PARAMS
-        collector = Collector(cfg["collector"], callbacks=True)
+        if "monitor" in cfg:  # a hardware run: the monitor reads /diagnostics only
+            from .hardware_monitor import HardwareMonitor
+
+            collector = HardwareMonitor(cfg["monitor"])
+        else:
+            collector = Collector(cfg["collector"], callbacks=True)
         for n in nodes:
             ex.add_node(n)
 
@@ -84,7 +111,11 @@ def main(argv=None) -> int:
                 if fut is not None and not fut.done():
                     fut.set_result(collector.exit_request[0])
 
-        collector.node.create_timer(0.005, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        collector.node.create_timer(
+            0.05 if "monitor" in cfg else 0.005,
+            tick,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
         ex.add_node(collector.node)
         code = run_nodes(
             nodes, ex, stop, done=lambda: collector.exit_request is not None, poll_s=0.1
@@ -99,13 +130,13 @@ def main(argv=None) -> int:
         code = EXIT_OK
     finally:
         for n in nodes:
-            if isinstance(n, Collector):
+            if not isinstance(n, Node):  # the collector or the monitor
                 try:
                     ex.remove_node(n.node)
                 except Exception:  # noqa: BLE001 - never added (failed before)
                     pass
                 n.destroy()
-        shutdown_nodes([n for n in nodes if not isinstance(n, Collector)], ex, drain_s=1.0)
+        shutdown_nodes([n for n in nodes if isinstance(n, Node)], ex, drain_s=1.0)
         rclpy.try_shutdown()
     return code
 

@@ -44,10 +44,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     )
     p.add_argument(
         "--engine",
-        choices=("ros", "inprocess"),
+        choices=("ros", "inprocess", "hardware"),
         default="ros",
         help="ros: every node its own process over DDS (default); inprocess: the same core "
-        "classes in one loop",
+        "classes in one loop; hardware: the controller side only (relay, trajectory, four "
+        "controllers, bridge) against a running robot (docs/hardware.md)",
     )
     p.add_argument(
         "--controller",
@@ -108,7 +109,28 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="ros engine: ROS namespace of the whole graph (e.g. /cell1); relative topic names "
         "resolve under it (default /)",
     )
-    p.add_argument("--no-record", action="store_true", help="ros engine: do not record a bag")
+    p.add_argument(
+        "--no-record", action="store_true", help="ros and hardware engines: do not record a bag"
+    )
+    p.add_argument(
+        "--separate",
+        action="store_true",
+        help="hardware engine: every node its own process (default: composed in one process, "
+        "each its own rclpy node)",
+    )
+    p.add_argument(
+        "--fifo-priority",
+        type=int,
+        default=0,
+        help="hardware engine, composed: SCHED_FIFO priority of the process, as a controller "
+        "manager's update thread (default 0: the normal policy)",
+    )
+    p.add_argument(
+        "--robot-timeout",
+        type=float,
+        default=60.0,
+        help="hardware engine: wall time (s) to wait for the robot's first state (default 60)",
+    )
     p.add_argument(
         "--no-report", action="store_true", help="do not build report.md and the figures"
     )
@@ -219,6 +241,8 @@ def main(argv=None) -> int:
         return 2
     out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
+    if args.engine == "hardware":
+        return hardware_main(args, files, controllers, comps[plants[0], controllers[0]].task, out)
     scenario = Path(args.scenario).stem
     summary = {}
     for plant in plants:
@@ -269,6 +293,63 @@ def main(argv=None) -> int:
             print(f"report: {report}")
         except ImportError:
             pass
+    print(f"results: {out}")
+    return 0
+
+
+def hardware_main(args, files, controllers, task, out: Path) -> int:
+    """``--engine hardware``: one run per controller against the running robot (docs/hardware.md);
+    ``metrics.json``, the time series from the bag, ``report_hardware.md``."""
+    from .hardware import hardware_metrics, run_hardware_graph
+    from .hardware_report import write_hardware_report
+
+    runs = {}
+    ov = {"/**": {"t_end_s": float(args.t_end)}} if args.t_end is not None else {}
+    for c in controllers:
+        try:
+            res = run_hardware_graph(
+                files,
+                c,
+                out,
+                overrides=ov,
+                domain_id=args.domain_id,
+                composed=not args.separate,
+                record=not args.no_record,
+                progress=not args.no_progress,
+                robot_timeout_s=args.robot_timeout,
+                fifo_priority=args.fifo_priority,
+            )
+        except KeyboardInterrupt:
+            print("dualarm-run: interrupted; every process was stopped", file=sys.stderr)
+            return 130
+        except Exception as exc:  # noqa: BLE001 - report any failure of the run plainly
+            print(f"dualarm-run: hardware/{c} failed: {exc}", file=sys.stderr)
+            return 1
+        if res.series is not None:
+            write_csv(res.series, out / f"timeseries_{c}.csv")
+        runs[c] = hardware_metrics(res.series, res.info["hardware"], task)
+    doc = {
+        "scenario": Path(args.scenario).stem,
+        "engine": "hardware",
+        "dt": task.dt,
+        "t_end": task.t_end,
+        "runs": runs,
+    }
+    write_metrics(doc, out / "metrics.json")
+    for c, m in runs.items():
+        r, b = m["relay"], m["bridge"]
+        err = (m.get("max_abs_error_rad") or {}).get("approach")
+        lat = [b.get(k) for k in ("latency_p50_s", "latency_p99_s")]
+        print(
+            f"hardware ({'separate' if args.separate else 'composed'}), {c}: "
+            f"{r.get('published')} states forwarded ({r.get('not_forwarded')} not), "
+            f"{b.get('sent')} vectors; command latency p50/p99 "
+            + "/".join("-" if x is None else f"{x * 1e3:.2f}" for x in lat)
+            + " ms"
+            + (f"; max |e| approach {max(err):.3g} rad" if err else "")
+        )
+    if not args.no_report:
+        print(f"report: {write_hardware_report(out, doc)}")
     print(f"results: {out}")
     return 0
 

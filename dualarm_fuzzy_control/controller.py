@@ -13,17 +13,24 @@ F is the Mamdani system of :mod:`.fuzzy` (inputs clipped to [-1, 1], so |u_PD| <
 controller: the PD part alone (u_PI = 0). ``u_ff`` is an optional additive feed-forward torque
 (e.g. the grip force). Because the PI part accumulates once per sample, its integral gain is
 SFdu/dt: the same SFdu with a different dt is a different controller.
+
+Effort limit (``effort_limit_N_m`` = L > 0, as a URDF joint's ``<limit effort=...>``; 0 = none):
+the command is saturated, u(k) = clip(u_PD + u_PI + u_ff, -L, L), and the PI part integrates
+conditionally (anti-windup): an increment that would drive the output further into saturation is
+not accumulated, u_PI(k) = u_PI(k-1). Within the limit nothing changes, bit for bit.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from .params import ControllerParams
 
 
 class ControlOutput(NamedTuple):
-    """Torques of one sample (N m): total u = u_pd + u_pi + u_ff and its parts."""
+    """Torques of one sample (N m): total u = u_pd + u_pi + u_ff and its parts; with an effort
+    limit, u is that sum saturated to +-limit (see :attr:`FuzzyJointController.saturated`)."""
 
     u: float
     u_pd: float
@@ -48,8 +55,20 @@ class FuzzyJointController:
         # infer from the same normalized point and one evaluation serves both (same float, bit for
         # bit).
         self._shared_inputs = (self._sf1, self._sf2) == (self._sf3, self._sf4)
+        self._limit = float(params.effort_limit)
         self._u_pi = 0.0
         self._k = 0
+        #: The last sample's command was saturated / its PI increment was not accumulated.
+        self.saturated = False
+        self.windup_held = False
+        #: Samples since construction or the last reset that were saturated / held the PI part.
+        self.saturated_samples = 0
+        self.windup_held_samples = 0
+
+    @property
+    def effort_limit(self) -> float:
+        """Saturation of the command (N m); inf when there is none."""
+        return self._limit if self._limit > 0.0 else math.inf
 
     @property
     def joint(self) -> str:
@@ -63,6 +82,9 @@ class FuzzyJointController:
         """Back to the initial state: u_PI = 0, no sample taken."""
         self._u_pi = 0.0
         self._k = 0
+        self.saturated = self.windup_held = False
+        self.saturated_samples = 0
+        self.windup_held_samples = 0
 
     @property
     def u_pi(self) -> float:
@@ -85,14 +107,29 @@ class FuzzyJointController:
         self._k = int(samples)
 
     def step(self, e: float, de: float, u_ff: float = 0.0) -> ControlOutput:
-        """One sample: error ``e`` (rad), error rate ``de`` (rad/s), feed-forward ``u_ff`` (N
-        m)."""
+        """One sample: error ``e`` (rad), error rate ``de`` (rad/s), feed-forward ``u_ff``
+        (N m)."""
         f_pd = self._F(self._sf1 * e, self._sf2 * de)
         u_pd = self._sfu * f_pd
+        u_pi_prev = self._u_pi
         if self._use_pi:
             f_pi = f_pd if self._shared_inputs else self._F(self._sf3 * e, self._sf4 * de)
             self._u_pi += self._sfdu * f_pi
         self._k += 1
-        u_pi = self._u_pi
         u_ff = float(u_ff)
-        return ControlOutput(u_pd + u_pi + u_ff, u_pd, u_pi, u_ff)
+        u = u_pd + self._u_pi + u_ff
+        lim = self._limit
+        if lim <= 0.0 or -lim <= u <= lim:
+            self.saturated = self.windup_held = False
+            return ControlOutput(u, u_pd, self._u_pi, u_ff)
+        # conditional integration: the increment is dropped when it deepens the saturation
+        self.windup_held = (self._u_pi - u_pi_prev) * u > 0.0
+        if self.windup_held:
+            self._u_pi = u_pi_prev
+            self.windup_held_samples += 1
+            u = u_pd + self._u_pi + u_ff
+        self.saturated = not (-lim <= u <= lim)
+        if self.saturated:
+            self.saturated_samples += 1
+            u = min(max(u, -lim), lim)
+        return ControlOutput(u, u_pd, self._u_pi, u_ff)

@@ -4,14 +4,19 @@
         --params-file params/controllers.yaml --params-file params/scenarios/paper.yaml -p
         joint:=arm1_joint1
 
-One process per joint (parameter ``joint``). Subscribes to ``/joint_states`` (s_k) and
-``/reference/joint_states`` (r_k), matches them by stamp, and for each step k runs
-:meth:`FuzzyJointController.step` once with e = q_ref - q, de = dq_ref - dq, u_ff = the reference's
-effort. Publishes ``/fuzzy/<joint>/command`` (name [joint], effort [u] N m, stamped with the state
-it
-answers) and ``/fuzzy/<joint>/terms`` (u_pd, u_pi, u_ff, e, de). A state seen again (the plant
-resends it) is answered again from the cache, never stepped twice; older states are counted as
-stale.
+One process per joint (parameter ``joint``). Subscribes to ``joint_states`` (s_k) and
+``reference/joint_states`` (r_k), matches them by stamp, and for each step k runs
+:meth:`FuzzyJointController.step` once with e = q_ref - q, de = dq_ref - dq, u_ff = the
+reference's effort. Publishes ``fuzzy/<joint>/command`` (name [joint], effort [u] N m, stamped
+with the state it answers) and, while anyone subscribes, ``fuzzy/<joint>/terms`` (u_pd, u_pi,
+u_ff, e, de). A state seen again (the plant resends it) is answered again from the cache, never
+stepped twice; older states are counted as stale.
+
+``state_policy: latest`` (realtime and hardware runs): the state is read keep-last 1, so the node
+always answers the newest state; one overtaken before it was answered is dropped and counted
+(``dropped_states``), never answered late. States and references are read from their serialized
+bytes (``JointStateCodec``) and the command is published as bytes: a fraction of the cost of
+Python message objects at 1 kHz.
 """
 
 from __future__ import annotations
@@ -21,13 +26,7 @@ import sys
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import (
-    JointStateWriter,
-    MessageError,
-    labelled_msg,
-    read_joint_state,
-    step_of,
-)
+from dualarm_msgs_util.conversions import JointStateCodec, MessageError, labelled_msg, step_of_ns
 from dualarm_msgs_util.layouts import TERMS_FIELDS
 from dualarm_msgs_util.params import ParamError
 from dualarm_msgs_util.names import (
@@ -39,7 +38,7 @@ from dualarm_msgs_util.names import (
     joint_index,
     terms_topic,
 )
-from dualarm_msgs_util.qos import DATA_QOS
+from dualarm_msgs_util.qos import DATA_QOS, LATEST_QOS
 from dualarm_msgs_util.robot import TaskParams
 from dualarm_msgs_util.runtime import GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
@@ -70,27 +69,44 @@ class FuzzyControllerNode(GraphNode):
         self.ctrl = FuzzyJointController(params)
         self.ctrl.reset()
         self.max_pending = v["max_pending_steps"]
-        self._w = JointStateWriter([self.joint])
+        self._w = JointStateCodec([self.joint])
+        self._in = JointStateCodec(JOINT_NAMES)
         self._terms_msg = None
         self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint), DATA_QOS)
         self.pub_terms = self.create_publisher(
             Float64MultiArray, terms_topic(self.joint), DATA_QOS
         )
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS)
-        self.create_subscription(JointState, REFERENCE_TOPIC, self._on_reference, DATA_QOS)
+        self.latest = v["state_policy"] == "latest"
+        self.create_subscription(
+            JointState,
+            JOINT_STATES_TOPIC,
+            self._on_state,
+            LATEST_QOS if self.latest else DATA_QOS,
+            raw=True,
+        )
+        self.create_subscription(
+            JointState, REFERENCE_TOPIC, self._on_reference, DATA_QOS, raw=True
+        )
         self.states: dict[int, tuple[float, float]] = {}
         self.refs: dict[int, tuple[float, float, float]] = {}
         self.last_k = -1
         self._last_out = None  # (k, u, terms values) of the last answer
-        self.counts = {"answered": 0, "stale": 0, "skipped": 0, "reanswered": 0}
+        self.counts = {
+            "answered": 0,
+            "stale": 0,
+            "skipped": 0,
+            "reanswered": 0,
+            "dropped_states": 0,
+        }
+        self._newest_k = -1
         self.get_logger().info(
             f"{params.controller_type} controller of {self.joint}, dt {self.dt:g} s"
         )
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, buf: bytes) -> None:
         try:
-            k = step_of(msg.header.stamp, self.dt)
-            q, dq = read_joint_state(msg, JOINT_NAMES, ("position", "velocity"))
+            ns, q, dq, _ = self._in.decode(buf, ("position", "velocity"))
+            k = step_of_ns(ns, self.dt)
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return
@@ -101,13 +117,20 @@ class FuzzyControllerNode(GraphNode):
             else:
                 self.counts["stale"] += 1
             return
+        if self.latest:
+            if self._newest_k >= 0 and k > self._newest_k + 1:
+                self.counts["dropped_states"] += k - self._newest_k - 1
+            self._newest_k = max(self._newest_k, k)
+            if self.states:  # a state still waiting for its reference is overtaken
+                self.counts["dropped_states"] += len(self.states)
+                self.states.clear()
         self.states[k] = (q[self.j], dq[self.j])
         self._try(k)
 
-    def _on_reference(self, msg: JointState) -> None:
+    def _on_reference(self, buf: bytes) -> None:
         try:
-            k = step_of(msg.header.stamp, self.dt)
-            qr, dqr, ff = read_joint_state(msg, JOINT_NAMES)
+            ns, qr, dqr, ff = self._in.decode(buf, ("position", "velocity", "effort"))
+            k = step_of_ns(ns, self.dt)
         except MessageError as exc:
             self.reject(REFERENCE_TOPIC, exc)
             return
@@ -146,13 +169,28 @@ class FuzzyControllerNode(GraphNode):
 
     def _publish(self, k: int, u: float, terms) -> None:
         ns = stamp_ns(k, self.dt)
-        self.send(self.pub_cmd, self._w.make(ns, effort=[u]))
+        self.send(self.pub_cmd, self._w.encode(ns, effort=(u,)))
+        # The terms are for the record: built while someone subscribes (the collector, a
+        # recorder, ros2 topic echo), not at all otherwise.
+        if not self.wanted(self.pub_terms):
+            return
         self._terms_msg = labelled_msg(TERMS_FIELDS, terms, self._terms_msg)
         self.send(self.pub_terms, self._terms_msg)
 
     def diagnostics(self) -> dict:
         d = super().diagnostics()
-        d.update({"joint": self.joint, "last_step": self.last_k, **self.counts})
+        lim = self.ctrl.effort_limit
+        d.update(
+            {
+                "joint": self.joint,
+                "last_step": self.last_k,
+                "state_policy": "latest" if self.latest else "every",
+                "effort_limit_N_m": lim if lim != float("inf") else None,
+                "saturated_samples": self.ctrl.saturated_samples,
+                "windup_held_samples": self.ctrl.windup_held_samples,
+                **self.counts,
+            }
+        )
         return d
 
 

@@ -141,6 +141,15 @@ CONTROLLER_SCHEMA: tuple[ParamSpec, ...] = (
         min=3,
         max=100001,
     ),
+    ParamSpec(
+        "effort_limit_N_m",
+        "double",
+        0.0,
+        "saturation of the joint's command, as a URDF <limit effort=...>: u = clip(u_PD + u_PI + "
+        "u_ff, -limit, limit), with conditional integration of the PI part (anti-windup); 0 = no "
+        "limit (N m)",
+        min=0.0,
+    ),
     _DT_SPEC,
 )
 
@@ -155,6 +164,16 @@ _NODE_ONLY = (
         "ones are "
         "dropped and counted",
         min=1,
+    ),
+    ParamSpec(
+        "state_policy",
+        "string",
+        "every",
+        "every: answer every joint_states message in order (lockstep: the plant waits for each "
+        "answer); latest: answer the newest state only -- the state is read keep-last 1, so a "
+        "state overtaken before it was answered is dropped and counted (dropped_states), never "
+        "answered late, as a free-running robot needs (realtime and hardware runs)",
+        choices=("every", "latest"),
     ),
 )
 
@@ -185,6 +204,7 @@ class ControllerParams:
     output_term_sigmas: tuple[float, ...]
     universe_points: int
     dt: float  # s; the PI part's integral gain is SFdu/dt per unit of Delta u_N
+    effort_limit: float = 0.0  # N m, |u| <= effort_limit; 0 = no limit
 
     @classmethod
     def from_values(cls, v: Mapping[str, Any]) -> "ControllerParams":
@@ -208,6 +228,7 @@ class ControllerParams:
             output_term_sigmas=tuple(float(x) for x in v["output_term_sigmas"]),
             universe_points=int(v["universe_points"]),
             dt=float(v["dt_s"]),
+            effort_limit=float(v.get("effort_limit_N_m", 0.0)),
         )
         for key in ("input_term_centers", "output_term_centers"):
             c = getattr(p, key)

@@ -95,8 +95,32 @@ STAMP_RELAY_SCHEMA = (
     ),
 )
 
+#: Parameters only the relay node has (how it runs, not what it computes).
+_NODE_ONLY = (
+    ParamSpec(
+        "state_policy",
+        "string",
+        "every",
+        "every: forward every robot state; latest: robot states that queued up while the process "
+        "was busy all count as steps (k keeps following the robot's updates) but only the newest "
+        "is forwarded, the others are counted as not_forwarded -- the graph never answers a "
+        "backlog",
+        choices=("every", "latest"),
+    ),
+    ParamSpec(
+        "fresh_warn_fraction",
+        "double",
+        0.9,
+        "once a second the relay counts the command vectors on effort_controller/commands "
+        "against the states it forwarded; below this fraction it warns that the commands are not "
+        "fresh",
+        min=0.0,
+        max=1.0,
+    ),
+)
+
 #: Full schema of the relay node: the task's dt_s and t_end_s, and its own.
-STAMP_RELAY_NODE_SCHEMA = merge_schemas(TASK_SCHEMA, STAMP_RELAY_SCHEMA)
+STAMP_RELAY_NODE_SCHEMA = merge_schemas(TASK_SCHEMA, STAMP_RELAY_SCHEMA, _NODE_ONLY)
 
 
 def hardware_joints(joints: Sequence[str], where: str = "stamp_relay.joints") -> tuple[str, ...]:

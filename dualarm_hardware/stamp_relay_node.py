@@ -29,10 +29,17 @@ import sys
 from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import JointStateWriter, MessageError, clock_msg, ns_of
+from dualarm_msgs_util.conversions import (
+    JointStateCodec,
+    MessageError,
+    clock_msg,
+    parse_joint_state_raw,
+)
 from dualarm_msgs_util.names import (
     CLOCK_TOPIC,
+    EFFORT_COMMANDS_TOPIC,
     HARDWARE_JOINT_STATES_TOPIC,
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
@@ -65,7 +72,7 @@ class StampRelayNode(GraphNode):
         if self.get_parameter("use_sim_time").value:
             raise ParamError(
                 f"parameter {self.get_name()}.use_sim_time = True: the relay publishes /clock "
-                f"itself and "
+                "itself and "
                 f"runs on wall time; set use_sim_time: false for node {self.get_name()} "
                 "(params/hardware.yaml does)"
             )
@@ -80,11 +87,25 @@ class StampRelayNode(GraphNode):
         self.waiting = 0  # states dropped before the graph was matched
         self.published = 0
         self._final_sent = False
-        self._writer = JointStateWriter(JOINT_NAMES)
+        self._writer = JointStateCodec(JOINT_NAMES)
+        # latest: states that queued up while the process was busy all count as steps (k follows
+        # the
+        # robot's updates), but only the newest is forwarded; the others are counted
+        # (not_forwarded).
+        self.latest = v["state_policy"] == "latest"
+        self.not_forwarded = 0
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self.state_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.sub = self.create_subscription(
-            JointState, HARDWARE_JOINT_STATES_TOPIC, self._on_state, DATA_QOS
+            JointState, HARDWARE_JOINT_STATES_TOPIC, self._on_state, DATA_QOS, raw=True
+        )
+        # What the robot gets: the bridge's vectors, only counted (raw, never decoded), so that the
+        # relay can say when the commands stop keeping up with the states it forwards.
+        self.vectors = 0
+        self._win = [0, 0]  # states forwarded, vectors seen in the current second
+        self.fresh_warn = float(v["fresh_warn_fraction"])
+        self.vec_sub = self.create_subscription(
+            Float64MultiArray, EFFORT_COMMANDS_TOPIC, self._on_vector, DATA_QOS, raw=True
         )
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.ready_timer = self.create_timer(0.02, self._check_ready, clock=steady)
@@ -122,24 +143,53 @@ class StampRelayNode(GraphNode):
 
     # -- states
     # --------------------------------------------------------------------------------------
-    def _on_state(self, msg: JointState) -> None:
+    def _on_vector(self, _buf) -> None:
+        self.vectors += 1
+        self._win[1] += 1
+
+    def _take_backlog(self) -> list:
+        """Raw states already waiting in the reader (latest): taken now, in order."""
+        out = []
+        with self.sub.handle:
+            while True:
+                r = self.sub.handle.take_message(JointState, True)
+                if r is None:
+                    return out
+                out.append(r[0])
+
+    def _on_state(self, buf: bytes) -> None:
         if not self.ready and not self._check_ready():
             self.waiting += 1
             return
-        r = self.relay.relay(
-            ns_of(msg.header.stamp), msg.name, msg.position, msg.velocity, msg.effort
-        )
-        if isinstance(r, Dropped):
-            if r.reason != "after_end":
-                self.reject(HARDWARE_JOINT_STATES_TOPIC, MessageError(r.reason, r.detail))
+        bufs = [buf] + self._take_backlog() if self.latest else [buf]
+        newest = None
+        for b in bufs:
+            try:
+                ns, names, pos, vel, eff = parse_joint_state_raw(b)
+            except MessageError as exc:
+                self.reject(HARDWARE_JOINT_STATES_TOPIC, exc)
+                continue
+            r = self.relay.relay(ns, names, pos, vel, eff)
+            if isinstance(r, Dropped):
+                if r.reason != "after_end":
+                    self.reject(HARDWARE_JOINT_STATES_TOPIC, MessageError(r.reason, r.detail))
+                continue
+            if newest is not None:
+                self.not_forwarded += 1
+            newest = r
+            if self.relay.done:
+                break
+        if newest is None:
             return
+        r = newest
         self.clock_pub.publish(clock_msg(r.stamp_ns))
         self.state_pub.publish(
-            self._writer.make(
+            self._writer.encode(
                 r.stamp_ns, r.position, r.velocity, r.effort if r.effort.size else None
             )
         )
         self.published += 1
+        self._win[0] += 1
         if self.relay.done and not self._final_sent:
             self._final_sent = True
             self.get_logger().info(
@@ -156,9 +206,8 @@ class StampRelayNode(GraphNode):
         return (
             f"incoming period mean {s.period_mean_s * 1e3:.4f} ms, jitter (std) "
             f"{s.period_jitter_s * 1e3:.4f} ms, "
-            f"min {s.period_min_s * 1e3:.4f} ms, max {s.period_max_s * 1e3:.4f} ms "
-            f"vs dt {s.dt_s * 1e3:g} "
-            f"ms; "
+            f"min {s.period_min_s * 1e3:.4f} ms, max {s.period_max_s * 1e3:.4f} ms vs dt "
+            f"{s.dt_s * 1e3:g} ms; "
             f"max |period - dt| {s.max_period_error_s * 1e3:.4f} ms, "
             f"{s.periods_outside_tolerance} of "
             f"{s.periods} periods outside {s.tolerance_s * 1e3:g} ms; drift {s.drift_s:.6f} s; "
@@ -166,14 +215,25 @@ class StampRelayNode(GraphNode):
         )
 
     def _on_diag_timer(self) -> None:
+        states, vectors = self._win
+        self._win = [0, 0]
+        if states >= 10 and not self.relay.done and vectors < self.fresh_warn * states:
+            self.get_logger().warning(
+                f"commands are not fresh: {vectors} command vectors on {EFFORT_COMMANDS_TOPIC} "
+                f"for {states} states "
+                f"forwarded in the last second ({100.0 * vectors / states:.1f} %; "
+                f"{self.not_forwarded} states not "
+                "forwarded so far): the robot applies older torques than the graph computes",
+                throttle_duration_sec=5.0,
+            )
         s = self.relay.stats
         if s.rate_mismatch and s.periods >= _MISMATCH_MIN_PERIODS and not self.relay.done:
             self.get_logger().warning(
                 f"rate mismatch: the robot publishes every {s.period_mean_s * 1e3:.4f} ms on "
-                f"average, dt_s is "
+                "average, dt_s is "
                 f"{s.dt_s * 1e3:g} ms; each state is one control step, so step time runs at "
-                f"{s.dt_s / s.period_mean_s:.3f} x the robot's time and the PI gains (per "
-                f"sample) no longer mean "
+                f"{s.dt_s / s.period_mean_s:.3f} x the robot's time and the PI gains (per sample) "
+                "no longer mean "
                 "what they were tuned for: set the controller manager's update_rate to 1 / dt_s "
                 "or dt_s to its period",
                 throttle_duration_sec=10.0,
@@ -188,6 +248,9 @@ class StampRelayNode(GraphNode):
             "ready": self.ready,
             "waiting": self.waiting,
             "published": self.published,
+            "not_forwarded": self.not_forwarded,
+            "vectors_seen": self.vectors,
+            "vectors_per_state": (self.vectors / self.published) if self.published else None,
             "next_step": self.relay.next_k,
             "done": self.relay.done,
         }

@@ -13,6 +13,7 @@ from __future__ import annotations
 import array
 import json
 import math
+from math import isfinite
 import struct
 from typing import Iterable, Mapping, Sequence
 
@@ -57,7 +58,11 @@ def step_of(stamp: Time, dt: float) -> int:
     Tolerance: 1 us, far below any dt the schema allows and far above the rounding of
     :func:`dualarm_msgs_util.timing.stamp_ns`.
     """
-    ns = ns_of(stamp)
+    return step_of_ns(ns_of(stamp), dt)
+
+
+def step_of_ns(ns: int, dt: float) -> int:
+    """:func:`step_of` of a stamp in ns."""
     k = step_index(ns, dt)
     if k < 0 or abs(ns - stamp_ns(k, dt)) > 1000:
         raise MessageError("stamp", f"stamp {ns} ns is not on the control grid of dt = {dt!r} s")
@@ -375,3 +380,108 @@ def check_joint_arrays(got_names: Sequence[str], names: Sequence[str], *arrays) 
             raise MessageError("length", f"{len(a)} values for {len(names)} joints")
         if not np.isfinite(a).all():
             raise MessageError("non_finite", f"non-finite value in {a.tolist()}")
+
+
+# --- sensor_msgs/JointState as raw CDR for fixed joint names (the 1 kHz hot path) ----------------
+# Building and reading Python message objects costs tens of microseconds per message; a node that
+# knows the joint names of a stream writes and reads the serialized bytes directly (rclpy
+# publishes bytes as they are and hands raw subscriptions the bytes). XCDR1 little endian, what
+# rmw_fastrtps writes; tests/msgs_util/test_joint_state_codec.py checks it against rclpy's own
+# serializer both ways. (rclpy's serializer pads the end of a message and its alignment gaps with
+# whatever its buffer held, so equal messages need not be equal bytes.)
+
+_JS_FIELDS = ("position", "velocity", "effort")
+_unpack_stamp = struct.Struct("<iI").unpack_from
+_unpack_u32 = struct.Struct("<I").unpack_from
+
+
+def _pad(b: bytearray, a: int) -> None:
+    while (len(b) - 4) % a:
+        b.append(0)
+
+
+class JointStateCodec:
+    """Serialized ``sensor_msgs/JointState`` messages with the names ``names`` (frame_id empty).
+
+    :meth:`encode` gives the bytes of a message stamped ``ns`` (int) with ``position``,
+    ``velocity``, ``effort`` (each None = empty, or one value per name); :meth:`decode` reads such
+    bytes back -- stamp (ns) and the three fields as tuples of float -- and raises
+    :class:`MessageError` (``cdr``, ``names``, ``length``, ``non_finite``) on anything else.
+    """
+
+    def __init__(self, names: Sequence[str]):
+        self.names = tuple(names)
+        n = self.n = len(self.names)
+        b = bytearray(b"\x00\x01\x00\x00")  # CDR_LE encapsulation
+        b += b"\0" * 8  # stamp: int32 sec, uint32 nanosec
+        segs = []  # (offset, bytes) that must match in a message; padding is free
+        for i, name in enumerate(("",) + self.names):  # frame_id, then the names
+            if i == 1:
+                _pad(b, 4)
+                segs.append((len(b), struct.pack("<I", n)))
+                b += segs[-1][1]
+            _pad(b, 4)
+            raw = name.encode("utf-8") + b"\0"
+            segs.append((len(b), struct.pack("<I", len(raw)) + raw))
+            b += segs[-1][1]
+        self._prefix = bytes(b)  # everything before the position sequence
+        self._segments = tuple(segs)
+
+    def encode(self, ns: int, position=None, velocity=None, effort=None) -> bytes:
+        """The serialized message stamped ``ns``; omitted fields are empty."""
+        b = bytearray(self._prefix)
+        struct.pack_into("<iI", b, 4, int(ns // _NS), int(ns % _NS))
+        for values in (position, velocity, effort):
+            _pad(b, 4)
+            if values is None:
+                b += b"\0\0\0\0"
+                continue
+            a = np.ascontiguousarray(values, dtype="<f8")
+            b += struct.pack("<I", a.size)
+            if a.size:
+                _pad(b, 8)
+                b += a.tobytes()
+        return bytes(b)
+
+    def decode(
+        self, buf, required: Sequence[str] = ("position", "velocity")
+    ) -> tuple[int, tuple, tuple, tuple]:
+        """(stamp ns, position, velocity, effort) of ``buf``. Each field holds one value per name
+        or, unless it is ``required``, none; every value is finite."""
+        p = self._prefix
+        if len(buf) < len(p) or buf[0] != 0 or buf[1] != 1:
+            return self._other(buf)
+        for off, seg in self._segments:
+            if buf[off : off + len(seg)] != seg:
+                return self._other(buf)
+        sec, nsec = _unpack_stamp(buf, 4)
+        off = len(p)
+        n = self.n
+        out = []
+        try:
+            for f in _JS_FIELDS:
+                off += (4 - (off - 4) % 4) % 4
+                (m,) = _unpack_u32(buf, off)
+                off += 4
+                if m:
+                    off += (8 - (off - 4) % 8) % 8
+                    a = struct.unpack_from(f"<{m}d", buf, off)
+                    off += 8 * m
+                else:
+                    a = ()
+                if m != n and (m or f in required):
+                    raise MessageError("length", f"{f} has {m} values, expected {n}")
+                for x in a:
+                    if not isfinite(x):
+                        raise MessageError("non_finite", f"{f} holds a non-finite value {list(a)}")
+                out.append(a)
+        except struct.error:
+            raise MessageError("cdr", "truncated JointState") from None
+        return sec * _NS + nsec, out[0], out[1], out[2]
+
+    def _other(self, buf):
+        """Not our exact layout: say why (names, or an encoding we do not read)."""
+        _ns, names, _p, _v, _e = parse_joint_state_raw(buf)
+        if tuple(names) != self.names:
+            raise MessageError("names", f"joint names {names} != expected {list(self.names)}")
+        raise MessageError("cdr", "a JointState with the expected names in an unexpected encoding")

@@ -142,6 +142,7 @@ class GraphNode(Node):
         self._pending: dict = {}
         self._pending_t0: dict = {}  # publisher -> when its first message was queued (monotonic s)
         self._pending_timer = None
+        self._wanted_t: dict = {}  # publisher -> when wanted() last asked the graph (monotonic s)
         # Our writers' matched-subscriber counts go out on /diagnostics whenever they change (until
         # the final diagnostics): how the orchestrator's collector knows, before sim time starts,
         # that every writer has matched every reader the run needs -- the graph it sees itself
@@ -162,6 +163,25 @@ class GraphNode(Node):
         # volatile sample written in between is lost for that reader. So: every subscriber this
         # node sees must be matched (and at least one).
         return pub.get_subscription_count() >= max(1, self.count_subscribers(pub.topic_name))
+
+    #: How long (s) :meth:`wanted` trusts a graph query that found no subscriber.
+    WANTED_RECHECK_S = 0.05
+
+    def wanted(self, pub) -> bool:
+        """Does anyone subscribe to ``pub``? Matched subscribers, or (before the first send) one
+        the graph shows that is still matching; the graph is asked at most every
+        ``WANTED_RECHECK_S``. For topics published on demand (a message nobody reads is not
+        built)."""
+        if pub.get_subscription_count() > 0:
+            return True
+        if pub in self._ready_pubs or pub in self._pending:
+            return pub in self._pending
+        now = time.monotonic()
+        checked = self._wanted_t.get(pub)
+        if checked is not None and now - checked < self.WANTED_RECHECK_S:
+            return False
+        self._wanted_t[pub] = now
+        return self.count_subscribers(pub.topic_name) > 0
 
     def send(self, pub, msg) -> None:
         """Publish ``msg`` once ``pub``'s subscribers are matched (checked until the first time
@@ -360,6 +380,13 @@ def run_nodes(
 def shutdown_nodes(nodes: Sequence[Node], executor, drain_s: float = 1.0) -> None:
     """Drain publishers (bounded, in total), destroy nodes, shut the executor down."""
     deadline = time.monotonic() + drain_s
+    for n in nodes:  # e.g. the effort bridge's safe command, before the publishers drain
+        hook = getattr(n, "before_shutdown", None)
+        if hook is not None:
+            try:
+                hook()
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
     for n in nodes:
         if isinstance(n, GraphNode):
             try:

@@ -15,16 +15,12 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import (
-    JointStateWriter,
-    MessageError,
-    labelled_msg,
-    read_joint_state,
-    step_of,
-)
+from dualarm_msgs_util.conversions import JointStateCodec, MessageError, labelled_msg, step_of_ns
 from dualarm_msgs_util.layouts import DISTURBANCE_FIELDS
 from dualarm_msgs_util.names import (
     DISTURBANCE_COMPONENTS_TOPIC,
@@ -55,21 +51,23 @@ class DisturbanceNode(GraphNode):
             RobotParams.from_values(v), self.task, DisturbanceParams.from_values(v)
         )
         self.gen.reset()
-        self._w = JointStateWriter(JOINT_NAMES)
+        self._w = JointStateCodec(JOINT_NAMES)
         self._comp_msg = None
         self.pub_torques = self.create_publisher(JointState, DISTURBANCE_TORQUES_TOPIC, DATA_QOS)
         self.pub_components = self.create_publisher(
             Float64MultiArray, DISTURBANCE_COMPONENTS_TOPIC, DATA_QOS
         )
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS)
+        self.create_subscription(
+            JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS, raw=True
+        )
         self.last_k = -1
         self._last = None
         self.counts = {"answered": 0, "stale": 0, "reanswered": 0}
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, buf: bytes) -> None:
         try:
-            k = step_of(msg.header.stamp, self.dt)
-            q, dq = read_joint_state(msg, JOINT_NAMES, ("position", "velocity"))
+            ns, q, dq, _ = self._w.decode(buf, ("position", "velocity"))
+            k = step_of_ns(ns, self.dt)
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return
@@ -80,7 +78,7 @@ class DisturbanceNode(GraphNode):
             else:
                 self.counts["stale"] += 1
             return
-        d = self.gen.step(k, q, dq)
+        d = self.gen.step(k, np.array(q), np.array(dq))
         self.last_k = k
         self.counts["answered"] += 1
         self._last = (k, d.total, [step_time(k, self.dt), *d.noise, *d.elastic])
@@ -89,7 +87,9 @@ class DisturbanceNode(GraphNode):
             self.publish_diagnostics(stamp_ns(k, self.dt), message="run complete", final=True)
 
     def _publish(self, k: int, total, components) -> None:
-        self.send(self.pub_torques, self._w.make(stamp_ns(k, self.dt), effort=total))
+        self.send(self.pub_torques, self._w.encode(stamp_ns(k, self.dt), effort=total))
+        if not self.wanted(self.pub_components):  # for the record only: built when someone listens
+            return
         self._comp_msg = labelled_msg(DISTURBANCE_FIELDS, components, self._comp_msg)
         self.send(self.pub_components, self._comp_msg)
 

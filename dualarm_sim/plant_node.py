@@ -36,13 +36,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, String
 
 from dualarm_msgs_util.conversions import (
-    JointStateWriter,
+    JointStateCodec,
     MessageError,
     clock_msg,
     event_msg,
     labelled_msg,
-    read_joint_state,
-    step_of,
+    step_of_ns,
 )
 from dualarm_msgs_util.layouts import INTERACTION_FIELDS
 from dualarm_msgs_util.names import (
@@ -89,7 +88,8 @@ class PlantNode(GraphNode):
         self.match_timeout_s = v["match_timeout_s"]
         self.clock_every = max(1, int(round(v["clock_period_s"] / self.dt)))
 
-        self._js = JointStateWriter(JOINT_NAMES)
+        self._js = JointStateCodec(JOINT_NAMES)
+        self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
         self.pub_clock = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
         self.pub_js = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.pub_inter = self.create_publisher(Float64MultiArray, INTERACTION_TOPIC, DATA_QOS)
@@ -103,11 +103,12 @@ class PlantNode(GraphNode):
                     command_topic(joint),
                     lambda m, j=j: self._on_command(j, m),
                     DATA_QOS,
+                    raw=True,
                 )
             )
         self.subs.append(
             self.create_subscription(
-                JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS
+                JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS, raw=True
             )
         )
         self.create_subscription(Empty, START_TOPIC, self._on_start, START_QOS)
@@ -214,7 +215,7 @@ class PlantNode(GraphNode):
         ns = stamp_ns(self.k, self.dt)
         if self.k % self.clock_every == 0 or self.k == self.n:
             self.pub_clock.publish(clock_msg(ns))
-        self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
+        self.pub_js.publish(self._js.encode(ns, s.q, s.dq, self.applied))
         self._step_t0 = self._last_send = time.monotonic()
 
     def _publish_interaction(self, k: int, inter, s) -> None:
@@ -244,17 +245,19 @@ class PlantNode(GraphNode):
 
     # -- receiving
     # -----------------------------------------------------------------------------------
-    def _check(self, topic: str, msg: JointState, names) -> tuple[int, np.ndarray] | None:
+    def _check(
+        self, topic: str, buf: bytes, codec: JointStateCodec
+    ) -> tuple[int, np.ndarray] | None:
         try:
-            k = step_of(msg.header.stamp, self.dt)
-            (effort,) = read_joint_state(msg, names, ("effort",))
+            ns, _, _, effort = codec.decode(buf, ("effort",))
+            k = step_of_ns(ns, self.dt)
         except MessageError as exc:
             self.reject(topic, exc)
             return None
-        return k, effort
+        return k, np.array(effort)
 
     def _on_command(self, j: int, msg: JointState) -> None:
-        got = self._check(command_topic(JOINT_NAMES[j]), msg, [JOINT_NAMES[j]])
+        got = self._check(command_topic(JOINT_NAMES[j]), msg, self._cmd_codecs[j])
         if got is None:
             return
         k, effort = got
@@ -274,7 +277,7 @@ class PlantNode(GraphNode):
         self._try_step()
 
     def _on_disturbance(self, msg: JointState) -> None:
-        got = self._check(DISTURBANCE_TORQUES_TOPIC, msg, JOINT_NAMES)
+        got = self._check(DISTURBANCE_TORQUES_TOPIC, msg, self._js)
         if got is None:
             return
         k, effort = got
@@ -376,7 +379,7 @@ class PlantNode(GraphNode):
         # stamp, so this only recovers a lost message.
         self.stats["resends"] += 1
         s = self.plant.state
-        self.pub_js.publish(self._js.make(stamp_ns(self.k, self.dt), s.q, s.dq, self.applied))
+        self.pub_js.publish(self._js.encode(stamp_ns(self.k, self.dt), s.q, s.dq, self.applied))
         self._last_send = time.monotonic()
 
     # -- realtime

@@ -85,6 +85,15 @@ _NODE_ONLY = (
         min=1,
         max=500,
     ),
+    ParamSpec(
+        "state_policy",
+        "string",
+        "every",
+        "every: read every joint_states message in order; latest: keep-last 1, only the newest "
+        "state says where the run is (realtime and hardware runs: a backlog of old states would "
+        "hold the references back)",
+        choices=("every", "latest"),
+    ),
 )
 
 #: Full schema of the trajectory node.

@@ -21,14 +21,14 @@ import sys
 
 from sensor_msgs.msg import JointState
 
-from dualarm_msgs_util.conversions import JointStateWriter, MessageError, step_of
+from dualarm_msgs_util.conversions import JointStateCodec, MessageError, step_of_ns
 from dualarm_msgs_util.names import (
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
     REFERENCE_TOPIC,
     TRAJECTORY_NODE,
 )
-from dualarm_msgs_util.qos import DATA_QOS
+from dualarm_msgs_util.qos import DATA_QOS, LATEST_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
@@ -52,23 +52,29 @@ class TrajectoryNode(GraphNode):
         self.gen.check()
         self.dt, self.n = self.task.dt, self.task.n_steps
         self.lookahead = v["lookahead_steps"]
-        self._w = JointStateWriter(JOINT_NAMES)
+        self._w = JointStateCodec(JOINT_NAMES)
         self.pub = self.create_publisher(JointState, REFERENCE_TOPIC, DATA_QOS)
-        self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS)
+        latest = v["state_policy"] == "latest"
+        self.create_subscription(
+            JointState,
+            JOINT_STATES_TOPIC,
+            self._on_state,
+            LATEST_QOS if latest else DATA_QOS,
+            raw=True,
+        )
         self.sent_upto = -1  # highest step whose reference was published
         self.last_state = -1
         self.published = 0
 
     def publish_reference(self, k: int) -> None:
         r = self.gen.sample(step_time(k, self.dt))
-        self.send(self.pub, self._w.make(stamp_ns(k, self.dt), r.q, r.dq, r.tau_ff))
+        self.send(self.pub, self._w.encode(stamp_ns(k, self.dt), r.q, r.dq, r.tau_ff))
         self.published += 1
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, buf: bytes) -> None:
         try:
-            k = step_of(msg.header.stamp, self.dt)
-            if list(msg.name) != list(JOINT_NAMES):
-                raise MessageError("names", f"joint names {list(msg.name)} != {list(JOINT_NAMES)}")
+            ns, _, _, _ = self._w.decode(buf, ())
+            k = step_of_ns(ns, self.dt)
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return

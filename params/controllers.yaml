@@ -24,6 +24,12 @@
                           0.3333333333333333, 0.6666666666666666, 1.0]    # NB NM NS Z PS PM PB
     output_term_sigmas: [0.1415, 0.1415, 0.1415, 0.1415, 0.1415, 0.1415, 0.1415]
     universe_points: 201        # output universe resolution for the centroid (max error ~1e-4)
+    # Saturation of every command, as a URDF joint's <limit effort=...> (N m; 0 = none), with
+    # conditional integration of the PI part (anti-windup). An assumption: the paper gives no
+    # limit; this one is above every torque of the paper scenario (peak 1156 N m at dt = 1 ms), so
+    # its results are unchanged, and far below the 7-12 kN m a runaway PI part reached against a
+    # free-running robot. A real robot's URDF effort limit belongs here.
+    effort_limit_N_m: 2000.0
 
 arm1_joint1_controller:
   ros__parameters:

@@ -13,6 +13,10 @@
     # node stays on wall time; the relay must (see its section). (A simulated ros2_control stack
     # that publishes /clock itself, e.g. Gazebo, without the relay, wants true here.)
     use_sim_time: false
+    # A free-running robot does not wait: the controllers and the trajectory read the newest
+    # state only (keep-last 1; a state overtaken before it was answered is dropped and counted,
+    # never answered late), and the relay forwards only the newest of states that queued up.
+    state_policy: latest
 
 effort_bridge:
   ros__parameters:
@@ -21,11 +25,17 @@ effort_bridge:
     # arm1_joint1, arm1_joint2, arm2_joint1, arm2_joint2.
     joints: [arm1_joint1, arm1_joint2, arm2_joint1, arm2_joint2]
     # When a state's four commands are not all in command_timeout_s after its first one:
-    #   wait      - send nothing for that state; the JointGroupEffortController holds its last command
     #   hold_last - send it, the missing joints at the torque they were last sent (0 before the first)
+    #   wait      - send nothing for that state; the JointGroupEffortController holds its last command
     #   zero      - send it, the missing joints at 0 N m
-    missing_command_policy: wait
-    command_timeout_s: 0.005   # wall time (s); 5 control periods at dt = 1 ms
+    missing_command_policy: hold_last
+    command_timeout_s: 0.002   # wall time (s); 2 robot periods at 1 kHz
+    # A joint without a command for watchdog_s gets 0 N m; when no vector at all went out for
+    # watchdog_s, the bridge sends the safe command once.
+    watchdog_s: 0.05
+    # Sent one period after the vector of t_end, at shutdown and by the watchdog: zero = 0 N m on
+    # every joint (the JointGroupEffortController would hold the last torque forever).
+    safe_command: zero
 
 stamp_relay:
   ros__parameters:

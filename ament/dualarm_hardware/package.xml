@@ -7,9 +7,12 @@
   <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- executables in lib/dualarm_hardware/: effort_bridge_node, stamp_relay_node; the stand-in robot (tests, bench) runs the dualarm_sim plant core -->
+  <!-- executables in lib/dualarm_hardware/: effort_bridge_node, stamp_relay_node; the stand-in robots (tests, bench) run the dualarm_sim plant core, and the free-running one the trajectory and controllers for its reference and one-update-delay ideal -->
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>dualarm_fuzzy_control</exec_depend>
   <exec_depend>dualarm_msgs_util</exec_depend>
   <exec_depend>dualarm_sim</exec_depend>
+  <exec_depend>dualarm_trajectory</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -193,6 +193,11 @@ class _Calls(ast.NodeVisitor):
 
     @staticmethod
     def _qos(e):
+        if isinstance(
+            e, ast.IfExp
+        ):  # a choice of profiles, e.g. LATEST_QOS if latest else DATA_QOS
+            both = (_Calls._qos(e.body), _Calls._qos(e.orelse))
+            return both if all(isinstance(b, str) for b in both) else None
         n = e.id if isinstance(e, ast.Name) else getattr(e, "attr", "")
         return n if n.endswith("_QOS") else None
 
@@ -307,6 +312,17 @@ def test_topic_qos_and_type_equal_what_the_nodes_use():
     for c in calls:
         where = f"{c['file']}:{c['line']} {c['kind']}({c['topic']})"
         assert c["topic"] in doc, f"{where}: topic not in the doc's table"
+        if isinstance(c["qos"], tuple):
+            # a reader choosing its profile: the doc's is one of them, the others are named in
+            # the topic's row (e.g. a keep-last-1 reader of the newest state only)
+            assert doc[c["topic"]][4] in c["qos"], (
+                f"{where} uses {c['qos']}, the doc says {doc[c['topic']][4]}"
+            )
+            for other in set(c["qos"]) - {doc[c["topic"]][4]}:
+                assert f"`{other}`" in " ".join(rows[c["topic"]]), (
+                    f"{where} may use {other}; the doc's row for {c['topic']} does not say so"
+                )
+            continue
         assert c["qos"] == doc[c["topic"]][4], (
             f"{where} uses {c['qos']}, the doc says {doc[c['topic']][4]}"
         )

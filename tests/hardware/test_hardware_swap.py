@@ -168,7 +168,10 @@ TOL_RAD = (
 def _run_files() -> list[str]:
     from dualarm_msgs_util.param_files import default_param_files
 
-    return [str(p) for p in default_param_files("paper")] + [str(ROOT / "params/hardware.yaml")]
+    return [str(p) for p in default_param_files("paper")] + [
+        str(ROOT / "params/hardware.yaml"),
+        str(Path(__file__).with_name("lockstep_robot.yaml")),
+    ]
 
 
 def _stop(procs: dict[str, subprocess.Popen]) -> dict[str, tuple[int, str]]:
@@ -254,7 +257,7 @@ def _engine_run():
 
     ov = node_overrides(t_end=T_END)
     ov["disturbance"] = {"noise_enabled": False, "elastic_enabled": False}
-    return run_inprocess(Components.from_files([Path(f) for f in _run_files()[:-1]], ov)).series
+    return run_inprocess(Components.from_files([Path(f) for f in _run_files()[:-2]], ov)).series
 
 
 def _assert_engine_result(hwrun: dict, label: str, wall: float) -> None:

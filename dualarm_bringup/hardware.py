@@ -1,0 +1,463 @@
+"""The hardware engine of ``dualarm-run`` (``--engine hardware``): the controller side against a
+robot.
+
+:func:`run_hardware_graph` starts, watches and stops what runs on our side of a ros2_control robot
+(docs/hardware.md): ``stamp_relay``, ``trajectory``, the four ``<joint>_controller`` and
+``effort_bridge`` -- no plant, no disturbance. By default they are composed in one process (each
+still its own rclpy node, as in a component container; ``dualarm_bringup.composed``), or each
+in its own process (``composed=False``). With them run the monitor (``hardware_monitor``: it reads
+``/diagnostics`` only, so it costs the 1 kHz loop nothing) and, when recording, ``dualarm-record``
+on the wall clock. The params files get ``params/hardware.yaml`` appended (wall clock, controllers
+answering the newest state only, the bridge's section).
+
+The run starts when the relay takes the robot's first state (the robot is started by the user,
+before or after), ends ``final_wait_s`` after the relay reported t_end (the bridge has then sent
+its
+safe command), and every process is stopped and reaped on success, failure and Ctrl-C, as in
+``run_ros_graph``. The result (:class:`EngineResult`): the time series rebuilt from the bag (one
+row per state the relay forwarded; commands NaN where a state was not answered), no events, and in
+``info["hardware"]`` the relay's rate statistics, the bridge's command latency and counters, and
+each controller's counters (states dropped, saturated samples).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from dualarm_msgs_util.dds import graph_env
+from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES, TRAJECTORY_NODE
+from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params
+
+from . import supervisor
+from .engine import EngineResult
+from .orchestrator import GraphError, _executable, _Lines, default_domain_id, ros_args
+from .schemas import graph_schemas
+
+RELAY_NODE = "stamp_relay"
+BRIDGE_NODE = "effort_bridge"
+MONITOR = "hardware_monitor"
+RECORDER_NODE = "recorder"
+#: The controller side: node -> (role, console script, module).
+HARDWARE_NODES = {
+    TRAJECTORY_NODE: ("trajectory", "trajectory_node", "dualarm_trajectory.trajectory_node"),
+    **{
+        n: ("controller", "fuzzy_controller_node", "dualarm_fuzzy_control.fuzzy_controller_node")
+        for n in CONTROLLER_NODES
+    },
+    BRIDGE_NODE: ("bridge", "effort_bridge_node", "dualarm_hardware.effort_bridge_node"),
+    RELAY_NODE: ("relay", "stamp_relay_node", "dualarm_hardware.stamp_relay_node"),
+}
+
+
+def hardware_params_file() -> Path:
+    """``params/hardware.yaml`` (the source tree's, or the installed share directory's)."""
+    from dualarm_msgs_util.param_files import params_dir
+
+    return params_dir() / "hardware.yaml"
+
+
+def _node_params(
+    node: str, overrides: Mapping[str, Mapping[str, Any]], schemas: Mapping
+) -> dict[str, Any]:
+    names = {s.name for s in schemas[node]}
+    out = {k: v for k, v in overrides.get(WILDCARD, {}).items() if k in names}
+    out.update({k: v for k, v in overrides.get(node, {}).items() if k in names})
+    return out
+
+
+def run_hardware_graph(
+    files: Sequence[str | Path],
+    controller: str,
+    out_dir: str | Path,
+    *,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    domain_id: int | None = None,
+    composed: bool = True,
+    record: bool = True,
+    progress: bool = True,
+    robot_timeout_s: float = 60.0,
+    final_wait_s: float = 2.0,
+    fifo_priority: int = 0,
+    on_started: Callable[[dict], None] | None = None,
+) -> EngineResult:
+    """Run the controller side (``controller`` = pi_pd | pd) against the robot; see the module doc.
+
+    files: the run's params files (``params/hardware.yaml`` is appended). overrides: ``{node or
+    '/**': {param: value}}``. domain_id: the robot's ROS_DOMAIN_ID (default: one per run, which
+    only
+    a robot started on it can reach -- tests and the bench pass theirs). robot_timeout_s: wall time
+    from the relay being ready to the first robot state. fifo_priority > 0: the composed process
+    asks
+    for SCHED_FIFO at that priority (as a controller manager's update thread does; falls back with
+    a
+    warning when not permitted).
+
+    Raises ParamError (before anything starts), GraphError (a node failed, or no robot), and
+    KeyboardInterrupt (after stopping everything).
+    """
+    files = [Path(f).resolve() for f in files]
+    hw = hardware_params_file().resolve()
+    if hw not in files:
+        files = files + [hw]
+    ov: dict[str, dict[str, Any]] = {k: dict(v) for k, v in (overrides or {}).items()}
+    # k = 0 once the relay's state reaches the controllers, the trajectory, the bridge and (when
+    # recording) the recorder: discovery of another process can take a second or more.
+    ov.setdefault(RELAY_NODE, {}).setdefault("min_subscribers", 6 + (1 if record else 0))
+    for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
+        ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
+    schemas = graph_schemas()
+    check_files(files, schemas)
+    values = {}
+    for node in HARDWARE_NODES:
+        values[node] = resolve_node_params(
+            files, node, schemas[node], _node_params(node, ov, schemas)
+        ).values
+    from dualarm_msgs_util.robot import TaskParams
+
+    task = TaskParams.from_values(values[RELAY_NODE])
+
+    out_dir = Path(out_dir)
+    log_dir = out_dir / "logs" / controller
+    log_dir.mkdir(parents=True, exist_ok=True)
+    result_path = log_dir / "hardware.json"
+    if result_path.exists():
+        result_path.unlink()
+    domain = default_domain_id() if domain_id is None else int(domain_id)
+    env = graph_env(domain)
+    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
+    bag_dir = out_dir / "bag" / controller
+    if record:
+        if bag_dir.exists():
+            shutil.rmtree(bag_dir)
+        bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    monitor_cfg = {
+        "result": str(result_path),
+        "dt_s": task.dt,
+        "robot_timeout_s": robot_timeout_s,
+        "final_wait_s": final_wait_s,
+        "relay": RELAY_NODE,
+    }
+    node_args = {n: ros_args(n, files, _node_params(n, ov, schemas)) for n in HARDWARE_NODES}
+    children: dict[str, supervisor.Child] = {}
+    if composed:
+        cfg_path = log_dir / "composed.json"
+        cfg_path.write_text(
+            json.dumps(
+                {
+                    "nodes": [
+                        {"name": n, "role": HARDWARE_NODES[n][0], "ros_args": node_args[n]}
+                        for n in HARDWARE_NODES
+                    ],
+                    "monitor": monitor_cfg,
+                    "fifo_priority": int(fifo_priority),
+                },
+                indent=1,
+            )
+        )
+        children["composed"] = supervisor.Child(
+            "composed",
+            [sys.executable, "-m", "dualarm_bringup.composed", str(cfg_path)],
+            log_dir / "composed.log",
+            stdout_pipe=True,
+        )
+        protocol = "composed"
+    else:
+        cfg_path = log_dir / "monitor.json"
+        cfg_path.write_text(json.dumps(monitor_cfg, indent=1))
+        children[MONITOR] = supervisor.Child(
+            MONITOR,
+            [sys.executable, "-m", "dualarm_bringup.hardware_monitor", str(cfg_path)],
+            log_dir / f"{MONITOR}.log",
+            stdout_pipe=True,
+        )
+        for n, (_role, script, module) in HARDWARE_NODES.items():
+            children[n] = supervisor.Child(
+                n, _executable(script, module) + node_args[n], log_dir / f"{n}.log"
+            )
+        protocol = MONITOR
+    if record:
+        children[RECORDER_NODE] = supervisor.Child(
+            RECORDER_NODE,
+            _executable("dualarm-record", "dualarm_bringup.record_node")
+            + [
+                "--out",
+                str(bag_dir),
+                "--namespace",
+                "/",
+                "--ros-args",
+                "-r",
+                f"__node:={RECORDER_NODE}",
+                "-p",
+                "use_sim_time:=false",
+            ],
+            log_dir / f"{RECORDER_NODE}.log",
+        )
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=round(task.t_end, 6),
+            desc=f"hardware/{controller}{' (composed)' if composed else ''}",
+            unit="s",
+            leave=False,
+            mininterval=0.5,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s step time "
+            "[{elapsed}]",
+        )
+    lines: queue.Queue = queue.Queue()
+    t_launch = time.monotonic()
+    t_started = None
+    done_path = None
+    failure: GraphError | None = None
+    how: dict[str, str] = {}
+    try:
+        # The recorder first, so that it holds the run from step 0 on.
+        order = sorted(children, key=lambda n: n != RECORDER_NODE)
+        for n in order:
+            supervisor.start(children[n], env)
+        _Lines(children[protocol], lines).start()
+        while done_path is None:
+            try:
+                _name, line = lines.get(timeout=0.05)
+            except queue.Empty:
+                line = None
+            if line is not None:
+                if line.startswith("@@progress") and bar is not None:
+                    bar.update(round(min(float(line.split()[1]), task.t_end), 6) - bar.n)
+                elif line.startswith("@@started"):
+                    t_started = time.monotonic()
+                    if on_started is not None:
+                        on_started(children)
+                elif line.startswith("@@done"):
+                    done_path = Path(line.split(None, 1)[1])
+                    break
+                elif line.startswith("@@failed"):
+                    who, _, msg = line[len("@@failed ") :].partition(": ")
+                    raise GraphError(who, msg)
+            for c in children.values():
+                code = c.poll()
+                if code is not None:
+                    if c.name == protocol and code == 0 and result_path.exists():
+                        done_path = result_path
+                        break
+                    detail = c.error_line()
+                    raise GraphError(
+                        c.name,
+                        f"exited with code {code} before the end of the run"
+                        + (f": {detail}" if detail else "")
+                        + f" (log: {c.log_path})",
+                    )
+            if t_started is not None and time.monotonic() - t_started > 10.0 * task.t_end + 60.0:
+                raise GraphError(
+                    "orchestrator",
+                    f"the run did not reach t_end within {10 * task.t_end + 60:.0f} s",
+                )
+    except GraphError as exc:
+        failure = exc
+    finally:
+        t_end_loop = time.monotonic()
+        cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
+        graph = [c for n, c in children.items() if n != RECORDER_NODE]
+        how = supervisor.stop(graph)
+        if RECORDER_NODE in children:
+            how.update(
+                supervisor.stop([children[RECORDER_NODE]], int_timeout_s=20.0, term_timeout_s=5.0)
+            )
+        if bar is not None:
+            bar.close()
+    if failure is not None:
+        raise failure
+    diags = json.loads(done_path.read_text())["diagnostics"]
+    info = hardware_info(
+        diags,
+        composed=composed,
+        domain=domain,
+        cpu=cpu,
+        how=how,
+        startup_wall_s=(t_started - t_launch) if t_started else None,
+        total_wall_s=t_end_loop - t_launch,
+    )
+    series = None
+    if record:
+        info["bag"] = str(bag_dir)
+        from dualarm_msgs_util.robot import RobotParams
+
+        robot = RobotParams.from_values(values[TRAJECTORY_NODE])
+        series = hardware_series(bag_dir, robot, task)
+    return EngineResult(
+        series=series,
+        events=[],
+        wall_s=float(info.get("loop_wall_s") or 0.0),
+        info={"hardware": info},
+    )
+
+
+def hardware_info(diags: Mapping[str, dict], **extra) -> dict:
+    """The relay's, the bridge's and the controllers' last diagnostics, in the report's terms."""
+    relay = diags.get(RELAY_NODE, {})
+    bridge = diags.get(BRIDGE_NODE, {})
+    keys_relay = (
+        "accepted",
+        "published",
+        "not_forwarded",
+        "rejected_total",
+        "after_end",
+        "waiting",
+        "periods",
+        "period_mean_s",
+        "period_jitter_s",
+        "period_min_s",
+        "period_max_s",
+        "max_period_error_s",
+        "periods_outside_tolerance",
+        "rate_mismatch",
+        "drift_s",
+        "vectors_per_state",
+    )
+    keys_bridge = (
+        "sent",
+        "complete",
+        "filled",
+        "expired_dropped",
+        "superseded",
+        "stale",
+        "non_finite",
+        "watchdog_filled",
+        "watchdog_trips",
+        "safe_sent",
+        "states_seen",
+        "latency_p50_s",
+        "latency_p99_s",
+        "latency_max_s",
+        "lag_p50_steps",
+        "lag_p99_steps",
+        "lag_max_steps",
+        "latency_histogram",
+    )
+    ctrl = {}
+    for n in CONTROLLER_NODES:
+        d = diags.get(n, {})
+        ctrl[n] = {
+            k: d.get(k)
+            for k in (
+                "answered",
+                "dropped_states",
+                "stale",
+                "saturated_samples",
+                "windup_held_samples",
+                "effort_limit_N_m",
+            )
+        }
+    dt = relay.get("dt_s")
+    loop = None
+    if relay.get("first_in_stamp_ns") is not None and relay.get("last_in_stamp_ns") is not None:
+        loop = (relay["last_in_stamp_ns"] - relay["first_in_stamp_ns"]) * 1e-9
+    return {
+        "engine": "hardware",
+        **extra,
+        "dt_s": dt,
+        "loop_wall_s": loop,
+        "relay": {k: relay.get(k) for k in keys_relay},
+        "bridge": {k: bridge.get(k) for k in keys_bridge},
+        "controllers": ctrl,
+        "rejected_messages": {n: d.get("rejected") for n, d in diags.items() if d.get("rejected")},
+    }
+
+
+def hardware_series(bag: str | Path, robot, task) -> dict[str, np.ndarray]:
+    """One row per state the relay forwarded (``/joint_states`` with its reference); the
+    controllers'
+    commands and terms where they answered it, NaN where not; plant columns NaN (no plant)."""
+    from dualarm_model.kinematics import fk
+
+    from .report import _fields, _stamp_ns, read_bag
+    from .timeseries import COLUMNS
+    from dualarm_msgs_util import layouts, names
+
+    msgs, _ = read_bag(bag)
+    dt_ns = task.dt * 1e9
+    state = {}
+    for _t, m in msgs.get(names.JOINT_STATES_TOPIC, []):
+        state[int(round(_stamp_ns(m.header.stamp) / dt_ns))] = m
+    ref = {
+        int(round(_stamp_ns(m.header.stamp) / dt_ns)): m
+        for _t, m in msgs.get(names.REFERENCE_TOPIC, [])
+    }
+    ks = sorted(k for k in state if k in ref)
+    idx = {k: i for i, k in enumerate(ks)}
+    s = {c: np.full(len(ks), np.nan) for c in COLUMNS}
+    s["t_s"] = np.array([k * task.dt for k in ks])
+    for k, i in idx.items():
+        m, r = state[k], ref[k]
+        for jj, j in enumerate(JOINT_NAMES):
+            s[f"q_{j}"][i], s[f"dq_{j}"][i] = m.position[jj], m.velocity[jj]
+            s[f"q_ref_{j}"][i], s[f"dq_ref_{j}"][i] = r.position[jj], r.velocity[jj]
+            s[f"e_{j}"][i] = r.position[jj] - m.position[jj]
+            s[f"de_{j}"][i] = r.velocity[jj] - m.velocity[jj]
+    for j in JOINT_NAMES:
+        for _t, m in msgs.get(names.command_topic(j), []):
+            i = idx.get(int(round(_stamp_ns(m.header.stamp) / dt_ns)))
+            if i is not None and len(m.effort) == 1:
+                s[f"u_{j}"][i] = m.effort[0]
+        for _t, m in msgs.get(names.terms_topic(j), []):
+            d = dict(zip(_fields(m, layouts.TERMS_FIELDS), m.data))
+            i = idx.get(int(round(d["stamp_s"] / task.dt)))
+            if i is not None:
+                s[f"u_pd_{j}"][i], s[f"u_pi_{j}"][i], s[f"u_ff_{j}"][i] = (
+                    d["u_pd_N_m"],
+                    d["u_pi_N_m"],
+                    d["u_ff_N_m"],
+                )
+    q = np.column_stack([s[f"q_{j}"] for j in JOINT_NAMES]) if ks else np.zeros((0, 4))
+    for i, row in enumerate(q):
+        t1, t2 = fk(robot, 0, row[0:2]), fk(robot, 1, row[2:4])
+        s["tip1_x_m"][i], s["tip1_y_m"][i], s["tip2_x_m"][i], s["tip2_y_m"][i] = (
+            t1[0],
+            t1[1],
+            t2[0],
+            t2[1],
+        )
+    return s
+
+
+def hardware_metrics(series: Mapping[str, np.ndarray] | None, info: Mapping, task) -> dict:
+    """Tracking (answered or not, every forwarded state) and the hardware counters of one run."""
+    out: dict[str, Any] = {}
+    if series is not None and len(series["t_s"]):
+        from .timeseries import joint_columns
+
+        t = series["t_s"]
+        e = np.column_stack([series[c] for c in joint_columns("e")])
+        u = np.column_stack([series[c] for c in joint_columns("u")])
+        approach = t < task.t_grasp - 0.5 * task.dt
+        absmax = lambda a: np.nanmax(np.abs(a), axis=0).tolist() if len(a) else [None] * 4  # noqa: E731
+        out.update(
+            {
+                "rows": int(len(t)),
+                "steps": task.n_steps + 1,
+                "final_abs_error_rad": np.abs(e[-1]).tolist(),
+                "max_abs_error_rad": {
+                    "approach": absmax(e[approach]),
+                    "transport": absmax(e[~approach]),
+                },
+                "answered_fraction": float(np.mean(np.all(np.isfinite(u), axis=1))),
+                "max_abs_torque_Nm": absmax(u),
+            }
+        )
+    out.update(
+        {
+            k: info.get(k)
+            for k in ("relay", "bridge", "controllers", "composed", "cpu_s", "loop_wall_s")
+        }
+    )
+    return out
