@@ -40,7 +40,12 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import JointStateCodec, MessageError, labelled_msg
+from dualarm_msgs_util.conversions import (
+    JointStateCodec,
+    MessageError,
+    labelled_msg,
+    parse_joint_state_raw,
+)
 from dualarm_msgs_util.names import (
     EFFORT_COMMANDS_TOPIC,
     JOINT_NAMES,
@@ -125,7 +130,7 @@ class EffortBridgeNode(GraphNode):
         self._end_timer = None
         self._out = labelled_msg(joints, [0.0] * len(joints))
         self.pub = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS_TOPIC, DATA_QOS)
-        self._codecs = {j: (JointStateCodec([j]), JointStateCodec([])) for j in JOINT_NAMES}
+        self._codecs = {j: JointStateCodec([j]) for j in JOINT_NAMES}
         self.subs = [
             self.create_subscription(
                 JointState,
@@ -181,14 +186,15 @@ class EffortBridgeNode(GraphNode):
 
     def _on_command(self, joint: str, buf: bytes) -> None:
         topic = command_topic(joint)
-        named, anonymous = self._codecs[joint]
         try:
             try:
-                ns, _, _, effort = named.decode(buf, ("effort",))
+                ns, _, _, effort = self._codecs[joint].decode(buf, ("effort",), finite=False)
             except MessageError as exc:
                 if exc.reason != "names":
                     raise
-                ns, _, _, effort = anonymous.decode(buf, ())  # a command may leave the name out
+                ns, names, _, _, effort = parse_joint_state_raw(buf)  # the name may be left out
+                if names:
+                    raise
                 if len(effort) != 1:
                     raise MessageError(
                         "length", f"expected one effort, got {len(effort)}"

@@ -415,15 +415,20 @@ class JointStateCodec:
         b = bytearray(b"\x00\x01\x00\x00")  # CDR_LE encapsulation
         b += b"\0" * 8  # stamp: int32 sec, uint32 nanosec
         segs = []  # (offset, bytes) that must match in a message; padding is free
-        for i, name in enumerate(("",) + self.names):  # frame_id, then the names
-            if i == 1:
-                _pad(b, 4)
-                segs.append((len(b), struct.pack("<I", n)))
-                b += segs[-1][1]
+
+        def put(chunk: bytes) -> None:
             _pad(b, 4)
-            raw = name.encode("utf-8") + b"\0"
-            segs.append((len(b), struct.pack("<I", len(raw)) + raw))
-            b += segs[-1][1]
+            segs.append((len(b), chunk))
+            b.extend(chunk)
+
+        def string(text: str) -> bytes:
+            raw = text.encode("utf-8") + b"\0"
+            return struct.pack("<I", len(raw)) + raw
+
+        put(string(""))  # frame_id
+        put(struct.pack("<I", n))  # the names
+        for name in self.names:
+            put(string(name))
         self._prefix = bytes(b)  # everything before the position sequence
         self._segments = tuple(segs)
 
@@ -444,10 +449,11 @@ class JointStateCodec:
         return bytes(b)
 
     def decode(
-        self, buf, required: Sequence[str] = ("position", "velocity")
+        self, buf, required: Sequence[str] = ("position", "velocity"), finite: bool = True
     ) -> tuple[int, tuple, tuple, tuple]:
         """(stamp ns, position, velocity, effort) of ``buf``. Each field holds one value per name
-        or, unless it is ``required``, none; every value is finite."""
+        or, unless it is ``required``, none; every value is finite (unless ``finite`` is False:
+        then the caller judges them)."""
         p = self._prefix
         if len(buf) < len(p) or buf[0] != 0 or buf[1] != 1:
             return self._other(buf)
@@ -471,7 +477,7 @@ class JointStateCodec:
                     a = ()
                 if m != n and (m or f in required):
                     raise MessageError("length", f"{f} has {m} values, expected {n}")
-                for x in a:
+                for x in a if finite else ():
                     if not isfinite(x):
                         raise MessageError("non_finite", f"{f} holds a non-finite value {list(a)}")
                 out.append(a)

@@ -172,7 +172,11 @@ def test_params_from_project_files():
             20.0,
         )
         assert p.controller_type == "pi_pd" and p.dt == 0.001 and p.universe_points == 201
-    assert ControllerParams.from_files(FILES) == ControllerParams.default()
+    # the files hold the schema defaults (the paper's values), plus the effort limit the paper
+    # does not give (params/controllers.yaml: an assumption, never reached in its scenario)
+    from_files = ControllerParams.from_files(FILES)
+    assert from_files.effort_limit == 2000.0 and ControllerParams.default().effort_limit == 0.0
+    assert dataclasses.replace(from_files, effort_limit=0.0) == ControllerParams.default()
     assert (
         ControllerParams.from_files(FILES, overrides={"controller_type": "pd"}).controller_type
         == "pd"
@@ -285,3 +289,75 @@ def test_later_file_and_node_section_win(tmp_path):
     p = ControllerParams.from_files([a, b], node="arm2_joint2_controller")
     assert p.pd_sf_u == 800.0 and p.universe_points == 101 and p.joint == "arm2_joint2"
     assert FuzzyJointController(p).fuzzy.universe_points == 101
+
+
+# ------------------------------------------------------------------- effort limit, anti-windup
+def _errors(n: int, seed: int, scale: float = 0.05):
+    rng = np.random.default_rng(seed)
+    return rng.normal(0.0, scale, n), rng.normal(0.0, 10 * scale, n), rng.normal(0.0, 5.0, n)
+
+
+def test_an_effort_limit_never_reached_changes_nothing_bit_for_bit():
+    free = FuzzyJointController(paper_params(effort_limit=0.0))
+    high = FuzzyJointController(paper_params(effort_limit=1e6))
+    for e, de, ff in zip(*_errors(300, 1)):
+        assert tuple(free.step(e, de, ff)) == tuple(high.step(e, de, ff))
+    assert high.saturated_samples == high.windup_held_samples == 0
+    assert free.effort_limit == math.inf and high.effort_limit == 1e6
+
+
+def test_a_saturated_command_is_the_limit_and_the_pi_part_stops_integrating():
+    # e = 0.5 rad, de = 0: both fuzzy inputs at the edge of the universe, so u_PD ~ SFu F(1, 0)
+    # alone exceeds a 300 N m limit and every PI increment points further into saturation.
+    lim = 300.0
+    c = FuzzyJointController(paper_params(effort_limit=lim))
+    free = FuzzyJointController(paper_params())
+    for _ in range(200):
+        out = c.step(0.5, 0.0)
+        ref = free.step(0.5, 0.0)
+        assert out.u == lim and c.saturated and c.windup_held
+        assert out.u_pi == 0.0  # held at its value before saturation
+    assert c.saturated_samples == c.windup_held_samples == 200
+    assert ref.u_pi > ref.u_pd  # without the limit the PI part wound up 200 increments
+    # The error reverses: the limited controller answers at once (u_PI was not wound up); the
+    # unlimited one still pushes the old way.
+    back = c.step(-0.5, 0.0)
+    back_free = free.step(-0.5, 0.0)
+    assert back.u == -lim and back_free.u > 0.0
+
+
+def test_conditional_integration_equals_an_independent_implementation():
+    """The rule written out plainly (Astrom and Hagglund's conditional integration on the
+    incremental PI part) against the controller, on a random run that saturates now and then."""
+    lim = 400.0
+    p = paper_params(effort_limit=lim)
+    c = FuzzyJointController(p)
+    F = FuzzySystem()
+    u_pi = 0.0
+    n_sat = 0
+    for e, de, ff in zip(*_errors(400, 7, scale=0.08)):
+        f = F.evaluate_scalar(p.pd_sf_e * e, p.pd_sf_de * de)
+        u_pd = p.pd_sf_u * f
+        step = p.pi_sf_du * F.evaluate_scalar(p.pi_sf_e * e, p.pi_sf_de * de)
+        u = u_pd + (u_pi + step) + ff
+        if abs(u) > lim and step * u > 0.0:  # the increment would deepen the saturation
+            step = 0.0
+        u_pi += step
+        want = min(max(u_pd + u_pi + ff, -lim), lim)
+        n_sat += abs(u_pd + u_pi + ff) > lim
+        got = c.step(e, de, ff)
+        assert got.u == pytest.approx(want, abs=1e-9) and got.u_pi == pytest.approx(u_pi, abs=1e-9)
+        assert abs(got.u) <= lim
+    assert n_sat > 10 and c.saturated_samples == n_sat
+
+
+def test_the_effort_limit_is_a_parameter_of_the_controller_section(tmp_path):
+    f = tmp_path / "limit.yaml"
+    f.write_text("arm1_joint1_controller:\n  ros__parameters:\n    effort_limit_N_m: 250.0\n")
+    p = ControllerParams.from_files(FILES + [f], node="arm1_joint1_controller")
+    assert p.effort_limit == 250.0
+    assert ControllerParams.from_files(FILES).effort_limit == 2000.0  # params/controllers.yaml
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    effort_limit_N_m: -1.0\n")
+    with pytest.raises(ParamError, match=r"bad.yaml.*effort_limit_N_m"):
+        ControllerParams.from_files(FILES + [bad])

@@ -107,6 +107,33 @@ def test_hold_last_before_anything_was_sent_holds_zero():
     assert g.expire(1.0) == [EffortVector(0, (0.0, -7.0, 0.0, 0.0), (J1, J3, J4))]
 
 
+def test_defaults_suit_a_free_running_robot_and_a_dead_joint_gets_the_safe_torque():
+    g = CommandGatherer(watchdog_s=0.25)
+    assert (g.policy, g.timeout_s) == ("hold_last", 0.002)  # the schema's defaults too
+    for j, u in zip(JOINT_NAMES, (1.0, 2.0, 3.0, 4.0)):
+        g.add(j, 1 * MS, u, 0.0)
+    # J4's controller dies after step 1; the other three go on answering every state
+    sent = []
+    for k, t in ((2, 0.0625), (3, 0.125), (4, 0.3125)):
+        for j in (J1, J2, J3):
+            g.add(j, k * MS, 10.0 * k, t)
+        sent += g.expire(t + 0.0625)
+    # held (the policy) while J4's last command is younger than watchdog_s, zero (safe) after
+    assert [v.data[3] for v in sent] == [4.0, 4.0, 0.0]
+    assert all(v.filled == (J4,) for v in sent)
+    assert g.dead_joints(0.4375) == (J4,) and g.stats.watchdog_filled == 1
+
+
+def test_expiry_sends_only_the_newest_incomplete_state():
+    g = CommandGatherer(timeout_s=0.25)
+    for k in (1, 2, 3):  # three states, J2 missing in each
+        for j in (J1, J3, J4):
+            g.add(j, k * MS, float(k), 0.0)
+    (v,) = g.expire(0.5)  # sending the older ones later would reorder them
+    assert v.stamp_ns == 3 * MS and v.filled == (J2,)
+    assert g.stats.superseded == 2 and g.pending_stamps == ()
+
+
 def test_joint_order_and_params_file_errors_name_file_key_value(tmp_path):
     assert joint_order(JOINT_NAMES) == (0, 1, 2, 3)
     assert joint_order((J4, J3, J2, J1)) == (3, 2, 1, 0)

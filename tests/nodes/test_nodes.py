@@ -560,6 +560,9 @@ def test_effort_bridge_rejects_and_counts_malformed_commands_and_never_sends_the
             str(PARAMS / "hardware.yaml"),
             "-p",
             "command_timeout_s:=5.0",
+            # and no watchdog: its safe command would be a second vector
+            "-p",
+            "watchdog_s:=10.0",
         ],
         env=ros_env,
         stdin=subprocess.DEVNULL,

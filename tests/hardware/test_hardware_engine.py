@@ -1,0 +1,147 @@
+"""``dualarm-run --engine hardware``: the controller side (relay, trajectory, four controllers,
+bridge) started, watched and stopped with one command, against the free-running stand-in robot
+(``dualarm_hardware.free_running_robot``: a wall-clock update loop that holds the last command).
+
+These check what the engine does, not how fast: timing targets live in ``make bench``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm_msgs_util.names import JOINT_NAMES
+from dualarm_msgs_util.param_files import default_param_files, params_dir
+
+BIN = Path(sys.executable).parent
+T_END = 0.3
+N = round(T_END / 0.001)
+
+
+def _robot(tmp_path, env, procs, t_end=T_END, tail_s=0.3) -> subprocess.Popen:
+    files = default_param_files("paper") + [params_dir() / "hardware.yaml"]
+    p = subprocess.Popen(
+        [sys.executable, "-m", "dualarm_hardware.free_running_robot", "--no-fifo"]
+        + [a for f in files for a in ("--params-file", str(f))]
+        + ["--t-end", repr(t_end), "--tail-s", repr(tail_s), "--max-wall-s", "90"]
+        + ["--out", str(tmp_path / "robot.json")],
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    procs.append(p)
+    assert "ready" in p.stdout.readline()
+    return p
+
+
+def _finish(p: subprocess.Popen, path: Path) -> dict:
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 0, out[-2000:]
+    return json.loads(path.read_text())
+
+
+@pytest.mark.ros
+def test_one_command_runs_the_controller_side_to_t_end_and_leaves_the_robot_at_zero_torque(
+    tmp_path, ros_env, ros_domain, procs
+):
+    robot = _robot(tmp_path, ros_env, procs)
+    run = subprocess.run(
+        [str(BIN / "dualarm-run"), "--engine", "hardware", "--controller", "pi_pd"]
+        + ["--t-end", repr(T_END), "--domain-id", str(ros_domain), "--no-progress"]
+        + ["--out", str(tmp_path / "run")],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    rec = _finish(robot, tmp_path / "robot.json")
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["engine"] == "hardware" and m["t_end"] == T_END
+    r = m["runs"]["pi_pd"]
+    relay, bridge = r["relay"], r["bridge"]
+    # the relay made every robot state of the task one step, forwarded or (a backlog) counted
+    assert relay["accepted"] == N + 1 and relay["published"] + relay["not_forwarded"] == N + 1
+    assert bridge["sent"] > 0 and bridge["safe_sent"]["t_end"] == 1
+    assert r["controllers"]["arm1_joint1_controller"]["answered"] > 0
+    # the robot: it applied the graph's torques, then (after t_end) exactly zero, the bridge's
+    # safe command -- not the last torque, which the JointGroupEffortController would hold
+    applied = np.array(rec["applied"])
+    assert rec["i0"] is not None and rec["vectors"] >= bridge["sent"] + 1  # + the safe command
+    assert np.abs(applied[rec["i0"] : rec["i0"] + N]).max() > 0.0
+    assert np.array_equal(applied[-1], np.zeros(4))
+    # what the engine wrote: the series from the bag, the report with its figure
+    assert (tmp_path / "run" / "timeseries_pi_pd.csv").exists()
+    assert r["rows"] > 0 and r["steps"] == N + 1
+    report = (tmp_path / "run" / "report_hardware.md").read_text()
+    assert "Relay" in report and "command latency" in report
+    assert (tmp_path / "run" / "figures" / "latency_pi_pd.png").exists()
+
+
+@pytest.mark.ros
+def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, ros_env, procs):
+    """SIGSTOP one controller (separate processes): the bridge fills its joint with 0 N m after
+    watchdog_s while the others go on; SIGCONT: its commands flow again."""
+    from dualarm_bringup.hardware import run_hardware_graph
+
+    t_end = 1.2
+    robot = _robot(tmp_path, ros_env, procs, t_end=t_end)
+    stopped = {}
+
+    def on_started(children):
+        def pause():
+            time.sleep(0.3)
+            c = children["arm2_joint1_controller"]
+            os.kill(c.pid, signal.SIGSTOP)
+            stopped["t"] = time.monotonic()
+            time.sleep(0.5)  # 10 x watchdog_s
+            os.kill(c.pid, signal.SIGCONT)
+
+        threading.Thread(target=pause, daemon=True).start()
+
+    res = run_hardware_graph(
+        default_param_files("paper"),
+        "pi_pd",
+        tmp_path / "run",
+        overrides={"/**": {"t_end_s": t_end}},
+        domain_id=int(ros_env["ROS_DOMAIN_ID"]),
+        composed=False,
+        record=False,
+        progress=False,
+        on_started=on_started,
+    )
+    rec = _finish(robot, tmp_path / "robot.json")
+    assert "t" in stopped
+    b = res.info["hardware"]["bridge"]
+    assert b["watchdog_filled"] > 0
+    applied = np.array(rec["applied"])
+    j = JOINT_NAMES.index("arm2_joint1")
+    others = [i for i in range(4) if i != j]
+    zeroed = (applied[:, j] == 0.0) & (np.abs(applied[:, others]).min(axis=1) > 0.0)
+    assert zeroed.sum() > 0, "the hung joint never got 0 N m while the others ran"
+
+
+@pytest.mark.ros
+def test_without_a_robot_the_run_fails_naming_the_relay(tmp_path, ros_env, ros_domain, procs):
+    run = subprocess.run(
+        [str(BIN / "dualarm-run"), "--engine", "hardware", "--controller", "pd"]
+        + ["--t-end", "0.1", "--domain-id", str(ros_domain), "--no-progress", "--no-record"]
+        + ["--robot-timeout", "2", "--out", str(tmp_path / "run")],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 1
+    assert "stamp_relay" in run.stderr and "no robot state" in run.stderr, run.stderr[-2000:]
