@@ -432,7 +432,10 @@ def hardware_series(bag: str | Path, robot, task) -> dict[str, np.ndarray]:
 
 def hardware_metrics(series: Mapping[str, np.ndarray] | None, info: Mapping, task) -> dict:
     """Tracking (answered or not, every forwarded state) and the hardware counters of one run."""
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {
+        "rows": 0 if series is None else int(len(series["t_s"])),
+        "steps": task.n_steps + 1,
+    }
     if series is not None and len(series["t_s"]):
         from .timeseries import joint_columns
 
