@@ -180,4 +180,20 @@ def run_inprocess(
         if progress is not None and k % 100 == 0:
             progress(t)
     wall = time.perf_counter() - wall0
-    return EngineResult(series=builder.finish(), events=events, wall_s=wall)
+    return EngineResult(
+        series=builder.finish(),
+        events=events,
+        wall_s=wall,
+        info={"saturation": saturation_info(controllers)},
+    )
+
+
+def saturation_info(controllers) -> dict:
+    """Each joint's effort limit (N m, None = none) and how many samples were saturated and held
+    the PI part (anti-windup), in joint order: the same numbers from either engine."""
+    lims = [c.effort_limit for c in controllers]
+    return {
+        "effort_limit_N_m": [None if lim == float("inf") else lim for lim in lims],
+        "saturated_samples": [c.saturated_samples for c in controllers],
+        "windup_held_samples": [c.windup_held_samples for c in controllers],
+    }

@@ -197,6 +197,10 @@ def run_overrides(
     )
     for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
         ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
+        if timing_mode == "realtime":  # the plant does not wait: answer the newest state only
+            ov[n].setdefault("state_policy", "latest")
+    if timing_mode == "realtime":
+        ov.setdefault(TRAJECTORY_NODE, {}).setdefault("state_policy", "latest")
     return ov
 
 
@@ -521,5 +525,16 @@ def run_ros_graph(
         series=res["series"],
         events=res["events"],
         wall_s=float(info_in.get("loop_wall_s") or 0.0),
-        info={"ros": ros_info},
+        info={"ros": ros_info, "saturation": _saturation(info_in.get("diagnostics") or {})},
     )
+
+
+def _saturation(diagnostics: Mapping[str, dict]) -> dict:
+    """The controllers' final counters, as :func:`dualarm_bringup.engine.saturation_info`
+    gives them."""
+    d = [diagnostics.get(n, {}) for n in CONTROLLER_NODES]
+    return {
+        "effort_limit_N_m": [x.get("effort_limit_N_m") for x in d],
+        "saturated_samples": [x.get("saturated_samples") for x in d],
+        "windup_held_samples": [x.get("windup_held_samples") for x in d],
+    }

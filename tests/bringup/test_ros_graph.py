@@ -142,6 +142,37 @@ def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plan
 
 
 @pytest.mark.ros
+def test_saturated_commands_are_bit_identical_and_counted_alike_in_both_engines(
+    tmp_path, ros_domain
+):
+    """An effort limit low enough to bind (anti-windup active): the lockstep graph still equals
+    the in-process engine, and both report the same saturation counters."""
+    from dualarm_bringup.orchestrator import run_ros_graph
+
+    ov = node_overrides("paper", "pi_pd", 0.4)
+    for n in ("arm1_joint2_controller", "arm2_joint2_controller"):
+        ov[n] = {**ov.get(n, {}), "effort_limit_N_m": 150.0}
+    ref = run_inprocess(Components.from_files(FILES, ov))
+    res = run_ros_graph(
+        FILES,
+        "paper",
+        "pi_pd",
+        tmp_path,
+        overrides=ov,
+        domain_id=ros_domain,
+        composed=True,
+        record=False,
+        progress=False,
+    )
+    assert_series_equal(res.series, ref.series)
+    sat = ref.info["saturation"]
+    assert res.info["saturation"] == sat
+    assert sat["effort_limit_N_m"] == [2000.0, 150.0, 2000.0, 150.0]
+    assert sat["saturated_samples"][1] > 0 and sat["windup_held_samples"][1] > 0
+    assert np.abs(ref.series["u_arm1_joint2"]).max() == 150.0
+
+
+@pytest.mark.ros
 def test_composed_run_equals_the_inprocess_engine(tmp_path, ros_domain):
     """--composed: every node and the collector in one process on one executor, the same rows."""
     from dualarm_bringup.orchestrator import run_ros_graph
