@@ -512,6 +512,12 @@ def run_ros_graph(
             )
         }
         ros_info["realtime"]["incomplete_rows"] = info_in.get("incomplete_rows", 0)
+        # answering the newest state only, a controller drops a state it could not answer in
+        # time: that row has no command (NaN), the plant held the previous one
+        diags = info_in.get("diagnostics") or {}
+        ros_info["realtime"]["dropped_states"] = {
+            n: diags.get(n, {}).get("dropped_states") for n in CONTROLLER_NODES
+        }
     if record:
         ros_info["bag"] = str(bag_dir)
         lost = dict(bag_lost(bag_dir) or {})

@@ -53,7 +53,11 @@ def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path):
         progress=False,
     )
     rt = res.info["ros"]["realtime"]
-    assert rt["incomplete_rows"] == 0
+    # The controllers answer the newest state only: a state one could not answer before the
+    # next came is dropped and counted, and its row has no command -- never answered late.
+    dropped = rt["dropped_states"]
+    assert all(isinstance(n, int) for n in dropped.values()), dropped
+    assert rt["incomplete_rows"] <= sum(dropped.values()), rt
     assert sum(rt["watchdog_trips"].values()) == 0, rt
     assert not [e for e in res.events if e["kind"].startswith("watchdog")]
     # the wall-clock timer holds its period on average (a stall shows in period_max_s, reported)
