@@ -7,3 +7,6 @@ effort_bridge:
   ros__parameters:
     missing_command_policy: wait
     command_timeout_s: 5.0
+    # and a step may take longer than the bridge's 50 ms watchdog on a loaded machine: its safe
+    # command would be taken as the answer of the step the robot waits on
+    watchdog_s: 10.0
