@@ -282,7 +282,7 @@ def run_hardware_graph(
         diags,
         composed=composed,
         domain=domain,
-        cpu=cpu,
+        cpu_s={n: (round(v, 3) if v is not None else None) for n, v in cpu.items()},
         how=how,
         startup_wall_s=(t_started - t_launch) if t_started else None,
         total_wall_s=t_end_loop - t_launch,

@@ -26,7 +26,7 @@ import sys
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import JointStateCodec, MessageError, labelled_msg, step_of_ns
+from dualarm_msgs_util.conversions import JointStateCodec, LabelledCodec, MessageError, step_of_ns
 from dualarm_msgs_util.layouts import TERMS_FIELDS
 from dualarm_msgs_util.params import ParamError
 from dualarm_msgs_util.names import (
@@ -71,7 +71,7 @@ class FuzzyControllerNode(GraphNode):
         self.max_pending = v["max_pending_steps"]
         self._w = JointStateCodec([self.joint])
         self._in = JointStateCodec(JOINT_NAMES)
-        self._terms_msg = None
+        self._terms = LabelledCodec(TERMS_FIELDS)
         self.pub_cmd = self.create_publisher(JointState, command_topic(self.joint), DATA_QOS)
         self.pub_terms = self.create_publisher(
             Float64MultiArray, terms_topic(self.joint), DATA_QOS
@@ -174,8 +174,7 @@ class FuzzyControllerNode(GraphNode):
         # recorder, ros2 topic echo), not at all otherwise.
         if not self.wanted(self.pub_terms):
             return
-        self._terms_msg = labelled_msg(TERMS_FIELDS, terms, self._terms_msg)
-        self.send(self.pub_terms, self._terms_msg)
+        self.send(self.pub_terms, self._terms.encode(terms))
 
     def diagnostics(self) -> dict:
         d = super().diagnostics()

@@ -42,8 +42,8 @@ from std_msgs.msg import Float64MultiArray
 
 from dualarm_msgs_util.conversions import (
     JointStateCodec,
+    LabelledCodec,
     MessageError,
-    labelled_msg,
     parse_joint_state_raw,
 )
 from dualarm_msgs_util.names import (
@@ -128,7 +128,7 @@ class EffortBridgeNode(GraphNode):
         self._tripped = False
         self._last_vec_t: float | None = None
         self._end_timer = None
-        self._out = labelled_msg(joints, [0.0] * len(joints))
+        self._vec = LabelledCodec(joints)  # the vector's bytes: no message object per send
         self.pub = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS_TOPIC, DATA_QOS)
         self._codecs = {j: JointStateCodec([j]) for j in JOINT_NAMES}
         self.subs = [
@@ -155,7 +155,7 @@ class EffortBridgeNode(GraphNode):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Expiry is checked on every command; the timer covers a stream that stopped (steady clock:
         # the timeout is about message latency, not sim time).
-        period = min(max(v["command_timeout_s"] / 2.0, 0.001), 0.05, self.watchdog_s / 4.0)
+        period = min(max(v["command_timeout_s"] / 2.0, 0.002), 0.05, self.watchdog_s / 4.0)
         self.timer = self.create_timer(period, self._on_timer, clock=steady)
         self.diag_timer = self.create_timer(1.0, self._on_diag_timer, clock=steady)
         self.get_logger().info(
@@ -240,8 +240,7 @@ class EffortBridgeNode(GraphNode):
     def _send(self, vec: EffortVector, now: float) -> None:
         # send(): the first vector waits until the effort controller's subscription is matched
         # (a volatile sample written before the match is lost, and a robot does not resend).
-        self._out = labelled_msg(self.gatherer.joints, vec.data, self._out)
-        self.send(self.pub, self._out)
+        self.send(self.pub, self._vec.encode(vec.data))
         self.sent += 1
         self._window["sent"] += 1
         self._last_vec_t = now
@@ -273,10 +272,7 @@ class EffortBridgeNode(GraphNode):
     def _send_safe(self, why: str) -> None:
         if self.safe != "zero":
             return
-        self._out = labelled_msg(
-            self.gatherer.joints, [0.0] * len(self.gatherer.joints), self._out
-        )
-        self.pub.publish(self._out)
+        self.pub.publish(self._vec.encode([0.0] * len(self.gatherer.joints)))
         self.safe_sent[why] += 1
 
     def before_shutdown(self) -> None:

@@ -117,6 +117,16 @@ _NODE_ONLY = (
         min=0.0,
         max=1.0,
     ),
+    ParamSpec(
+        "clock_period_s",
+        "double",
+        0.01,
+        "step-time period of /clock (s): published with step 0, every step whose time is a "
+        "multiple of it, and step N; a value <= dt_s publishes it with every state. Nothing in "
+        "the graph runs on the node clock (everything is matched by stamp), as the plant's "
+        "clock_period_s",
+        min=0.0,
+    ),
 )
 
 #: Full schema of the relay node: the task's dt_s and t_end_s, and its own.

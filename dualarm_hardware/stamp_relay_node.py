@@ -94,6 +94,7 @@ class StampRelayNode(GraphNode):
         # (not_forwarded).
         self.latest = v["state_policy"] == "latest"
         self.not_forwarded = 0
+        self.clock_every = max(1, int(round(v["clock_period_s"] / task.dt)))
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self.state_pub = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.sub = self.create_subscription(
@@ -182,7 +183,8 @@ class StampRelayNode(GraphNode):
         if newest is None:
             return
         r = newest
-        self.clock_pub.publish(clock_msg(r.stamp_ns))
+        if r.k % self.clock_every == 0 or self.relay.done:
+            self.clock_pub.publish(clock_msg(r.stamp_ns))
         self.state_pub.publish(
             self._writer.encode(
                 r.stamp_ns, r.position, r.velocity, r.effort if r.effort.size else None

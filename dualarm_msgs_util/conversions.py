@@ -491,3 +491,29 @@ class JointStateCodec:
         if tuple(names) != self.names:
             raise MessageError("names", f"joint names {names} != expected {list(self.names)}")
         raise MessageError("cdr", "a JointState with the expected names in an unexpected encoding")
+
+
+class LabelledCodec:
+    """Serialized labelled ``std_msgs/Float64MultiArray`` (layouts.py: one dimension, label = the
+    field list, size = stride = len(fields), data_offset 0) for fixed ``fields``: :meth:`encode`
+    gives the bytes of the vector ``values`` -- what :func:`labelled_msg` builds, without the
+    Python message object (tests/msgs_util/test_joint_state_codec.py reads it back with rclpy)."""
+
+    def __init__(self, fields: Sequence[str]):
+        self.fields = tuple(fields)
+        n = self.n = len(self.fields)
+        b = bytearray(b"\x00\x01\x00\x00")  # CDR_LE encapsulation
+        b += struct.pack("<I", 1)  # layout.dim: one dimension
+        raw = label(self.fields).encode("utf-8") + b"\0"
+        b += struct.pack("<I", len(raw)) + raw  # dim[0].label
+        _pad(b, 4)
+        b += struct.pack("<III", n, n, 0)  # size, stride; layout.data_offset
+        b += struct.pack("<I", n)  # data: n doubles
+        _pad(b, 8)
+        self._prefix = bytes(b)
+
+    def encode(self, values) -> bytes:
+        """The serialized vector of ``values`` (len(fields) floats)."""
+        if len(values) != self.n:
+            raise ValueError(f"{len(values)} values for {self.n} fields {list(self.fields)}")
+        return self._prefix + struct.pack(f"<{self.n}d", *values)

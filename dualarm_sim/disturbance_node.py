@@ -20,7 +20,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_msgs_util.conversions import JointStateCodec, MessageError, labelled_msg, step_of_ns
+from dualarm_msgs_util.conversions import JointStateCodec, LabelledCodec, MessageError, step_of_ns
 from dualarm_msgs_util.layouts import DISTURBANCE_FIELDS
 from dualarm_msgs_util.names import (
     DISTURBANCE_COMPONENTS_TOPIC,
@@ -52,7 +52,7 @@ class DisturbanceNode(GraphNode):
         )
         self.gen.reset()
         self._w = JointStateCodec(JOINT_NAMES)
-        self._comp_msg = None
+        self._comp = LabelledCodec(DISTURBANCE_FIELDS)
         self.pub_torques = self.create_publisher(JointState, DISTURBANCE_TORQUES_TOPIC, DATA_QOS)
         self.pub_components = self.create_publisher(
             Float64MultiArray, DISTURBANCE_COMPONENTS_TOPIC, DATA_QOS
@@ -90,8 +90,7 @@ class DisturbanceNode(GraphNode):
         self.send(self.pub_torques, self._w.encode(stamp_ns(k, self.dt), effort=total))
         if not self.wanted(self.pub_components):  # for the record only: built when someone listens
             return
-        self._comp_msg = labelled_msg(DISTURBANCE_FIELDS, components, self._comp_msg)
-        self.send(self.pub_components, self._comp_msg)
+        self.send(self.pub_components, self._comp.encode(components))
 
     def diagnostics(self) -> dict:
         d = super().diagnostics()

@@ -37,10 +37,10 @@ from std_msgs.msg import Empty, Float64MultiArray, String
 
 from dualarm_msgs_util.conversions import (
     JointStateCodec,
+    LabelledCodec,
     MessageError,
     clock_msg,
     event_msg,
-    labelled_msg,
     step_of_ns,
 )
 from dualarm_msgs_util.layouts import INTERACTION_FIELDS
@@ -94,7 +94,7 @@ class PlantNode(GraphNode):
         self.pub_js = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.pub_inter = self.create_publisher(Float64MultiArray, INTERACTION_TOPIC, DATA_QOS)
         self.pub_events = self.create_publisher(String, EVENTS_TOPIC, EVENTS_QOS)
-        self._inter_msg = None
+        self._inter = LabelledCodec(INTERACTION_FIELDS)
         self.subs = []
         for j, joint in enumerate(JOINT_NAMES):
             self.subs.append(
@@ -232,8 +232,7 @@ class PlantNode(GraphNode):
             s.load_pos[0],
             s.load_pos[1],
         ]
-        self._inter_msg = labelled_msg(INTERACTION_FIELDS, vals, self._inter_msg)
-        self.pub_inter.publish(self._inter_msg)
+        self.pub_inter.publish(self._inter.encode(vals))
 
     def _event(self, t: float, kind: str, detail: dict) -> None:
         self.stats["events"] += 1

@@ -65,10 +65,22 @@ class TrajectoryNode(GraphNode):
         self.sent_upto = -1  # highest step whose reference was published
         self.last_state = -1
         self.published = 0
+        # The reference depends on time only: the messages of the first PRECOMPUTE_STEPS steps
+        # are serialized before the run, so no sample is computed while the loop runs.
+        self._refs: dict[int, bytes] = {}
+        for k in range(min(self.n, self.PRECOMPUTE_STEPS) + 1):
+            self._refs[k] = self._reference_bytes(k)
+
+    #: Steps whose reference message is computed at start-up (the rest as the run gets there).
+    PRECOMPUTE_STEPS = 20000
+
+    def _reference_bytes(self, k: int) -> bytes:
+        r = self.gen.sample(step_time(k, self.dt))
+        return self._w.encode(stamp_ns(k, self.dt), r.q, r.dq, r.tau_ff)
 
     def publish_reference(self, k: int) -> None:
-        r = self.gen.sample(step_time(k, self.dt))
-        self.send(self.pub, self._w.encode(stamp_ns(k, self.dt), r.q, r.dq, r.tau_ff))
+        msg = self._refs.get(k)
+        self.send(self.pub, msg if msg is not None else self._reference_bytes(k))
         self.published += 1
 
     def _on_state(self, buf: bytes) -> None:

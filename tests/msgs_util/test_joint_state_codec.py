@@ -69,3 +69,22 @@ def test_what_is_not_our_message_is_rejected_by_reason():
         serialize_message(joint_state_msg(5, JOINT_NAMES, ok, ok, [math.nan] * 4)), finite=False
     )
     assert ns == 5 and all(math.isnan(x) for x in eff)
+
+
+def test_labelled_vectors_read_back_by_rclpy_as_labelled_msg_builds_them():
+    from std_msgs.msg import Float64MultiArray
+
+    from dualarm_msgs_util.conversions import LabelledCodec, labelled_msg, read_labelled
+    from dualarm_msgs_util.layouts import DISTURBANCE_FIELDS, INTERACTION_FIELDS, TERMS_FIELDS
+
+    rng = np.random.default_rng(3)
+    for fields in (TERMS_FIELDS, INTERACTION_FIELDS, DISTURBANCE_FIELDS, JOINT_NAMES, ("a",)):
+        values = rng.normal(size=len(fields)).tolist()
+        m = deserialize_message(LabelledCodec(fields).encode(values), Float64MultiArray)
+        want = labelled_msg(fields, values)
+        assert m.layout.dim[0].label == want.layout.dim[0].label
+        assert (m.layout.dim[0].size, m.layout.dim[0].stride) == (len(fields), len(fields))
+        assert m.layout.data_offset == 0 and len(m.layout.dim) == 1
+        assert read_labelled(m, fields).tolist() == values
+    with pytest.raises(ValueError, match="2 values for 1 fields"):
+        LabelledCodec(("a",)).encode([1.0, 2.0])
