@@ -1,13 +1,25 @@
-"""``make bench``: wall time of the 4 s paper scenario (dt = 1 ms) per engine. Not a test.
+"""``make bench``: how fast the graph runs and how well it keeps up with a robot. Not a test.
 
-    python -m tools.bench [--out DIR] [--repeat N] [--plant paper] [--controller pi_pd]
+    python -m tools.bench [--out DIR] [--repeat N] [--scenario paper_1khz] [--skip PART ...]
 
-Engines: the in-process loop; the ROS graph in lockstep as separate processes (the issue's design
-target: no more than 4 s of wall time for the 4 s scenario on the 2-core machine); the same graph
-composed in one process. ``loop_wall_s`` is sim time 0 -> t_end (what the target is about);
-``total_wall_s`` adds start-up, connection and shutdown. Results go to ``DIR/bench.json`` and a
-table on stdout. Every ROS run is checked bit-identical to the in-process one, so a fast but wrong
-configuration cannot look good.
+Parts, all at dt = 1 ms (``params/scenarios/paper_1khz.yaml``: the paper's task with factors
+retuned for 1 kHz), results side by side in ``DIR/bench.json``, ``DIR/bench.md`` (the tables of
+docs/results.md) and ``DIR/latency.png``:
+
+* ``lockstep``: control steps per second of the 4 s scenario per engine -- the in-process loop,
+  the ROS graph as separate processes and composed -- every ROS run checked bit-identical to the
+  in-process one (a fast but wrong configuration cannot look good); with the no-compute probe of
+  the same graph shape (``tools/lockstep_probe.py``, the floor) and the in-process engine as
+  ratios. Targets: separate >= 1,000 steps/s, composed >= 2,000.
+* ``realtime``: ``--composed --timing realtime --real-time-factor 1.0``: missed deadlines
+  (target < 1 %).
+* ``hardware``: ``dualarm-run --engine hardware`` (composed, and separate processes) against the
+  free-running stand-in robot at 1 kHz over the approach (0-2 s, free arms): the share of robot
+  periods with a fresh command (targets: composed >= 99 %, separate >= 95 %), the applied
+  command's age (p99 <= 2 periods), the max approach error against the one-update-delay ideal (the
+  same cores with exactly one update of delay, computed here; target within 2x).
+
+The machine's load average is recorded with every part: on a shared machine it decides much.
 """
 
 from __future__ import annotations
@@ -16,18 +28,27 @@ import argparse
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-from dualarm_msgs_util.param_files import default_param_files
-
 from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+from dualarm_msgs_util.names import JOINT_NAMES
+from dualarm_msgs_util.param_files import default_param_files, params_dir
 
-TARGET_S = 4.0
+TARGETS = {
+    "separate_steps_per_s": 1000.0,
+    "composed_steps_per_s": 2000.0,
+    "realtime_missed_fraction": 0.01,
+    "composed_fresh": 0.99,
+    "separate_fresh": 0.95,
+    "age_p99_periods": 2.0,
+    "error_over_ideal": 2.0,
+}
+APPROACH_S = 2.0
 
 
 def _same(a: dict, b: dict) -> float:
@@ -37,102 +58,385 @@ def _same(a: dict, b: dict) -> float:
         x, y = np.asarray(a[c]), np.asarray(b[c])
         if x.shape != y.shape or not np.array_equal(np.isnan(x), np.isnan(y)):
             return float("inf")
-        m = ~np.isnan(x) & (x != y)  # equal values (infinities too) differ by 0
+        m = ~np.isnan(x) & (x != y)
         if m.any():
             worst = max(worst, float(np.max(np.abs(x[m] - y[m]))))
     return worst
+
+
+def _load() -> float:
+    return round(os.getloadavg()[0], 2)
+
+
+def _domain(i: int) -> int:
+    return 150 + (os.getpid() + 7 * i) % 60
+
+
+# -- lockstep -----------------------------------------------------------------------------------
+def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
+    from dualarm_bringup.orchestrator import run_ros_graph
+
+    ov = node_overrides(plant, controller)
+    rows, ref = [], None
+    for rep in range(repeat):
+        res = run_inprocess(Components.from_files(files, ov))
+        ref = res.series if ref is None else ref
+        n = len(ref["t_s"]) - 1
+        rows.append(
+            {
+                "engine": "inprocess",
+                "loop_wall_s": res.wall_s,
+                "load": _load(),
+                "max_diff": _same(res.series, ref),
+            }
+        )
+        for composed in (False, True):
+            with tempfile.TemporaryDirectory() as tmp:
+                r = run_ros_graph(
+                    files,
+                    plant,
+                    controller,
+                    tmp,
+                    overrides=ov,
+                    composed=composed,
+                    record=False,
+                    progress=False,
+                    domain_id=_domain(rep),
+                )
+            rows.append(
+                {
+                    "engine": "ros composed" if composed else "ros separate",
+                    "loop_wall_s": r.wall_s,
+                    "load": _load(),
+                    "max_diff": _same(r.series, ref),
+                    "cpu_s": r.info["ros"].get("cpu_s"),
+                }
+            )
+        for composed in (False, True):
+            out = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "tools.lockstep_probe",
+                    "--steps",
+                    str(n),
+                    "--domain-id",
+                    str(_domain(rep + 20)),
+                ]
+                + (["--composed"] if composed else []),
+                capture_output=True,
+                text=True,
+                timeout=600,
+            )
+            probe = json.loads(out.stdout.strip().splitlines()[-1])
+            rows.append(
+                {
+                    "engine": "probe composed" if composed else "probe separate",
+                    "loop_wall_s": probe["wall_s"],
+                    "load": _load(),
+                }
+            )
+    n = len(ref["t_s"]) - 1
+    summary = {}
+    for eng in ("inprocess", "ros separate", "ros composed", "probe separate", "probe composed"):
+        best = min(r["loop_wall_s"] for r in rows if r["engine"] == eng)
+        summary[eng] = {
+            "loop_wall_s_best": best,
+            "steps_per_s": n / best,
+            "max_diff": max(
+                (r.get("max_diff", 0.0) for r in rows if r["engine"] == eng), default=0.0
+            ),
+        }
+    for eng in ("ros separate", "ros composed"):
+        probe = summary["probe " + eng.split()[1]]
+        summary[eng]["over_inprocess"] = (
+            summary[eng]["steps_per_s"] / summary["inprocess"]["steps_per_s"]
+        )
+        summary[eng]["over_probe"] = summary[eng]["steps_per_s"] / probe["steps_per_s"]
+    return {"steps": n, "summary": summary, "runs": rows}
+
+
+# -- realtime -----------------------------------------------------------------------------------
+def bench_realtime(files, plant: str, controller: str) -> dict:
+    from dualarm_bringup.orchestrator import run_ros_graph
+
+    ov = node_overrides(plant, controller)
+    ov.setdefault("plant", {})["real_time_factor"] = 1.0
+    with tempfile.TemporaryDirectory() as tmp:
+        r = run_ros_graph(
+            files,
+            plant,
+            controller,
+            tmp,
+            overrides=ov,
+            composed=True,
+            timing_mode="realtime",
+            record=False,
+            progress=False,
+            domain_id=_domain(40),
+        )
+    rt = r.info["ros"]["realtime"]
+    n = len(r.series["t_s"]) - 1
+    e = np.column_stack([r.series[f"e_{j}"] for j in JOINT_NAMES])
+    return {
+        **rt,
+        "steps": n,
+        "missed_fraction": rt["missed_deadlines"] / n,
+        "load": _load(),
+        "final_abs_error_rad": np.abs(e[-1]).tolist(),
+    }
+
+
+# -- hardware -----------------------------------------------------------------------------------
+def ideal_errors(files) -> dict:
+    """Max approach error (rad, per joint) of the same cores with 0 and 1 update of delay."""
+    from dualarm_hardware.free_running import one_update_delay_run
+
+    ov = node_overrides("paper", "pi_pd", APPROACH_S)
+    ov["disturbance"] = {"noise_enabled": False, "elastic_enabled": False}
+    comp = Components.from_files(files, ov)
+    out = {}
+    for delay in (0, 1):
+        d = one_update_delay_run(
+            comp.robot,
+            comp.task,
+            comp.plant_params,
+            comp.trajectory_params,
+            comp.controller_params,
+            delay=delay,
+        )
+        out[delay] = np.abs(d["q_ref"] - d["q"]).max(axis=0).tolist()
+    return {"lockstep": out[0], "one_update_delay": out[1]}
+
+
+def bench_hardware(files, composed: bool, record: bool, i: int) -> dict:
+    from dualarm_bringup.hardware import run_hardware_graph
+    from dualarm_msgs_util.dds import graph_env
+
+    domain = _domain(50 + i)
+    env = graph_env(domain)
+    with tempfile.TemporaryDirectory() as tmp:
+        robot_out = Path(tmp) / "robot.json"
+        robot = subprocess.Popen(
+            [sys.executable, "-m", "dualarm_hardware.free_running_robot"]
+            + [
+                a
+                for f in files + [params_dir() / "hardware.yaml"]
+                for a in ("--params-file", str(f))
+            ]
+            + ["--t-end", repr(APPROACH_S), "--out", str(robot_out), "--max-wall-s", "120"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        try:
+            robot.stdout.readline()
+            res = run_hardware_graph(
+                files,
+                "pi_pd",
+                Path(tmp) / "run",
+                overrides={"/**": {"t_end_s": APPROACH_S}},
+                domain_id=domain,
+                composed=composed,
+                record=record,
+                progress=False,
+            )
+            out, _ = robot.communicate(timeout=60)
+        finally:
+            if robot.poll() is None:
+                robot.kill()
+                robot.wait()
+        rec = json.loads(robot_out.read_text())
+    ages = np.array([a for a in rec["age"] if a is not None], dtype=float)
+    hw = res.info["hardware"]
+    return {
+        "composed": composed,
+        "record": record,
+        "load": _load(),
+        "summary": rec["summary"],
+        "scheduler": rec["scheduler"],
+        "robot_period_p99_s": rec["period_p99_s"],
+        "late_updates": rec["late_updates"],
+        "relay": hw["relay"],
+        "bridge": hw["bridge"],
+        "age_histogram": np.bincount(np.clip(ages.astype(int), 0, 50)).tolist()
+        if ages.size
+        else [],
+        "controllers": hw["controllers"],
+    }
+
+
+# -- report -------------------------------------------------------------------------------------
+def markdown(doc: dict) -> str:
+    """The tables of docs/results.md."""
+    L = []
+    ls = doc.get("lockstep")
+    if ls:
+        s = ls["summary"]
+        L += [
+            f"Lockstep, {ls['steps']} steps of dt = 1 ms ({doc['scenario']}), best of "
+            f"{doc['repeat']}:",
+            "",
+            "| engine | steps/s | x in-process | x no-compute probe "
+            "| max \\|diff\\| vs in-process |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for eng in (
+            "inprocess",
+            "ros separate",
+            "ros composed",
+            "probe separate",
+            "probe composed",
+        ):
+            r = s[eng]
+            over_in = r.get("over_inprocess", 1.0 if eng == "inprocess" else None)
+            over_probe = r.get("over_probe")
+            cells = [
+                eng,
+                f"{r['steps_per_s']:.0f}",
+                "-" if over_in is None else f"{over_in:.2f}",
+                "-" if over_probe is None else f"{over_probe:.2f}",
+                f"{r['max_diff']:.1e}" if eng.split()[0] != "probe" else "-",
+            ]
+            L.append("| " + " | ".join(cells) + " |")
+        L.append("")
+    rt = doc.get("realtime")
+    if rt:
+        L += [
+            f"Realtime, composed, real-time factor 1.0: {rt['missed_deadlines']} missed deadlines "
+            f"of {rt['steps']} ({100 * rt['missed_fraction']:.1f} %), period mean "
+            f"{rt['period_mean_s'] * 1e3:.3f} ms, max {rt['period_max_s'] * 1e3:.1f} ms; "
+            f"load {rt['load']}.",
+            "",
+        ]
+    hw = doc.get("hardware")
+    if hw:
+        ideal = doc["ideal"]
+        L += [
+            "Against the free-running stand-in robot at 1 kHz, approach (0-2 s):",
+            "",
+            "| controller side | fresh commands | age p50 / p99 / max (periods) "
+            "| max \\|e\\| approach (rad) | x one-update-delay ideal | latency p50 / p99 (ms) "
+            "| load |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for r in hw:
+            sm = r["summary"] or {}
+            err = sm.get("max_abs_error_rad") or [float("nan")] * 4
+            ratio = max(e / i for e, i in zip(err, ideal["one_update_delay"]))
+            b = r["bridge"]
+            lat = "/".join(
+                "-" if b.get(k) is None else f"{b[k] * 1e3:.2f}"
+                for k in ("latency_p50_s", "latency_p99_s")
+            )
+            side = ("composed" if r["composed"] else "separate") + (
+                " + recorder" if r["record"] else ""
+            )
+            ages = f"{sm.get('age_p50')} / {sm.get('age_p99')} / {sm.get('age_max')}"
+            cells = [
+                side,
+                f"{100 * (sm.get('fresh_fraction') or 0):.1f} %",
+                ages,
+                f"{max(err):.2e}",
+                f"{ratio:.2f}",
+                lat,
+                str(r["load"]),
+            ]
+            L.append("| " + " | ".join(cells) + " |")
+        L += [
+            "",
+            f"One-update-delay ideal: max \\|e\\| {max(ideal['one_update_delay']):.2e} rad; "
+            f"lockstep (no delay): {max(ideal['lockstep']):.2e} rad.",
+            "",
+        ]
+    return "\n".join(L) + "\n"
+
+
+def figure(doc: dict, path: Path) -> Path | None:
+    hw = doc.get("hardware")
+    if not hw:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
+    for r in hw:
+        label = ("composed" if r["composed"] else "separate") + (
+            " + recorder" if r["record"] else ""
+        )
+        h = np.array(r["age_histogram"], dtype=float)
+        if h.size:
+            axes[0].step(np.arange(h.size), h / h.sum(), where="mid", label=label)
+        b = r["bridge"].get("latency_histogram") or {}
+        if b.get("counts"):
+            c = np.array(b["counts"], dtype=float)
+            edges = np.array(b["edges_s"]) * 1e3
+            axes[1].step(edges[:-1], c / max(c.sum(), 1), where="post", label=label)
+    axes[0].set_xlabel("applied command's age at the robot (periods of 1 ms)")
+    axes[0].set_ylabel("share of robot updates")
+    axes[0].set_yscale("log")
+    axes[0].set_xlim(0, 20)
+    axes[1].set_xlabel("command latency: state at the bridge -> vector sent (ms)")
+    axes[1].set_ylabel("share of vectors")
+    axes[1].set_yscale("log")
+    axes[1].set_xlim(0, 10)
+    for ax in axes:
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.suptitle(
+        "dualarm-run --engine hardware against the free-running stand-in, 1 kHz", fontsize=10
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/bench"))
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--scenario", default="paper_1khz")
     ap.add_argument("--plant", default="paper")
     ap.add_argument("--controller", default="pi_pd")
+    ap.add_argument("--skip", nargs="*", default=(), choices=("lockstep", "realtime", "hardware"))
     a = ap.parse_args(argv)
-    from dualarm_bringup.orchestrator import run_ros_graph
-
-    files = default_param_files("paper")
-    ov = node_overrides(a.plant, a.controller)
-    rows = []
-    ref = None
-    for rep in range(a.repeat):
-        comp = Components.from_files(files, ov)
-        res = run_inprocess(comp)
-        ref = res.series if ref is None else ref
-        rows.append(
-            {
-                "engine": "inprocess",
-                "repeat": rep,
-                "loop_wall_s": res.wall_s,
-                "total_wall_s": res.wall_s,
-                "max_diff": _same(res.series, ref),
-            }
-        )
-        for composed in (False, True):
-            with tempfile.TemporaryDirectory() as tmp:
-                t0 = time.monotonic()
-                r = run_ros_graph(
-                    files,
-                    a.plant,
-                    a.controller,
-                    tmp,
-                    overrides=ov,
-                    composed=composed,
-                    record=False,
-                    progress=False,
-                )
-                total = time.monotonic() - t0
-            info = r.info["ros"]
-            rows.append(
-                {
-                    "engine": "ros composed" if composed else "ros processes",
-                    "repeat": rep,
-                    "loop_wall_s": r.wall_s,
-                    "total_wall_s": total,
-                    "max_diff": _same(r.series, ref),
-                    "cpu_s": info.get("cpu_s"),
-                }
-            )
-    n_steps = len(ref["t_s"]) - 1
-    summary = {}
-    for eng in ("inprocess", "ros processes", "ros composed"):
-        loops = [r["loop_wall_s"] for r in rows if r["engine"] == eng]
-        summary[eng] = {
-            "loop_wall_s_best": min(loops),
-            "loop_wall_s_mean": float(np.mean(loops)),
-            "ms_per_step_best": 1e3 * min(loops) / n_steps,
-            "max_diff_vs_inprocess": max(r["max_diff"] for r in rows if r["engine"] == eng),
-        }
+    files = default_param_files(a.scenario)
     doc = {
-        "scenario": "paper",
-        "plant": a.plant,
-        "controller": a.controller,
-        "steps": n_steps,
-        "target_loop_wall_s": TARGET_S,
+        "scenario": a.scenario,
+        "repeat": a.repeat,
+        "targets": TARGETS,
         "machine": {
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
             "platform": platform.platform(),
+            "load_at_start": _load(),
         },
-        "summary": summary,
-        "runs": rows,
     }
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "bench.json").write_text(json.dumps(doc, indent=2) + "\n")
-    print(
-        f"paper scenario, {a.plant}/{a.controller}, {n_steps} steps, best of {a.repeat}; target "
-        f"{TARGET_S:g} s"
-    )
-    print(
-        f"  {'engine':<15} {'loop wall s':>11} {'ms/step':>8} {'vs target':>9} {'max |diff|':>10}"
-    )
-    for eng, s in summary.items():
-        print(
-            f"  {eng:<15} {s['loop_wall_s_best']:>11.2f} {s['ms_per_step_best']:>8.3f} "
-            f"{s['loop_wall_s_best'] / TARGET_S:>8.2f}x {s['max_diff_vs_inprocess']:>10.1e}"
-        )
-    print(f"written: {a.out / 'bench.json'}")
+    if "lockstep" not in a.skip:
+        print("lockstep ...", flush=True)
+        doc["lockstep"] = bench_lockstep(files, a.repeat, a.plant, a.controller)
+    if "realtime" not in a.skip:
+        print("realtime ...", flush=True)
+        doc["realtime"] = bench_realtime(files, a.plant, a.controller)
+    if "hardware" not in a.skip:
+        print("hardware ...", flush=True)
+        doc["ideal"] = ideal_errors(files)
+        doc["hardware"] = []
+        for i, (composed, record) in enumerate(((True, False), (False, False), (True, True))):
+            for rep in range(a.repeat):
+                doc["hardware"].append(bench_hardware(files, composed, record, 2 * i + rep))
+    (a.out / "bench.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
+    md = markdown(doc)
+    (a.out / "bench.md").write_text(md)
+    fig = figure(doc, a.out / "latency.png")
+    print(md)
+    print(f"written: {a.out / 'bench.json'}, {a.out / 'bench.md'}" + (f", {fig}" if fig else ""))
     return 0
 
 
