@@ -96,7 +96,7 @@ def _nodes(role_names, steps: int, context=None):
             node.create_subscription(
                 JointState, DISTURBANCE_TORQUES_TOPIC, answer, DATA_QOS, raw=True
             )
-        elif role.startswith("c"):
+        elif role in ("c0", "c1", "c2", "c3"):
             j = JOINT_NAMES[int(role[1])]
             cmd = JointStateCodec([j]).encode(0, None, None, [1.0])
             terms = fma(TERMS_FIELDS)
