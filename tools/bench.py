@@ -209,7 +209,7 @@ def ideal_errors(files) -> dict:
     return {"lockstep": out[0], "one_update_delay": out[1]}
 
 
-def bench_hardware(files, composed: bool, record: bool, i: int) -> dict:
+def bench_hardware(files, composed: bool, record: bool, i: int, fifo: int = 0) -> dict:
     from dualarm_bringup.hardware import run_hardware_graph
     from dualarm_msgs_util.dds import graph_env
 
@@ -241,6 +241,7 @@ def bench_hardware(files, composed: bool, record: bool, i: int) -> dict:
                 composed=composed,
                 record=record,
                 progress=False,
+                fifo_priority=fifo,
             )
             out, _ = robot.communicate(timeout=60)
         finally:
@@ -253,6 +254,7 @@ def bench_hardware(files, composed: bool, record: bool, i: int) -> dict:
     return {
         "composed": composed,
         "record": record,
+        "fifo_priority": fifo,
         "load": _load(),
         "summary": rec["summary"],
         "scheduler": rec["scheduler"],
@@ -330,8 +332,10 @@ def markdown(doc: dict) -> str:
                 "-" if b.get(k) is None else f"{b[k] * 1e3:.2f}"
                 for k in ("latency_p50_s", "latency_p99_s")
             )
-            side = ("composed" if r["composed"] else "separate") + (
-                " + recorder" if r["record"] else ""
+            side = (
+                ("composed" if r["composed"] else "separate")
+                + (" + recorder" if r["record"] else "")
+                + (f", SCHED_FIFO {r['fifo_priority']}" if r.get("fifo_priority") else "")
             )
             ages = f"{sm.get('age_p50')} / {sm.get('age_p99')} / {sm.get('age_max')}"
             cells = [
@@ -367,6 +371,7 @@ def figure(doc: dict, path: Path) -> Path | None:
         label = ("composed" if r["composed"] else "separate") + (
             " + recorder" if r["record"] else ""
         )
+        label += f", FIFO {r['fifo_priority']}" if r.get("fifo_priority") else ""
         h = np.array(r["age_histogram"], dtype=float)
         if h.size:
             axes[0].step(np.arange(h.size), h / h.sum(), where="mid", label=label)
@@ -428,9 +433,10 @@ def main(argv=None) -> int:
         print("hardware ...", flush=True)
         doc["ideal"] = ideal_errors(files)
         doc["hardware"] = []
-        for i, (composed, record) in enumerate(((True, False), (False, False), (True, True))):
+        configs = ((True, False, 0), (True, False, 5), (False, False, 0), (True, True, 0))
+        for i, (composed, record, fifo) in enumerate(configs):
             for rep in range(a.repeat):
-                doc["hardware"].append(bench_hardware(files, composed, record, 2 * i + rep))
+                doc["hardware"].append(bench_hardware(files, composed, record, 2 * i + rep, fifo))
     (a.out / "bench.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
     md = markdown(doc)
     (a.out / "bench.md").write_text(md)
