@@ -241,6 +241,10 @@ def run_overrides(
     )
     for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
         ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
+        if timing_mode == "realtime":  # the plant does not wait: answer the newest state only
+            ov[n].setdefault("state_policy", "latest")
+    if timing_mode == "realtime":
+        ov.setdefault(TRAJECTORY_NODE, {}).setdefault("state_policy", "latest")
     return ov
 
 
@@ -585,6 +589,12 @@ def run_ros_graph(
             )
         }
         ros_info["realtime"]["incomplete_rows"] = info_in.get("incomplete_rows", 0)
+        # answering the newest state only, a controller drops a state it could not answer in
+        # time: that row has no command (NaN), the plant held the previous one
+        diags = info_in.get("diagnostics") or {}
+        ros_info["realtime"]["dropped_states"] = {
+            n: diags.get(n, {}).get("dropped_states") for n in CONTROLLER_NODES
+        }
     if record:
         ros_info["bag"] = str(bag_dir)
         lost = dict(bag_lost(bag_dir) or {})
@@ -603,5 +613,16 @@ def run_ros_graph(
         series_path=series_path,
         events=res["events"],
         wall_s=float(info_in.get("loop_wall_s") or 0.0),
-        info={"ros": ros_info},
+        info={"ros": ros_info, "saturation": _saturation(info_in.get("diagnostics") or {})},
     )
+
+
+def _saturation(diagnostics: Mapping[str, dict]) -> dict:
+    """The controllers' final counters, as :func:`dualarm_bringup.engine.saturation_info`
+    gives them."""
+    d = [diagnostics.get(n, {}) for n in CONTROLLER_NODES]
+    return {
+        "effort_limit_N_m": [x.get("effort_limit_N_m") for x in d],
+        "saturated_samples": [x.get("saturated_samples") for x in d],
+        "windup_held_samples": [x.get("windup_held_samples") for x in d],
+    }

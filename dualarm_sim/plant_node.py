@@ -42,14 +42,13 @@ from std_msgs.msg import Empty, Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 from dualarm_msgs_util.conversions import (
-    JointStateWriter,
+    JointStateCodec,
+    LabelledCodec,
     MessageError,
     clock_msg,
     event_msg,
-    labelled_msg,
     marker_array_msg,
-    read_joint_state,
-    step_of,
+    step_of_ns,
     wrench_msg,
 )
 from dualarm_msgs_util.layouts import INTERACTION_FIELDS
@@ -104,7 +103,8 @@ class PlantNode(GraphNode):
         self.match_timeout_s = v["match_timeout_s"]
         self.clock_every = max(1, int(round(v["clock_period_s"] / self.dt)))
 
-        self._js = JointStateWriter(JOINT_NAMES)
+        self._js = JointStateCodec(JOINT_NAMES)
+        self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
         self.pub_clock = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
         self.pub_js = self.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
         self.pub_inter = self.create_publisher(Float64MultiArray, INTERACTION_TOPIC, DATA_QOS)
@@ -119,7 +119,7 @@ class PlantNode(GraphNode):
             self.create_publisher(WrenchStamped, ARM2_TIP_WRENCH_TOPIC, DATA_QOS),
         )
         self._wrench_msgs = [None, None]
-        self._inter_msg = None
+        self._inter = LabelledCodec(INTERACTION_FIELDS)
         self.subs = []
         for j, joint in enumerate(JOINT_NAMES):
             self.subs.append(
@@ -128,11 +128,12 @@ class PlantNode(GraphNode):
                     command_topic(joint),
                     lambda m, j=j: self._on_command(j, m),
                     DATA_QOS,
+                    raw=True,
                 )
             )
         self.subs.append(
             self.create_subscription(
-                JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS
+                JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS, raw=True
             )
         )
         self.create_subscription(Empty, START_TOPIC, self._on_start, START_QOS)
@@ -240,7 +241,7 @@ class PlantNode(GraphNode):
         ns = stamp_ns(self.k, self.dt)
         if self.k % self.clock_every == 0 or self.k == self.n:
             self.pub_clock.publish(clock_msg(ns))
-        self.pub_js.publish(self._js.make(ns, s.q, s.dq, self.applied))
+        self.pub_js.publish(self._js.encode(ns, s.q, s.dq, self.applied))
         w = self.sensor.measure(self.k, self.plant.tip_wrench())
         for i in (0, 1):
             self._wrench_msgs[i] = wrench_msg(ns, TIP_FRAMES[i], w[i], self._wrench_msgs[i])
@@ -264,8 +265,7 @@ class PlantNode(GraphNode):
             inter.Fs2z,
             s.load_z,
         ]
-        self._inter_msg = labelled_msg(INTERACTION_FIELDS, vals, self._inter_msg)
-        self.pub_inter.publish(self._inter_msg)
+        self.pub_inter.publish(self._inter.encode(vals))
 
     def _publish_markers(self, k: int, inter, s) -> None:
         """The scene of step k (state s_k, row k's forces) on visualization/markers."""
@@ -296,17 +296,19 @@ class PlantNode(GraphNode):
 
     # -- receiving
     # -----------------------------------------------------------------------------------
-    def _check(self, topic: str, msg: JointState, names) -> tuple[int, np.ndarray] | None:
+    def _check(
+        self, topic: str, buf: bytes, codec: JointStateCodec
+    ) -> tuple[int, np.ndarray] | None:
         try:
-            k = step_of(msg.header.stamp, self.dt)
-            (effort,) = read_joint_state(msg, names, ("effort",))
+            ns, _, _, effort = codec.decode(buf, ("effort",))
+            k = step_of_ns(ns, self.dt)
         except MessageError as exc:
             self.reject(topic, exc)
             return None
-        return k, effort
+        return k, np.array(effort)
 
     def _on_command(self, j: int, msg: JointState) -> None:
-        got = self._check(command_topic(JOINT_NAMES[j]), msg, [JOINT_NAMES[j]])
+        got = self._check(command_topic(JOINT_NAMES[j]), msg, self._cmd_codecs[j])
         if got is None:
             return
         k, effort = got
@@ -326,7 +328,7 @@ class PlantNode(GraphNode):
         self._try_step()
 
     def _on_disturbance(self, msg: JointState) -> None:
-        got = self._check(DISTURBANCE_TORQUES_TOPIC, msg, JOINT_NAMES)
+        got = self._check(DISTURBANCE_TORQUES_TOPIC, msg, self._js)
         if got is None:
             return
         k, effort = got
@@ -430,7 +432,7 @@ class PlantNode(GraphNode):
         # stamp, so this only recovers a lost message.
         self.stats["resends"] += 1
         s = self.plant.state
-        self.pub_js.publish(self._js.make(stamp_ns(self.k, self.dt), s.q, s.dq, self.applied))
+        self.pub_js.publish(self._js.encode(stamp_ns(self.k, self.dt), s.q, s.dq, self.applied))
         self._last_send = time.monotonic()
 
     # -- realtime
