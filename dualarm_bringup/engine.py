@@ -15,8 +15,9 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from dualarm_fuzzy_control.controller import FuzzyJointController
-from dualarm_fuzzy_control.params import ControllerParams
-from dualarm_msgs_util.names import CONTROLLER_NODES
+from dualarm_fuzzy_control.grip_control import GripController, sensor_to_world
+from dualarm_fuzzy_control.params import ControllerParams, GripParams
+from dualarm_msgs_util.names import CONTROLLER_NODES, GRIP_NODE
 from dualarm_msgs_util.params import WILDCARD, resolve_node_params
 from dualarm_msgs_util.robot import RobotParams, TaskParams, TASK_SCHEMA
 from dualarm_msgs_util.timing import step_time
@@ -26,16 +27,22 @@ from dualarm_sim.plant import make_plant
 from dualarm_trajectory.params import TrajectoryParams
 from dualarm_trajectory.reference import TrajectoryGenerator
 
-from .timeseries import TimeSeriesBuilder
+from .timeseries import GRIP_COLUMNS, TimeSeriesBuilder
 
 
 def node_overrides(
-    plant_model: str | None = None, controller: str | None = None, t_end: float | None = None
+    plant_model: str | None = None,
+    controller: str | None = None,
+    t_end: float | None = None,
+    grip: bool = False,
 ) -> dict[str, dict[str, Any]]:
     """Per-node parameter overrides of a run (``'/**'`` for all nodes): what ``dualarm-run``
-    options
-    change. The orchestrator passes the same values as ``-p name:=value`` to each process."""
+    options change. The orchestrator passes the same values as ``-p name:=value`` to each
+    process. ``grip``: grip-force control on; the trajectory's open-loop grip feed-forward is
+    then off (the grip controller sets the squeeze)."""
     out: dict[str, dict[str, Any]] = {}
+    if grip:
+        out["trajectory"] = {"grip_feedforward_enabled": False}
     if t_end is not None:
         out[WILDCARD] = {"t_end_s": float(t_end)}
     if plant_model is not None:
@@ -68,11 +75,18 @@ class Components:
     trajectory_params: TrajectoryParams
     disturbance_params: DisturbanceParams
     controller_params: list[ControllerParams]
+    #: the grip-force controller's values; None: grip control off
+    grip_params: GripParams | None = None
 
     @classmethod
     def from_files(
-        cls, files: Sequence[str | Path], overrides: Mapping[str, Mapping[str, Any]] | None = None
+        cls,
+        files: Sequence[str | Path],
+        overrides: Mapping[str, Mapping[str, Any]] | None = None,
+        grip: bool = False,
     ) -> "Components":
+        """The components of a run from parameter ``files`` and per-node ``overrides``; with
+        ``grip``, the grip controller's values from its node section (``grip_controller``)."""
         from dualarm_fuzzy_control.params import CONTROLLER_SCHEMA
         from dualarm_sim.disturbances import DISTURBANCE_SCHEMA
         from dualarm_sim.params import PLANT_SCHEMA
@@ -102,7 +116,18 @@ class Components:
                 )
                 for n in CONTROLLER_NODES
             ],
+            grip_params=(
+                GripParams.from_files(files, node=GRIP_NODE, overrides=_own_grip(ov))
+                if grip
+                else None
+            ),
         )
+
+
+def _own_grip(ov) -> dict[str, Any]:
+    from dualarm_fuzzy_control.params import GRIP_SCHEMA
+
+    return _own(GRIP_NODE, GRIP_SCHEMA, ov)
 
 
 @dataclass
@@ -140,6 +165,9 @@ def run_inprocess(
     disturbance.reset()
     for c in controllers:
         c.reset()
+    grip = None if comp.grip_params is None else GripController(robot, task, comp.grip_params)
+    sensor = _TipSensor(plant, task) if grip is not None else None
+    grip_rows: list[list[float]] = []
     builder = TimeSeriesBuilder(robot, task)
     events: list[dict] = []
     n = task.n_steps
@@ -153,7 +181,12 @@ def run_inprocess(
             controllers[j].step(r.q[j] - s.q[j], r.dq[j] - s.dq[j], r.tau_ff[j]) for j in range(4)
         ]
         u = np.array([o.u for o in outs])
-        inter = plant.interaction(u, d.total)
+        tau_c = u
+        if grip is not None:
+            g = grip.step(k, s.q, r.load_acc, sensor.read(s.q))
+            tau_c = u + g.tau
+            grip_rows.append([*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear])
+        inter = plant.interaction(tau_c, d.total)
         builder.add_row(
             k,
             q=s.q,
@@ -176,8 +209,45 @@ def run_inprocess(
             load_pos=s.load_pos,
         )
         if k < n:
-            events.extend(event_dict(ev) for ev in plant.step(u, d.total))
+            step_events = plant.step(tau_c, d.total)
+            events.extend(event_dict(ev) for ev in step_events)
+            if sensor is not None:
+                sensor.after_step(s.grasped, inter, tau_c, d.total, step_events)
         if progress is not None and k % 100 == 0:
             progress(t)
     wall = time.perf_counter() - wall0
-    return EngineResult(series=builder.finish(), events=events, wall_s=wall)
+    series = builder.finish()
+    if grip is not None:
+        cols = np.array(grip_rows, dtype=float).reshape(len(grip_rows), len(GRIP_COLUMNS))
+        series.update({c: cols[:, i].copy() for i, c in enumerate(GRIP_COLUMNS)})
+    return EngineResult(series=series, events=events, wall_s=wall)
+
+
+class _TipSensor:
+    """The forces (world frame, (2, 2) N) the load exerted on the tips over the last control
+    period, as a wrist force/torque sensor reads them at t_k: the plant's own ``tip_wrench()``
+    (sensor frames) where it has one, else the trapezoid mean of the contact forces at the start
+    and the end of the period under its held torques, plus an engagement impulse / dt."""
+
+    def __init__(self, plant, task):
+        self.plant, self.dt = plant, float(task.dt)
+        self._own = hasattr(plant, "tip_wrench")
+        self._phi = np.zeros((2, 2))
+
+    def read(self, q) -> np.ndarray:
+        if self._own:
+            return sensor_to_world(self.plant.tip_wrench(), q)
+        return self._phi
+
+    def after_step(self, was_grasped, inter_start, tau_c, tau_d, step_events) -> None:
+        if self._own:
+            return
+        phi = np.zeros((2, 2))
+        if was_grasped and self.plant.state.grasped:
+            end = self.plant.interaction(tau_c, tau_d)
+            for it in (inter_start, end):
+                phi += 0.5 * np.array([[it.F1, -it.Fs1y], [-it.F2, -it.Fs2y]])
+        for ev in step_events:
+            if ev.kind == "grasp_engaged":
+                phi += np.asarray(ev.detail.get("impulse_N_s", np.zeros((2, 2))), float) / self.dt
+        self._phi = phi

@@ -59,6 +59,51 @@ def run_metrics(
         "max_abs_torque_Nm": np.abs(u).max(axis=0).tolist(),
         "max_grasp_mismatch_m": float(mismatch.max()) if len(mismatch) else 0.0,
         "n_rows": int(len(t)),
+        **({"grip": grip_metrics(series, task)} if "squeeze_des_N" in series else {}),
+    }
+
+
+#: Grip metrics: the squeeze and shear criteria start this long after the grasp engages (s).
+GRIP_SETTLE_S = 0.3
+#: The chatter criterion skips the first and the post-grasp windows of this length (s).
+CHATTER_SKIP_S = 0.010
+
+
+def grip_metrics(series: Mapping[str, np.ndarray], task: TaskParams) -> dict:
+    """Metrics of grip-force control (docs/results.md, "Grip-force control"), from the true
+    contact forces of the time series: squeeze (F1 + F2)/2 against the target ``squeeze_des_N``
+    and the internal shear (Fs1y - Fs2y)/2, over the grasped rows from t_grasp + 0.3 s (and the
+    shear over every grasped row); the largest grip torque; and the largest step of the applied
+    torque u + u_grip outside the first 10 ms and the 10 ms after t_grasp (the chatter
+    criterion)."""
+    t = series["t_s"]
+    grasped = series["grasped"] > 0.5
+    sq = 0.5 * (series["F1_N"] + series["F2_N"])
+    sh = 0.5 * (series["Fs1y_N"] - series["Fs2y_N"])
+    des = series["squeeze_des_N"]
+    late = grasped & (t >= task.t_grasp + GRIP_SETTLE_S - 0.5 * task.dt)
+    rms = lambda a: float(np.sqrt(np.mean(a * a))) if len(a) else None  # noqa: E731
+    applied = np.column_stack(
+        [series[c] + series[g] for c, g in zip(joint_columns("u"), joint_columns("u_grip"))]
+    )
+    grip = np.column_stack([series[c] for c in joint_columns("u_grip")])
+    tk = t[1:]
+    h = 0.5 * task.dt
+    keep = (tk > CHATTER_SKIP_S + h) & ~(
+        (tk > task.t_grasp - h) & (tk <= task.t_grasp + CHATTER_SKIP_S + h)
+    )
+    steps = np.abs(np.diff(applied, axis=0))[keep]
+    return {
+        "squeeze_rel_rms_error": rms((sq[late] - des[late]) / des[late]),
+        "squeeze_rel_max_error": float(np.abs((sq[late] - des[late]) / des[late]).max())
+        if late.any()
+        else None,
+        "shear_rms_N": rms(sh[late]),
+        "shear_rms_grasped_N": rms(sh[grasped]),
+        "final_squeeze_N": float(sq[-1]),
+        "final_squeeze_des_N": float(des[-1]),
+        "max_abs_grip_torque_Nm": np.abs(grip).max(axis=0).tolist(),
+        "max_abs_applied_torque_step_Nm": steps.max(axis=0).tolist() if len(steps) else None,
     }
 
 

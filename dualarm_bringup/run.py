@@ -1,7 +1,7 @@
 """``dualarm-run``: run the paper scenario, through the ROS graph (default) or in-process.
 
     dualarm-run [--engine ros|inprocess] [--controller pi_pd|pd|both] [--plant
-    paper|closed_chain|both]
+    paper|closed_chain|both] [--grip off|on|both]
                 [--out DIR] [--scenario NAME|FILE] [--params FILE ...] [--t-end S] ...
 
 Writes, per plant model, ``metrics.json``, ``timeseries_<controller>.csv`` and
@@ -63,6 +63,14 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="plant interaction model: paper, closed_chain or both (default both)",
     )
     p.add_argument(
+        "--grip",
+        choices=GRIP_MODES,
+        default="off",
+        help="grip-force control (grip_controller): off (default, the paper's open-loop grip "
+        "feed-forward), on, or both; a run with it is named <controller>_grip. The paper model "
+        "prescribes its forces, so it always runs without",
+    )
+    p.add_argument(
         "--out", type=Path, default=None, help="run directory (default results/<date>-<time>)"
     )
     p.add_argument(
@@ -116,6 +124,20 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+#: Values of ``--grip``.
+GRIP_MODES = ("off", "on", "both")
+#: Suffix of the run name of a run with grip-force control.
+GRIP_SUFFIX = "_grip"
+
+
+def grip_variants(mode: str, plant: str) -> list[bool]:
+    """Whether each run of a controller has grip-force control, for ``--grip mode`` and
+    ``plant``. The paper model prescribes its contact forces: no internal force to control."""
+    if plant == "paper":
+        return [False]
+    return {"off": [False], "on": [True], "both": [False, True]}[mode]
+
+
 def _progress_bar(desc: str, t_end: float, enabled: bool):
     if not enabled:
         return None, None
@@ -137,13 +159,16 @@ def _progress_bar(desc: str, t_end: float, enabled: bool):
     return bar, update
 
 
-def run_one(engine: str, files, plant: str, controller: str, out_dir: Path, args) -> EngineResult:
-    overrides = node_overrides(plant, controller, args.t_end)
+def run_one(
+    engine: str, files, plant: str, controller: str, out_dir: Path, args, grip: bool = False
+) -> EngineResult:
+    overrides = node_overrides(plant, controller, args.t_end, grip=grip)
     if args.real_time_factor is not None:
         overrides.setdefault("plant", {})["real_time_factor"] = float(args.real_time_factor)
     if engine == "inprocess":
-        comp = Components.from_files(files, overrides)
-        bar, update = _progress_bar(f"{plant}/{controller}", comp.task.t_end, not args.no_progress)
+        comp = Components.from_files(files, overrides, grip=grip)
+        name = controller + (GRIP_SUFFIX if grip else "")
+        bar, update = _progress_bar(f"{plant}/{name}", comp.task.t_end, not args.no_progress)
         try:
             return run_inprocess(comp, progress=update)
         finally:
@@ -208,12 +233,19 @@ def main(argv=None) -> int:
         from dualarm_trajectory.reference import TrajectoryGenerator
 
         comps = {}
+        if args.grip != "off" and args.engine != "inprocess":
+            raise ValueError(
+                "--grip on|both needs --engine inprocess for now: the grip controller's node "
+                "waits for the tip wrench topics of the plant (docs/controller.md, "
+                '"Grip-force control")'
+            )
         for plant in plants:
             for c in controllers:
-                comp = comps[plant, c] = Components.from_files(
-                    files, node_overrides(plant, c, args.t_end)
-                )
-                TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
+                for grip in grip_variants(args.grip, plant):
+                    comp = comps[plant, c, grip] = Components.from_files(
+                        files, node_overrides(plant, c, args.t_end, grip=grip), grip=grip
+                    )
+                    TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
     except (ParamError, ValueError) as exc:
         print(f"dualarm-run: error: {exc}", file=sys.stderr)
         return 2
@@ -224,30 +256,31 @@ def main(argv=None) -> int:
     for plant in plants:
         pdir = out / plant if len(plants) > 1 else out
         runs = {}
-        for c in controllers:
+        for c, grip in [(c, g) for c in controllers for g in grip_variants(args.grip, plant)]:
+            name = c + (GRIP_SUFFIX if grip else "")
             try:
-                res = run_one(args.engine, files, plant, c, pdir, args)
+                res = run_one(args.engine, files, plant, c, pdir, args, grip=grip)
             except KeyboardInterrupt:
                 print("dualarm-run: interrupted; every process was stopped", file=sys.stderr)
                 return 130
             except Exception as exc:  # noqa: BLE001 - report any failure of the run plainly
-                print(f"dualarm-run: {plant}/{c} failed: {exc}", file=sys.stderr)
+                print(f"dualarm-run: {plant}/{name} failed: {exc}", file=sys.stderr)
                 return 1
             lost = res.info.get("ros", {}).get("bag_lost_messages")
             if lost:
                 print(
-                    f"dualarm-run: warning: {plant}/{c}: {sum(lost.values())} messages never "
+                    f"dualarm-run: warning: {plant}/{name}: {sum(lost.values())} messages never "
                     f"reached the recorder "
                     f"(the bag lacks them; the time series is complete): "
                     + ", ".join(f"{t} {n}" for t, n in lost.items()),
                     file=sys.stderr,
                 )
-            write_csv(res.series, pdir / f"timeseries_{c}.csv")
-            write_events(res.events, pdir / f"events_{c}.json")
-            runs[c] = run_metrics(res.series, res.events, comps[plant, c].task)
-            runs[c]["wall_s"] = res.wall_s
-            runs[c].update(res.info)
-        comp = comps[plant, controllers[0]]
+            write_csv(res.series, pdir / f"timeseries_{name}.csv")
+            write_events(res.events, pdir / f"events_{name}.json")
+            runs[name] = run_metrics(res.series, res.events, comps[plant, c, grip].task)
+            runs[name]["wall_s"] = res.wall_s
+            runs[name].update(res.info)
+        comp = comps[plant, controllers[0], grip_variants(args.grip, plant)[0]]
         doc = build_metrics(
             runs,
             scenario=scenario,

@@ -8,13 +8,19 @@ from __future__ import annotations
 import sys
 
 from dualarm_msgs_util.params import yaml_text  # noqa: F401 - re-exported
-from dualarm_msgs_util.names import CONTROLLER_NODES, DISTURBANCE_NODE, PLANT_NODE, TRAJECTORY_NODE
+from dualarm_msgs_util.names import (
+    CONTROLLER_NODES,
+    DISTURBANCE_NODE,
+    GRIP_NODE,
+    PLANT_NODE,
+    TRAJECTORY_NODE,
+)
 from dualarm_msgs_util.robot import ROBOT_SCHEMA, TASK_SCHEMA
 
 
 def graph_schemas() -> dict:
     """{node name: full schema} of every node a run may start; each package defines its node's."""
-    from dualarm_fuzzy_control.params import CONTROLLER_NODE_SCHEMA
+    from dualarm_fuzzy_control.params import CONTROLLER_NODE_SCHEMA, GRIP_NODE_SCHEMA
     from dualarm_hardware.effort_bridge import BRIDGE_NODE, EFFORT_BRIDGE_NODE_SCHEMA
     from dualarm_hardware.stamp_relay import RELAY_NODE, STAMP_RELAY_NODE_SCHEMA
     from dualarm_sim.disturbances import DISTURBANCE_NODE_SCHEMA
@@ -28,6 +34,7 @@ def graph_schemas() -> dict:
     }
     for n in CONTROLLER_NODES:
         out[n] = CONTROLLER_NODE_SCHEMA
+    out[GRIP_NODE] = GRIP_NODE_SCHEMA
     # The hardware swap's bridge and stamp relay (docs/hardware.md).
     out[BRIDGE_NODE] = EFFORT_BRIDGE_NODE_SCHEMA
     out[RELAY_NODE] = STAMP_RELAY_NODE_SCHEMA

@@ -53,6 +53,15 @@ SCALARS = (
     "load_ref_y_m",
 )
 COLUMNS = ("t_s",) + tuple(f"{p}_{j}" for p in PER_JOINT for j in JOINT_NAMES) + SCALARS
+#: Columns of a run with grip-force control (``dualarm-run --grip on``), after :data:`COLUMNS`:
+#: the grip torques per joint (added to u), the squeeze F_req the friction cones need, the
+#: controller's target F_des, and the squeeze and shear it sensed (N; NaN before the grasp).
+GRIP_COLUMNS = tuple(f"u_grip_{j}" for j in JOINT_NAMES) + (
+    "squeeze_req_N",
+    "squeeze_des_N",
+    "squeeze_sensed_N",
+    "shear_sensed_N",
+)
 
 
 def joint_columns(prefix: str) -> list[str]:
@@ -140,11 +149,11 @@ class TimeSeriesBuilder:
 
 
 def write_csv(series: Mapping[str, np.ndarray], path: str | Path) -> Path:
-    """Write ``series`` (columns in :data:`COLUMNS` order) to ``path``; values round-trip
-    exactly."""
+    """Write ``series`` (the columns of :data:`COLUMNS`, then of :data:`GRIP_COLUMNS`, that it
+    has) to ``path``; values round-trip exactly."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cols = [c for c in COLUMNS if c in series]
+    cols = [c for c in COLUMNS + GRIP_COLUMNS if c in series]
     n = len(series[cols[0]])
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)

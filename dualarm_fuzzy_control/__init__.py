@@ -6,11 +6,15 @@ The public API, as docs/architecture.md ("Public API") lists it.
 
 from .fuzzy import FuzzySystem
 from .controller import ControlOutput, FuzzyJointController
-from .params import ControllerParams
+from .params import ControllerParams, GripParams
+from .grip_control import GripController, GripOutput
 
 __all__ = [
     "FuzzySystem",
     "ControlOutput",
     "FuzzyJointController",
     "ControllerParams",
+    "GripParams",
+    "GripController",
+    "GripOutput",
 ]

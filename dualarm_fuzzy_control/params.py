@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from dualarm_msgs_util.names import CONTROLLER_NODES, CONTROLLER_TYPES, JOINT_NAMES
+from dualarm_msgs_util.names import CONTROLLER_NODES, CONTROLLER_TYPES, GRIP_NODE, JOINT_NAMES
 from dualarm_msgs_util.params import ParamError, ParamSpec, merge_schemas, resolve_node_params
 from dualarm_msgs_util.robot import ROBOT_SCHEMA, TASK_SCHEMA
 
@@ -264,3 +264,195 @@ class ControllerParams:
         """SFdu / dt: the PI part adds SFdu Delta u_N per sample, i.e. integrates SFdu/dt Delta
         u_N (N m/s)."""
         return self.pi_sf_du / self.dt
+
+
+# --- the grip-force controller (node ``grip_controller``, docs/controller.md, "Grip control") ---
+
+#: The grip controller's own fuzzy PI terms (normalized): NS/PS of the inputs at +-0.7 and
+#: NS/PS of the output at +-0.1, NM/PM at +-0.9, so the surface is flat near zero (force noise
+#: is integrated slowly) and steep for large errors (the shear jump at engagement is removed in
+#: a few samples). Same rule table, Gaussian widths and centroid as the joint controllers.
+GRIP_INPUT_TERM_CENTERS = (-1.0, -0.7, 0.0, 0.7, 1.0)
+GRIP_OUTPUT_TERM_CENTERS = (-1.0, -0.9, -0.1, 0.0, 0.1, 0.9, 1.0)
+
+GRIP_SCHEMA: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "squeeze_safety_factor",
+        "double",
+        1.5,
+        "s: the squeeze target is F_des = s x F_req, F_req the squeeze (F1 + F2)/2 that the "
+        "friction cones need for the load's reference motion (minimum-grip law)",
+        min=1.0,
+    ),
+    ParamSpec(
+        "squeeze_sf_e_per_N",
+        "double",
+        0.05,
+        "SFe of the squeeze PI: e_N = SFe (F_des - F_int) (1/N)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "squeeze_sf_de_s_per_N",
+        "double",
+        0.0,
+        "SFde of the squeeze PI: de_N = SFde d(error)/dt (s/N); 0 leaves out the proportional "
+        "action, which on this static force plant only passes the sensed noise on",
+        min=0.0,
+    ),
+    ParamSpec(
+        "squeeze_sf_du_N",
+        "double",
+        12.0,
+        "SFdu of the squeeze PI: its correction changes by SFdu Delta u_N per sample (N)",
+        min=0.0,
+    ),
+    ParamSpec(
+        "shear_sf_e_per_N",
+        "double",
+        0.05,
+        "SFe of the shear PI: e_N = SFe (0 - S_int) (1/N)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec("shear_sf_de_s_per_N", "double", 0.0, "SFde of the shear PI (s/N)", min=0.0),
+    ParamSpec(
+        "shear_sf_du_N",
+        "double",
+        24.0,
+        "SFdu of the shear PI: its correction changes by SFdu Delta u_N per sample (N)",
+        min=0.0,
+    ),
+    ParamSpec(
+        "correction_limit_N",
+        "double",
+        200.0,
+        "largest |PI correction| of each channel (N): anti-windup, e.g. after a release",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "noise_allowance_sigmas",
+        "double",
+        5.0,
+        "z: F_des is at least the squeeze that keeps both friction cones closed against z "
+        "standard deviations of the measured sample-to-sample force fluctuation; "
+        "0: F_des = s F_req",
+        min=0.0,
+    ),
+    ParamSpec(
+        "noise_time_constant_s",
+        "double",
+        0.1,
+        "time constant of the running estimate of the force fluctuation (s)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "input_term_centers",
+        "double_array",
+        list(GRIP_INPUT_TERM_CENTERS),
+        "centres of the input terms NB NS Z PS PB of the grip PIs (normalized, increasing)",
+        min=-1.0,
+        max=1.0,
+        length=5,
+    ),
+    ParamSpec(
+        "output_term_centers",
+        "double_array",
+        list(GRIP_OUTPUT_TERM_CENTERS),
+        "centres of the output terms NB NM NS Z PS PM PB of the grip PIs (normalized, increasing)",
+        min=-1.0,
+        max=1.0,
+        length=7,
+    ),
+)
+
+_GRIP_NODE_ONLY = (
+    ParamSpec(
+        "max_pending_steps",
+        "int",
+        1000,
+        "states or wrenches waiting for their partner (matched by stamp) that are kept; older "
+        "ones are dropped and counted",
+        min=1,
+    ),
+)
+
+#: Full schema of the grip controller node.
+GRIP_NODE_SCHEMA = merge_schemas(ROBOT_SCHEMA, TASK_SCHEMA, GRIP_SCHEMA, _GRIP_NODE_ONLY)
+
+
+@dataclass(frozen=True)
+class GripParams:
+    """Values of the grip controller (see :data:`GRIP_SCHEMA`). Forces in N."""
+
+    safety_factor: float = 1.5
+    squeeze_sf_e: float = 0.05  # 1/N
+    squeeze_sf_de: float = 0.0  # s/N
+    squeeze_sf_du: float = 12.0  # N per sample
+    shear_sf_e: float = 0.05  # 1/N
+    shear_sf_de: float = 0.0  # s/N
+    shear_sf_du: float = 24.0  # N per sample
+    correction_limit: float = 200.0  # N
+    noise_sigmas: float = 5.0
+    noise_time_constant: float = 0.1  # s
+    input_term_centers: tuple[float, ...] = GRIP_INPUT_TERM_CENTERS
+    output_term_centers: tuple[float, ...] = GRIP_OUTPUT_TERM_CENTERS
+
+    @classmethod
+    def from_values(cls, v: Mapping[str, Any]) -> "GripParams":
+        """From validated values (names of :data:`GRIP_SCHEMA`); ParamError if term centres are
+        not strictly increasing."""
+        p = cls(
+            safety_factor=float(v["squeeze_safety_factor"]),
+            squeeze_sf_e=float(v["squeeze_sf_e_per_N"]),
+            squeeze_sf_de=float(v["squeeze_sf_de_s_per_N"]),
+            squeeze_sf_du=float(v["squeeze_sf_du_N"]),
+            shear_sf_e=float(v["shear_sf_e_per_N"]),
+            shear_sf_de=float(v["shear_sf_de_s_per_N"]),
+            shear_sf_du=float(v["shear_sf_du_N"]),
+            correction_limit=float(v["correction_limit_N"]),
+            noise_sigmas=float(v["noise_allowance_sigmas"]),
+            noise_time_constant=float(v["noise_time_constant_s"]),
+            input_term_centers=tuple(float(x) for x in v["input_term_centers"]),
+            output_term_centers=tuple(float(x) for x in v["output_term_centers"]),
+        )
+        for key in ("input_term_centers", "output_term_centers"):
+            c = getattr(p, key)
+            if np.any(np.diff(c) <= 0):
+                raise ParamError(
+                    f"{key} = {list(c)!r}: centres must be strictly increasing (NB ... PB)"
+                )
+        return p
+
+    @classmethod
+    def from_files(
+        cls,
+        files: Sequence[str | Path],
+        node: str = GRIP_NODE,
+        overrides: Mapping[str, Any] | None = None,
+    ) -> "GripParams":
+        """Node ``node``'s values from ROS 2 parameter ``files`` (later wins), then ``overrides``;
+        errors (:class:`ParamError`) name file, key and value."""
+        r = resolve_node_params(files, node, GRIP_NODE_SCHEMA, overrides)
+        try:
+            return cls.from_values(r.values)
+        except ParamError as exc:
+            key = str(exc).split(" ", 1)[0]
+            raise ParamError(f"{r.origin.get(key, '?')}: {node}.{exc}") from None
+
+    @classmethod
+    def default(cls) -> "GripParams":
+        """Schema defaults."""
+        return cls.from_values({s.name: s.default for s in GRIP_SCHEMA})
+
+    def fuzzy_system(self) -> FuzzySystem:
+        """The Mamdani system of both grip PIs (the joint controllers' widths and resolution)."""
+        return FuzzySystem(
+            self.input_term_centers,
+            DEFAULT_INPUT_SIGMA,
+            self.output_term_centers,
+            DEFAULT_OUTPUT_SIGMA,
+            DEFAULT_UNIVERSE_POINTS,
+        )

@@ -31,6 +31,8 @@ TRAJECTORY_NODE = "trajectory"
 DISTURBANCE_NODE = "disturbance"
 COLLECTOR_NODE = "collector"
 CONTROLLER_NODES = tuple(f"{j}_controller" for j in JOINT_NAMES)
+#: The grip-force controller (``dualarm-run --grip on``).
+GRIP_NODE = "grip_controller"
 
 # Topic names are relative, as ROS nodes write them: they resolve against the node's namespace
 # (``--ros-args -r __ns:=/cell1`` moves a node, ``dualarm-run --namespace /cell1`` a whole graph).

@@ -37,3 +37,23 @@ arm2_joint1_controller:
 arm2_joint2_controller:
   ros__parameters:
     joint: arm2_joint2
+
+# The grip-force controller (dualarm-run --grip on; docs/controller.md, "Grip-force control"):
+# regulates the squeeze (F1 + F2)/2 to F_des and the internal shear (Fs1y - Fs2y)/2 to zero with
+# internal-force torques J1^T h1 + J2^T h2, h1 = -h2, from the measured tip forces.
+grip_controller:
+  ros__parameters:
+    squeeze_safety_factor: 1.5        # s: F_des = s x the squeeze the friction cones need
+    noise_allowance_sigmas: 5.0       # z: F_des also holds against z sigma of the sensed force noise
+    noise_time_constant_s: 0.1        # running estimate of that noise (s)
+    # Fuzzy PI per channel (the paper's PI part, Eq. 15): c(k) = c(k-1) + SFdu F(SFe e, SFde de)
+    squeeze_sf_e_per_N: 0.05
+    squeeze_sf_de_s_per_N: 0.0
+    squeeze_sf_du_N: 12.0
+    shear_sf_e_per_N: 0.05
+    shear_sf_de_s_per_N: 0.0
+    shear_sf_du_N: 24.0
+    correction_limit_N: 200.0         # anti-windup of each correction (N)
+    # Own terms: flat near zero (noise), steep for large errors (engagement)
+    input_term_centers: [-1.0, -0.7, 0.0, 0.7, 1.0]
+    output_term_centers: [-1.0, -0.9, -0.1, 0.0, 0.1, 0.9, 1.0]

@@ -9,6 +9,7 @@
 
   <!-- executables in lib/dualarm_fuzzy_control/: fuzzy_controller_node (installed by pip from the dualarm project; see pyproject.toml data-files) -->
   <exec_depend>dualarm_msgs_util</exec_depend>
+  <exec_depend>dualarm_model</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

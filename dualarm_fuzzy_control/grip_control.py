@@ -1,0 +1,241 @@
+"""Grip-force controller: regulates the grasp's internal wrench from measured tip forces.
+
+No rclpy (the node is ``grip_controller_node``). The paper's per-joint controllers track their
+joints; nothing in them controls how hard the two tips squeeze the load. With the load held, the
+tip forces split into an *external* part (their sum, which moves the load) and an *internal* part
+(Uchiyama's symmetric formulation), which a torque ``J_1^T h_1 + J_2^T h_2`` with ``h_1 = -h_2``
+changes without changing any motion (MODEL-NOTES item 2). This controller closes a loop on it.
+
+Sign conventions (MODEL-NOTES): the load exerts ``phi_1 = (F1, -Fs1y)`` on tip 1 and
+``phi_2 = (-F2, -Fs2y)`` on tip 2 (world frame, N); F1, F2 > 0 squeeze, Fs1y, Fs2y are the
+in-plane friction forces on the load. The internal wrench is
+
+* the squeeze ``F_int = (F1 + F2) / 2`` (N), and
+* the shear ``S_int = (Fs1y - Fs2y) / 2`` (N): equal and opposite in-plane friction at the two
+  faces, a moment ``d1 S_int`` on the load that a translating load cannot take (Eq. 1 wants
+  Fs1y = Fs2y).
+
+The command is the internal force pair ``h_1 = (-f, s)``, ``h_2 = (f, -s)`` (forces the tips
+exert on the load): F1 and F2 both grow by f, the shear by s; the torques are ``J_i(q_i)^T h_i``
+at the measured joint angles.
+
+Targets, per sample, from the load's reference acceleration ``a`` (m/s^2):
+
+* ``F_req = (F1 + F2) / 2`` of the minimum-grip law (``min_grip_forces``), ``f_min + M |a_x| / 2``
+  with ``f_min = sqrt((M a_y / 2)^2 + (M g / 2)^2) / mu``: the least squeeze at which the
+  less-loaded face just holds (Eqs. 12-13 at equality) while the other also carries ``M a_x``;
+* ``F_des = max(s F_req, F_noise)``, s = ``squeeze_safety_factor``. ``F_noise`` keeps both friction
+  cones closed against z standard deviations (``noise_allowance_sigmas``) of the measured
+  sample-to-sample force fluctuation (:meth:`GripController.targets`); z = 0 gives s F_req;
+* the shear target is 0.
+
+Law: feed-forward ``f = F_des`` plus, per channel, a fuzzy PI correction: the paper's PI part
+(Eqs. 15, 20-22) with its own scaling factors and terms on the force error e (N),
+``c(k) = c(k-1) + SFdu F(SFe e, SFde de)``, ``de = (e(k) - e(k-1)) / dt``, the same Mamdani engine
+as the joint controllers, the correction clamped to ``correction_limit_N`` (anti-windup, e.g. after
+a release). The measured forces are those of the last control period (what a wrist sensor reads at
+t_k), never the force that this sample's answer will cause.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from dualarm_model.kinematics import jacobian
+from dualarm_model.load_reference import min_grip_forces
+from dualarm_msgs_util.robot import RobotParams, TaskParams
+
+from .fuzzy import FuzzySystem
+from .params import GripParams
+
+__all__ = [
+    "FuzzyPI",
+    "GripController",
+    "GripOutput",
+    "face_forces",
+    "internal_torques",
+    "internal_wrench",
+    "required_squeeze",
+    "sensor_to_world",
+]
+
+
+def sensor_to_world(forces, q) -> np.ndarray:
+    """World-frame forces (2, 2) N from per-tip sensor-frame forces ``forces`` (2, >= 2) N (fx, fy
+    first) at joint angles ``q`` (4,) rad. Tip i's sensor frame is turned by theta_i = q_i1 + q_i2
+    (the direction of link 2; docs/interfaces.md, ``arm<i>/tip_wrench``): f_w = R(theta) f_s."""
+    f = np.asarray(forces, dtype=float)
+    out = np.empty((2, 2))
+    for i in (0, 1):
+        th = float(q[2 * i]) + float(q[2 * i + 1])
+        c, s = math.cos(th), math.sin(th)
+        fx, fy = float(f[i, 0]), float(f[i, 1])
+        out[i, 0] = c * fx - s * fy
+        out[i, 1] = s * fx + c * fy
+    return out
+
+
+def face_forces(phi) -> tuple[float, float, float, float]:
+    """(F1, F2, Fs1y, Fs2y) N from the forces ``phi`` (2, 2) N the load exerts on tip 1 and tip 2
+    (world)."""
+    return float(phi[0][0]), -float(phi[1][0]), -float(phi[0][1]), -float(phi[1][1])
+
+
+def internal_wrench(F1: float, F2: float, Fs1y: float, Fs2y: float) -> tuple[float, float]:
+    """(squeeze (F1 + F2)/2, shear (Fs1y - Fs2y)/2) in N."""
+    return 0.5 * (F1 + F2), 0.5 * (Fs1y - Fs2y)
+
+
+def required_squeeze(robot: RobotParams, load_acc) -> float:
+    """(F1 + F2)/2 (N) of the minimum-grip law for a load accelerating at ``load_acc`` (2,)
+    m/s^2."""
+    g = min_grip_forces(robot, load_acc)
+    return 0.5 * (g.F1 + g.F2)
+
+
+def internal_torques(robot: RobotParams, q, squeeze: float, shear: float) -> np.ndarray:
+    """Joint torques (4,) N m, ``J_1^T h_1`` and ``J_2^T h_2`` with h_1 = (-squeeze, shear) =
+    -h_2 (N), at joint angles ``q`` (4,) rad: they change the internal wrench only."""
+    q = np.asarray(q, dtype=float)
+    tau = np.empty(4)
+    j1 = jacobian(robot, 0, q[0:2])
+    j2 = jacobian(robot, 1, q[2:4])
+    hx, hy = -float(squeeze), float(shear)
+    tau[0] = j1[0, 0] * hx + j1[1, 0] * hy
+    tau[1] = j1[0, 1] * hx + j1[1, 1] * hy
+    tau[2] = -(j2[0, 0] * hx + j2[1, 0] * hy)
+    tau[3] = -(j2[0, 1] * hx + j2[1, 1] * hy)
+    return tau
+
+
+class FuzzyPI:
+    """The paper's fuzzy PI part on one force channel (N):
+    ``c(k) = clip(c(k-1) + SFdu F(SFe e, SFde de), +-limit)``."""
+
+    def __init__(
+        self, fuzzy: FuzzySystem, sf_e: float, sf_de: float, sf_du: float, dt: float, limit: float
+    ):
+        self._F = fuzzy.evaluate_scalar
+        self.sf_e, self.sf_de, self.sf_du, self.dt, self.limit = sf_e, sf_de, sf_du, dt, limit
+        self.reset()
+
+    def reset(self) -> None:
+        self.c = 0.0
+        self._e_prev = None
+
+    def step(self, e: float) -> float:
+        """One sample with force error e (N); returns the correction (N)."""
+        de = 0.0 if self._e_prev is None else (e - self._e_prev) / self.dt
+        self._e_prev = e
+        c = self.c + self.sf_du * self._F(self.sf_e * e, self.sf_de * de)
+        lim = self.limit
+        self.c = -lim if c < -lim else (lim if c > lim else c)
+        return self.c
+
+
+class GripOutput(NamedTuple):
+    """One sample: torques (4,) N m and what they came from (N)."""
+
+    tau: np.ndarray
+    squeeze_req: float  # F_req
+    squeeze_des: float  # F_des
+    squeeze: float  # measured F_int (nan before the grasp)
+    shear: float  # measured S_int
+    squeeze_cmd: float  # f
+    shear_cmd: float  # s
+    sigma_normal: float  # estimated per-sample std of a face's normal force
+    sigma_tangential: float
+
+
+class GripController:
+    """Grip-force controller of a task. Call :meth:`step` once per sample k = 0..N."""
+
+    def __init__(self, robot: RobotParams, task: TaskParams, params: GripParams):
+        self.robot, self.task, self.params = robot, task, params
+        fz = params.fuzzy_system()
+        dt = float(task.dt)
+        p = params
+        #: first sample of the grasp (the plant's: the end of the step that reaches t_grasp)
+        self.k_grasp = int(math.ceil(task.t_grasp / task.dt - 1e-9))
+        lim = p.correction_limit
+        self._pi_sq = FuzzyPI(fz, p.squeeze_sf_e, p.squeeze_sf_de, p.squeeze_sf_du, dt, lim)
+        self._pi_sh = FuzzyPI(fz, p.shear_sf_e, p.shear_sf_de, p.shear_sf_du, dt, lim)
+        # The reading of sample k_grasp is the engagement period's (the impact): the fluctuation
+        # estimate starts with the next one.
+        self._k_noise = self.k_grasp + 1
+        self._a_min = dt / p.noise_time_constant
+        self.reset()
+
+    def reset(self) -> None:
+        self._pi_sq.reset()
+        self._pi_sh.reset()
+        self._f_prev = 0.0
+        self._s_prev = 0.0
+        self._w_prev = None
+        self._n = 0
+        self.var_n = 0.0
+        self.var_t = 0.0
+
+    def _update_noise(self, F1, F2, Fs1y, Fs2y) -> None:
+        # The face forces without this controller's own last command: joint loops + disturbances.
+        # Their sample-to-sample difference has variance 2 sigma^2 for white fluctuation.
+        w = (F1 - self._f_prev, F2 - self._f_prev, Fs1y - self._s_prev, Fs2y + self._s_prev)
+        if self._w_prev is not None:
+            d0, d1, d2, d3 = (a - b for a, b in zip(w, self._w_prev))
+            self._n += 1
+            a = max(self._a_min, 1.0 / self._n)
+            self.var_n += a * (0.25 * (d0 * d0 + d1 * d1) - self.var_n)
+            self.var_t += a * (0.25 * (d2 * d2 + d3 * d3) - self.var_t)
+        self._w_prev = w
+
+    def targets(self, load_acc) -> tuple[float, float]:
+        """(F_req, F_des) N for the load's reference acceleration ``load_acc`` (2,) m/s^2.
+
+        F_noise: each face must hold with its tangential force |M a_y / 2| + z sigma_t and its
+        normal force z sigma_n below the nominal, i.e. a squeeze of
+        ``sqrt((|M a_y|/2 + z sigma_t)^2 + (M g / 2)^2) / mu + z sigma_n + M |a_x| / 2``.
+        """
+        robot = self.robot
+        F_req = required_squeeze(robot, load_acc)
+        F_des = self.params.safety_factor * F_req
+        z = self.params.noise_sigmas
+        if z > 0.0 and self._n > 0:
+            M = robot.load_mass
+            fs = 0.5 * M * abs(float(load_acc[1])) + z * math.sqrt(self.var_t)
+            F_noise = (
+                math.hypot(fs, 0.5 * M * robot.g) / robot.mu
+                + z * math.sqrt(self.var_n)
+                + 0.5 * M * abs(float(load_acc[0]))
+            )
+            F_des = max(F_des, F_noise)
+        return F_req, F_des
+
+    def step(self, k: int, q, load_acc, phi) -> GripOutput:
+        """Sample k: joint angles ``q`` (4,) rad at t_k, the load's reference acceleration
+        ``load_acc`` (2,) m/s^2 at t_k, and ``phi`` (2, 2) N, the forces the load exerted on tip 1
+        and tip 2 (world frame) as measured over the last control period. Zero torque before the
+        grasp (k < k_grasp)."""
+        if k < self.k_grasp:
+            return GripOutput(np.zeros(4), 0.0, 0.0, math.nan, math.nan, 0.0, 0.0, 0.0, 0.0)
+        F1, F2, Fs1y, Fs2y = face_forces(phi)
+        sq, sh = internal_wrench(F1, F2, Fs1y, Fs2y)
+        if k >= self._k_noise:
+            self._update_noise(F1, F2, Fs1y, Fs2y)
+        F_req, F_des = self.targets(load_acc)
+        f = F_des + self._pi_sq.step(F_des - sq)
+        s = self._pi_sh.step(-sh)
+        self._f_prev, self._s_prev = f, s
+        return GripOutput(
+            internal_torques(self.robot, q, f, s),
+            F_req,
+            F_des,
+            sq,
+            sh,
+            f,
+            s,
+            math.sqrt(self.var_n),
+            math.sqrt(self.var_t),
+        )

@@ -1,0 +1,94 @@
+"""Grip-force control in the in-process engine (dualarm-run --grip): the closed-chain grasp
+holds, the joint motion is left alone, and the run's files and metrics carry it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+from dualarm_bringup.metrics import run_metrics
+from dualarm_bringup.run import grip_variants
+from dualarm_bringup.timeseries import GRIP_COLUMNS, read_csv, write_csv
+from dualarm_msgs_util.names import JOINT_NAMES
+from dualarm_msgs_util.param_files import default_param_files
+
+
+def _run(grip: bool, dt: float, t_end: float, model: str = "closed_chain", ff: bool = True):
+    ov = node_overrides(model, "pi_pd", t_end, grip=grip)
+    ov["/**"]["dt_s"] = dt
+    if not ff:
+        ov.setdefault("trajectory", {})["grip_feedforward_enabled"] = False
+    comp = Components.from_files(default_param_files(), ov, grip=grip)
+    res = run_inprocess(comp)
+    return comp, res, run_metrics(res.series, res.events, comp.task)
+
+
+@pytest.fixture(scope="module")
+def held():
+    """Closed chain, noise and spring on (paper defaults), dt = 0.5 ms, to 2.35 s."""
+    return _run(True, 0.0005, 2.35)
+
+
+def test_closed_chain_grasp_holds_with_grip_control(held):
+    comp, res, m = held
+    assert m["grasp_held"] and m["slip_events"] == 0
+    assert m["min_friction_margin_N"] > 0.0
+    g = m["grip"]
+    # squeeze within 10 % of F_des (RMS) from 0.3 s after the engagement
+    assert g["squeeze_rel_rms_error"] < 0.1
+    # the grip torques are those of an internal force pair: zero before the grasp
+    s = res.series
+    before = s["t_s"] < comp.task.t_grasp - 1e-9
+    for j in JOINT_NAMES:
+        assert np.all(s[f"u_grip_{j}"][before] == 0.0)
+        assert np.abs(s[f"u_grip_{j}"][~before]).max() > 1.0
+
+
+def test_without_grip_control_the_same_grasp_slips():
+    _, _, m = _run(False, 0.0005, 2.05)
+    assert not m["grasp_held"] and m["min_friction_margin_N"] < -10.0
+    assert "grip" not in m
+
+
+def test_grip_torques_leave_the_joint_motion_alone():
+    """In the closed chain the grip torques J_i(q_i)^T h_i, h_1 = -h_2, at the measured joint
+    angles are internal forces: the joints move as without them (MODEL-NOTES item 2), up to what
+    holding them over a period leaks while J changes (about 1.7e-7 rad here, against tracking
+    errors of ~5e-3 rad). (The open-loop feed-forward, evaluated at the reference angles, is not
+    exactly internal: it is off in both runs.)"""
+    _, on, _ = _run(True, 0.0005, 2.1)
+    _, off, _ = _run(False, 0.0005, 2.1, ff=False)
+    for j in JOINT_NAMES:
+        assert np.abs(on.series[f"q_{j}"] - off.series[f"q_{j}"]).max() < 1e-6
+        assert np.abs(on.series[f"u_{j}"] - off.series[f"u_{j}"]).max() < 0.05  # of ~230 N m
+
+
+def test_grip_columns_round_trip(held, tmp_path):
+    _, res, _ = held
+    path = write_csv(res.series, tmp_path / "ts.csv")
+    back = read_csv(path)
+    for c in GRIP_COLUMNS:
+        assert np.array_equal(back[c], res.series[c], equal_nan=True)
+
+
+def test_paper_model_runs_without_grip_control():
+    assert grip_variants("on", "paper") == [False]
+    assert grip_variants("both", "closed_chain") == [False, True]
+    assert grip_variants("off", "closed_chain") == [False]
+
+
+def test_ros_engine_refuses_grip_for_now(tmp_path):
+    exe = Path(sys.executable).parent / "dualarm-run"
+    r = subprocess.run(
+        [str(exe), "--engine", "ros", "--grip", "on", "--out", str(tmp_path), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2
+    assert "--grip on|both needs --engine inprocess" in r.stderr
