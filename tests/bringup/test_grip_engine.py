@@ -18,9 +18,14 @@ from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
 
 
+T_GRASP = 1.0
+
+
 def _run(grip: bool, dt: float, t_end: float, model: str = "closed_chain", ff: bool = True):
+    # The paper's task with a 1 s approach (grasp at 1 s instead of 2 s), to keep the tests short.
     ov = node_overrides(model, "pi_pd", t_end, grip=grip)
-    ov["/**"]["dt_s"] = dt
+    ov["/**"].update({"dt_s": dt, "t_grasp_s": T_GRASP})
+    ov["disturbance"] = {"elastic_onset_s": T_GRASP + 0.2}  # the spring 0.2 s after the grasp
     if not ff:
         ov.setdefault("trajectory", {})["grip_feedforward_enabled"] = False
     comp = Components.from_files(default_param_files(), ov, grip=grip)
@@ -30,8 +35,8 @@ def _run(grip: bool, dt: float, t_end: float, model: str = "closed_chain", ff: b
 
 @pytest.fixture(scope="module")
 def held():
-    """Closed chain, noise and spring on (paper defaults), dt = 0.5 ms, to 2.35 s."""
-    return _run(True, 0.0005, 2.35)
+    """Closed chain, noise and spring on (paper defaults), dt = 0.5 ms, to t_grasp + 0.35 s."""
+    return _run(True, 0.0005, T_GRASP + 0.35)
 
 
 def test_closed_chain_grasp_holds_with_grip_control(held):
@@ -50,7 +55,7 @@ def test_closed_chain_grasp_holds_with_grip_control(held):
 
 
 def test_without_grip_control_the_same_grasp_slips():
-    _, _, m = _run(False, 0.0005, 2.05)
+    _, _, m = _run(False, 0.0005, T_GRASP + 0.05)
     assert not m["grasp_held"] and m["min_friction_margin_N"] < -10.0
     assert "grip" not in m
 
@@ -61,8 +66,8 @@ def test_grip_torques_leave_the_joint_motion_alone():
     holding them over a period leaks while J changes (about 1.7e-7 rad here, against tracking
     errors of ~5e-3 rad). (The open-loop feed-forward, evaluated at the reference angles, is not
     exactly internal: it is off in both runs.)"""
-    _, on, _ = _run(True, 0.0005, 2.1)
-    _, off, _ = _run(False, 0.0005, 2.1, ff=False)
+    _, on, _ = _run(True, 0.0005, T_GRASP + 0.1)
+    _, off, _ = _run(False, 0.0005, T_GRASP + 0.1, ff=False)
     for j in JOINT_NAMES:
         assert np.abs(on.series[f"q_{j}"] - off.series[f"q_{j}"]).max() < 1e-6
         assert np.abs(on.series[f"u_{j}"] - off.series[f"u_{j}"]).max() < 0.05  # of ~230 N m
