@@ -182,7 +182,14 @@ def test_params_from_project_files():
     assert next(s for s in CONTROLLER_SCHEMA if s.name == "dt_s") is next(
         s for s in TASK_SCHEMA if s.name == "dt_s"
     )
-    check_files(FILES, {**controller_schemas(), "plant": ROBOT_SCHEMA + TASK_SCHEMA})
+    # params/controllers.yaml also holds the grip controller's section
+    from dualarm_fuzzy_control.params import GRIP_NODE_SCHEMA
+    from dualarm_msgs_util.names import GRIP_NODE
+
+    check_files(
+        FILES,
+        {**controller_schemas(), GRIP_NODE: GRIP_NODE_SCHEMA, "plant": ROBOT_SCHEMA + TASK_SCHEMA},
+    )
 
 
 def write(tmp_path: Path, text: str, name="c.yaml") -> Path:
