@@ -17,10 +17,13 @@ $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* a
 venv: $(STAMP)
 
 # The main job: control surfaces, then the paper scenario through the ROS graph (separate processes,
-# lockstep) for both controllers on both plant models, recorded (MCAP bags) and reported.
+# lockstep) for both controllers on both plant models, recorded (MCAP bags) and reported; then the
+# closed chain with grip-force control off and on (in-process; at the 1 kHz tuning, which does not
+# chatter: the grip loop cannot follow the paper factors' limit cycle at dt = 1 ms).
 run: $(STAMP)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
 	$(BIN)/dualarm-run --engine ros --controller both --plant both --out $(OUT)
+	$(BIN)/dualarm-run --engine inprocess --scenario paper_1khz --controller pi_pd --plant closed_chain --grip both --out $(OUT)/grip
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

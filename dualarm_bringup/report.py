@@ -29,6 +29,7 @@ from dualarm_msgs_util.names import CONTROLLER_TYPES, JOINT_NAMES, PLANT_MODELS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
 from .figures import FIGURES, LABEL, save_all
+from .grip_figures import GRIP_CAPTION, save_grip_figure
 from .metrics import run_metrics
 from .timeseries import COLUMNS, read_csv
 
@@ -434,6 +435,7 @@ def write_run_report(run: RunData) -> Path:
         closed_chain=closed,
         t_grasp=run.task.t_grasp,
     )
+    grip_figs = save_grip_figure(run.series, d / "figures", run.robot, run.task)
     lines = [f"# dualarm run report: `{run.plant_model}` plant model", ""]
     lines.append(
         f"Scenario `{m.get('scenario')}`, engine `{m.get('engine')}`, dt = {fmt(m.get('dt'))} s, "
@@ -462,6 +464,8 @@ def write_run_report(run: RunData) -> Path:
     lines += ["", "## Figures", ""]
     for name, path in figs.items():
         lines += [f"### {FIGURES[name]}", "", f"![{FIGURES[name]}](figures/{path.name})", ""]
+    for name, path in grip_figs.items():
+        lines += [f"### {GRIP_CAPTION}", "", f"![{GRIP_CAPTION}](figures/{path.name})", ""]
     report = d / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     return report

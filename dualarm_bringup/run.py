@@ -23,6 +23,7 @@ from dualarm_msgs_util.names import check_namespace
 from dualarm_msgs_util.params import ParamError, check_files
 from dualarm_msgs_util.param_files import default_param_files
 
+from .grip_figures import GRIP_SUFFIX
 from .engine import Components, EngineResult, node_overrides, run_inprocess
 from .metrics import build_metrics, run_metrics, write_metrics
 from .timeseries import write_csv, write_events
@@ -126,8 +127,6 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 #: Values of ``--grip``.
 GRIP_MODES = ("off", "on", "both")
-#: Suffix of the run name of a run with grip-force control.
-GRIP_SUFFIX = "_grip"
 
 
 def grip_variants(mode: str, plant: str) -> list[bool]:

@@ -97,3 +97,33 @@ def test_ros_engine_refuses_grip_for_now(tmp_path):
     )
     assert r.returncode == 2
     assert "--grip on|both needs --engine inprocess" in r.stderr
+
+
+def test_grip_figure_and_report(held, tmp_path):
+    """The report of a run with a grip run draws the grip figure (squeeze, shear, margin)."""
+    from dualarm_bringup.grip_figures import GRIP_FIGURE, grip_runs, save_grip_figure
+
+    comp, res, _ = held
+    runs = {"pi_pd_grip": res.series, "pd": res.series}
+    assert grip_runs(runs) == [("pi_pd_grip", None)]
+    assert save_grip_figure({"pd": res.series}, tmp_path, comp.robot, comp.task) == {}
+    paths = save_grip_figure(runs, tmp_path, comp.robot, comp.task)
+    png = paths[GRIP_FIGURE]
+    assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_grip_sweep_cases_are_reproducible_params_files(tmp_path):
+    from tools.grip_sweep import AXES, case_params, draw_cases
+
+    a, b = draw_cases(20, 14), draw_cases(20, 14)
+    assert a == b and draw_cases(20, 15) != a
+    for c in a:
+        for k, (lo, hi) in AXES.items():
+            assert lo <= c[k] <= hi
+    c = a[3]
+    f = case_params(c, tmp_path / "case.yaml", sensor_noise=False)
+    comp = Components.from_files(default_param_files() + [f], node_overrides("closed_chain"))
+    assert comp.robot.load_mass == c["payload_kg"] and comp.robot.mu == c["mu"]
+    d = comp.disturbance_params
+    assert d.noise_std == c["noise_std_N_m"] and d.seed == c["noise_seed"]
+    assert d.stiffness == c["stiffness_N_per_m"]
