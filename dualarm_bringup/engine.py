@@ -166,7 +166,7 @@ def run_inprocess(
     for c in controllers:
         c.reset()
     grip = None if comp.grip_params is None else GripController(robot, task, comp.grip_params)
-    sensor = _TipSensor(plant, task) if grip is not None else None
+    sensor = _TipSensor(plant, comp.plant_params) if grip is not None else None
     grip_rows: list[list[float]] = []
     builder = TimeSeriesBuilder(robot, task)
     events: list[dict] = []
@@ -183,7 +183,7 @@ def run_inprocess(
         u = np.array([o.u for o in outs])
         tau_c = u
         if grip is not None:
-            g = grip.step(k, s.q, r.load_acc, sensor.read(s.q))
+            g = grip.step(k, s.q, r.load_acc, sensor.read(k, s.q))
             tau_c = u + g.tau
             grip_rows.append([*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear])
         inter = plant.interaction(tau_c, d.total)
@@ -207,12 +207,12 @@ def run_inprocess(
             mismatch=inter.mismatch,
             grasped=s.grasped,
             load_pos=s.load_pos,
+            Fs1z=inter.Fs1z,
+            Fs2z=inter.Fs2z,
+            load_z=s.load_z,
         )
         if k < n:
-            step_events = plant.step(tau_c, d.total)
-            events.extend(event_dict(ev) for ev in step_events)
-            if sensor is not None:
-                sensor.after_step(s.grasped, inter, tau_c, d.total, step_events)
+            events.extend(event_dict(ev) for ev in plant.step(tau_c, d.total))
         if progress is not None and k % 100 == 0:
             progress(t)
     wall = time.perf_counter() - wall0
@@ -224,30 +224,16 @@ def run_inprocess(
 
 
 class _TipSensor:
-    """The forces (world frame, (2, 2) N) the load exerted on the tips over the last control
-    period, as a wrist force/torque sensor reads them at t_k: the plant's own ``tip_wrench()``
-    (sensor frames) where it has one, else the trapezoid mean of the contact forces at the start
-    and the end of the period under its held torques, plus an engagement impulse / dt."""
+    """What the grip controller reads at t_k: the forces (world frame, (2, 2) N) the load exerted
+    on the tips over the last control period, as the plant node publishes them on
+    ``arm<i>/tip_wrench``: the plant's ``tip_wrench()`` with ``dualarm_sim.sensing``'s noise,
+    turned from each tip's sensor frame into the world frame."""
 
-    def __init__(self, plant, task):
-        self.plant, self.dt = plant, float(task.dt)
-        self._own = hasattr(plant, "tip_wrench")
-        self._phi = np.zeros((2, 2))
+    def __init__(self, plant, params):
+        from dualarm_sim.sensing import TipWrenchSensor
 
-    def read(self, q) -> np.ndarray:
-        if self._own:
-            return sensor_to_world(self.plant.tip_wrench(), q)
-        return self._phi
+        self.plant = plant
+        self.meter = TipWrenchSensor.from_params(params)
 
-    def after_step(self, was_grasped, inter_start, tau_c, tau_d, step_events) -> None:
-        if self._own:
-            return
-        phi = np.zeros((2, 2))
-        if was_grasped and self.plant.state.grasped:
-            end = self.plant.interaction(tau_c, tau_d)
-            for it in (inter_start, end):
-                phi += 0.5 * np.array([[it.F1, -it.Fs1y], [-it.F2, -it.Fs2y]])
-        for ev in step_events:
-            if ev.kind == "grasp_engaged":
-                phi += np.asarray(ev.detail.get("impulse_N_s", np.zeros((2, 2))), float) / self.dt
-        self._phi = phi
+    def read(self, k: int, q) -> np.ndarray:
+        return sensor_to_world(self.meter.measure(k, self.plant.tip_wrench()), q)

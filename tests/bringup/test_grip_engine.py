@@ -127,3 +127,12 @@ def test_grip_sweep_cases_are_reproducible_params_files(tmp_path):
     d = comp.disturbance_params
     assert d.noise_std == c["noise_std_N_m"] and d.seed == c["noise_seed"]
     assert d.stiffness == c["stiffness_N_per_m"]
+
+
+def test_mujoco_load_is_carried_with_grip_control():
+    """MuJoCo, where friction alone holds the load after t_grasp: with grip control it sags less
+    than 2 mm (without it, at dt = 0.5 ms, it slides about 10 mm in the full run)."""
+    _, res, m = _run(True, 0.0005, T_GRASP + 0.35, model="mujoco")
+    assert m["load_drop_m"] < 2e-3
+    assert m["grip"]["squeeze_rel_rms_error"] < 0.1
+    assert m["grip"]["shear_rms_N"] < 2.0

@@ -182,3 +182,18 @@ def test_params_file_section_and_bad_values(tmp_path):
     bad.write_text("grip_controller:\n  ros__parameters:\n    squeeze_safety_factor: 0.5\n")
     with pytest.raises(ParamError, match="squeeze_safety_factor"):
         GripParams.from_files(default_param_files() + [bad])
+
+
+def test_sensor_frame_is_the_plant_sensors():
+    """The grip controller turns the tip sensors' readings with the frames the plant's simulated
+    sensors use (dualarm_sim.sensing): the same world forces for random readings and angles."""
+    from dualarm_sim.sensing import sensor_to_world as plant_sensor_to_world
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, 4)
+        w = rng.normal(size=(2, 6))
+        ours = sensor_to_world(w, q)
+        for i in (0, 1):
+            theirs = plant_sensor_to_world(w[i], q[2 * i : 2 * i + 2])
+            assert np.allclose(ours[i], theirs[0:2], rtol=0, atol=1e-12)
