@@ -21,9 +21,13 @@ venv: $(STAMP)
 # controllers on every plant model (paper, closed_chain, mujoco), recorded (MCAP bags) and
 # reported, then the control surfaces. $(OUT) is overwritten on purpose (--overwrite: an earlier
 # run there is cleared first; a run directory is otherwise never reused).
+# Then the closed chain and mujoco with grip-force control off and on (in-process, at the
+# 1 kHz tuning).
 run: $(STAMP)
 	$(BIN)/dualarm-run --engine ros --controller both --plant all --out $(OUT) --overwrite
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
+	$(BIN)/dualarm-run --engine inprocess --scenario paper_1khz --controller pi_pd --plant closed_chain --grip both --out $(OUT)/grip/closed_chain
+	$(BIN)/dualarm-run --engine inprocess --scenario paper_1khz --controller pi_pd --plant mujoco --grip both --out $(OUT)/grip/mujoco
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

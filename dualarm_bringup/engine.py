@@ -15,8 +15,9 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from dualarm_fuzzy_control.controller import FuzzyJointController
-from dualarm_fuzzy_control.params import ControllerParams
-from dualarm_msgs_util.names import CONTROLLER_NODES
+from dualarm_fuzzy_control.grip_control import GripController, sensor_to_world
+from dualarm_fuzzy_control.params import ControllerParams, GripParams
+from dualarm_msgs_util.names import CONTROLLER_NODES, GRIP_NODE
 from dualarm_msgs_util.params import WILDCARD, resolve_node_params
 from dualarm_msgs_util.robot import RobotParams, TaskParams, TASK_SCHEMA
 from dualarm_msgs_util.timing import step_time
@@ -27,16 +28,22 @@ from dualarm_trajectory.params import TrajectoryParams
 from dualarm_trajectory.reference import TrajectoryGenerator
 
 from . import fused
-from .timeseries import COLUMNS, TimeSeriesBuilder
+from .timeseries import COLUMNS, GRIP_COLUMNS, TimeSeriesBuilder
 
 
 def node_overrides(
-    plant_model: str | None = None, controller: str | None = None, t_end: float | None = None
+    plant_model: str | None = None,
+    controller: str | None = None,
+    t_end: float | None = None,
+    grip: bool = False,
 ) -> dict[str, dict[str, Any]]:
     """Per-node parameter overrides of a run (``'/**'`` for all nodes): what ``dualarm-run``
-    options
-    change. The orchestrator passes the same values as ``-p name:=value`` to each process."""
+    options change. The orchestrator passes the same values as ``-p name:=value`` to each
+    process. ``grip``: grip-force control on; the trajectory's open-loop grip feed-forward is
+    then off (the grip controller sets the squeeze)."""
     out: dict[str, dict[str, Any]] = {}
+    if grip:
+        out["trajectory"] = {"grip_feedforward_enabled": False}
     if t_end is not None:
         out[WILDCARD] = {"t_end_s": float(t_end)}
     if plant_model is not None:
@@ -69,11 +76,18 @@ class Components:
     trajectory_params: TrajectoryParams
     disturbance_params: DisturbanceParams
     controller_params: list[ControllerParams]
+    #: the grip-force controller's values; None: grip control off
+    grip_params: GripParams | None = None
 
     @classmethod
     def from_files(
-        cls, files: Sequence[str | Path], overrides: Mapping[str, Mapping[str, Any]] | None = None
+        cls,
+        files: Sequence[str | Path],
+        overrides: Mapping[str, Mapping[str, Any]] | None = None,
+        grip: bool = False,
     ) -> "Components":
+        """The components of a run from parameter ``files`` and per-node ``overrides``; with
+        ``grip``, the grip controller's values from its node section (``grip_controller``)."""
         from dualarm_fuzzy_control.params import CONTROLLER_SCHEMA
         from dualarm_sim.disturbances import DISTURBANCE_SCHEMA
         from dualarm_sim.params import PLANT_SCHEMA
@@ -103,7 +117,18 @@ class Components:
                 )
                 for n in CONTROLLER_NODES
             ],
+            grip_params=(
+                GripParams.from_files(files, node=GRIP_NODE, overrides=_own_grip(ov))
+                if grip
+                else None
+            ),
         )
+
+
+def _own_grip(ov) -> dict[str, Any]:
+    from dualarm_fuzzy_control.params import GRIP_SCHEMA
+
+    return _own(GRIP_NODE, GRIP_SCHEMA, ov)
 
 
 @dataclass
@@ -295,6 +320,9 @@ def run_stepwise(
     disturbance.reset()
     for c in controllers:
         c.reset()
+    grip = None if comp.grip_params is None else GripController(robot, task, comp.grip_params)
+    sensor = _TipSensor(plant, comp.plant_params) if grip is not None else None
+    grip_rows: list[list[float]] = []
     builder = TimeSeriesBuilder(robot, task)
     events: list[dict] = []
     n = task.n_steps
@@ -308,7 +336,12 @@ def run_stepwise(
             controllers[j].step(r.q[j] - s.q[j], r.dq[j] - s.dq[j], r.tau_ff[j]) for j in range(4)
         ]
         u = np.array([o.u for o in outs])
-        inter = plant.interaction(u, d.total)
+        tau_c = u
+        if grip is not None:
+            g = grip.step(k, s.q, r.load_acc, sensor.read(k, s.q))
+            tau_c = u + g.tau
+            grip_rows.append([*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear])
+        inter = plant.interaction(tau_c, d.total)
         builder.add_row(
             k,
             q=s.q,
@@ -334,12 +367,16 @@ def run_stepwise(
             load_z=s.load_z,
         )
         if k < n:
-            events.extend(event_dict(ev) for ev in plant.step(u, d.total))
+            events.extend(event_dict(ev) for ev in plant.step(tau_c, d.total))
         if progress is not None and k % 100 == 0:
             progress(t)
     wall = time.perf_counter() - wall0
+    series = builder.finish()
+    if grip is not None:
+        cols = np.array(grip_rows, dtype=float).reshape(len(grip_rows), len(GRIP_COLUMNS))
+        series.update({c: cols[:, i].copy() for i, c in enumerate(GRIP_COLUMNS)})
     return EngineResult(
-        series=builder.finish(),
+        series=series,
         events=events,
         wall_s=wall,
         info={"saturation": saturation_info(controllers)},
@@ -355,3 +392,19 @@ def saturation_info(controllers) -> dict:
         "saturated_samples": [c.saturated_samples for c in controllers],
         "windup_held_samples": [c.windup_held_samples for c in controllers],
     }
+
+
+class _TipSensor:
+    """What the grip controller reads at t_k: the forces (world frame, (2, 2) N) the load exerted
+    on the tips over the last control period, as the plant node publishes them on
+    ``arm<i>/tip_wrench``: the plant's ``tip_wrench()`` with ``dualarm_sim.sensing``'s noise,
+    turned from each tip's sensor frame into the world frame."""
+
+    def __init__(self, plant, params):
+        from dualarm_sim.sensing import TipWrenchSensor
+
+        self.plant = plant
+        self.meter = TipWrenchSensor.from_params(params)
+
+    def read(self, k: int, q) -> np.ndarray:
+        return sensor_to_world(self.meter.measure(k, self.plant.tip_wrench()), q)

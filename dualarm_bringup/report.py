@@ -29,6 +29,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 
 from .animation import FPS, FRAME_PERIOD_S, Animation, write_animation
 from .figures import FIGURES, LABEL, save_all
+from .grip_figures import GRIP_CAPTION, save_grip_figure
 from .metrics import run_metrics
 from .timeseries import COLUMNS, read_csv
 
@@ -465,6 +466,7 @@ def write_run_report(run: RunData, animation: bool = True) -> Path:
         t_grasp=run.task.t_grasp,
         mujoco=run.plant_model == "mujoco",
     )
+    grip_figs = save_grip_figure(run.series, d / "figures", run.robot, run.task)
     lines = [f"# dualarm run report: `{run.plant_model}` plant model", ""]
     lines.append(
         f"Scenario `{m.get('scenario')}`, engine `{m.get('engine')}`, dt = {fmt(m.get('dt'))} s, "
@@ -506,6 +508,8 @@ def write_run_report(run: RunData, animation: bool = True) -> Path:
     lines += ["", "## Figures", ""]
     for name, path in figs.items():
         lines += [f"### {FIGURES[name]}", "", f"![{FIGURES[name]}](figures/{path.name})", ""]
+    for name, path in grip_figs.items():
+        lines += [f"### {GRIP_CAPTION}", "", f"![{GRIP_CAPTION}](figures/{path.name})", ""]
     report = d / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     return report

@@ -1,7 +1,7 @@
 """``dualarm-run``: run the paper scenario, through the ROS graph (default) or in-process.
 
     dualarm-run [--engine ros|inprocess] [--controller pi_pd|pd|both]
-                [--plant paper|closed_chain|mujoco|all|both]
+                [--plant paper|closed_chain|mujoco|all|both] [--grip off|on|both]
                 [--out DIR] [--scenario NAME|FILE] [--params FILE ...] [--t-end S] ...
 
 Writes, per plant model, ``metrics.json``, ``timeseries_<controller>.csv`` and
@@ -23,6 +23,7 @@ from dualarm_msgs_util.names import check_namespace
 from dualarm_msgs_util.params import ParamError, check_files
 from dualarm_msgs_util.param_files import default_param_files
 
+from .grip_figures import GRIP_SUFFIX
 from .engine import Components, EngineResult, node_overrides, run_inprocess
 from .metrics import build_metrics, run_metrics, run_metrics_csv, write_metrics
 from .timeseries import write_csv, write_events
@@ -67,6 +68,14 @@ def parse_args(argv=None) -> argparse.Namespace:
         default="all",
         help="plant model: paper, closed_chain, mujoco, all (every model, the default) or both "
         "(paper and closed_chain)",
+    )
+    p.add_argument(
+        "--grip",
+        choices=GRIP_MODES,
+        default="off",
+        help="grip-force control (grip_controller): off (default, the paper's open-loop grip "
+        "feed-forward), on, or both; a run with it is named <controller>_grip. The paper model "
+        "prescribes its forces, so it always runs without",
     )
     p.add_argument(
         "--out",
@@ -208,6 +217,18 @@ def check_options(args) -> None:
         check_domain_id(args.domain_id)
 
 
+#: Values of ``--grip``.
+GRIP_MODES = ("off", "on", "both")
+
+
+def grip_variants(mode: str, plant: str) -> list[bool]:
+    """Whether each run of a controller has grip-force control, for ``--grip mode`` and
+    ``plant``. The paper model prescribes its contact forces: no internal force to control."""
+    if plant == "paper":
+        return [False]
+    return {"off": [False], "on": [True], "both": [False, True]}[mode]
+
+
 def _progress_bar(desc: str, t_end: float, enabled: bool):
     if not enabled:
         return None, None
@@ -229,13 +250,16 @@ def _progress_bar(desc: str, t_end: float, enabled: bool):
     return bar, update
 
 
-def run_one(engine: str, files, plant: str, controller: str, out_dir: Path, args) -> EngineResult:
-    overrides = node_overrides(plant, controller, args.t_end)
+def run_one(
+    engine: str, files, plant: str, controller: str, out_dir: Path, args, grip: bool = False
+) -> EngineResult:
+    overrides = node_overrides(plant, controller, args.t_end, grip=grip)
     if args.real_time_factor is not None:
         overrides.setdefault("plant", {})["real_time_factor"] = float(args.real_time_factor)
     if engine == "inprocess":
-        comp = Components.from_files(files, overrides)
-        bar, update = _progress_bar(f"{plant}/{controller}", comp.task.t_end, not args.no_progress)
+        comp = Components.from_files(files, overrides, grip=grip)
+        name = controller + (GRIP_SUFFIX if grip else "")
+        bar, update = _progress_bar(f"{plant}/{name}", comp.task.t_end, not args.no_progress)
         try:
             return run_inprocess(comp, progress=update)
         finally:
@@ -307,15 +331,22 @@ def main(argv=None) -> int:
         plants = list(PLANT_GROUPS.get(args.plant, (args.plant,)))
         controllers = list(CONTROLLER_TYPES) if args.controller == "both" else [args.controller]
         comps = {}
+        if args.grip != "off" and args.engine != "inprocess":
+            raise ValueError(
+                "--grip on|both needs --engine inprocess for now: the grip controller's node "
+                "waits for the tip wrench topics of the plant (docs/controller.md, "
+                '"Grip-force control")'
+            )
         for plant in plants:
             for c in controllers:
-                ov = node_overrides(plant, c, args.t_end)
-                comp = comps[plant, c] = Components.from_files(files, ov)
-                try:
-                    TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
-                except TrajectoryError as exc:
-                    raise ParamError(_reach_error(exc, files, ov)) from None
-        task = comps[plants[0], controllers[0]].task
+                for grip in grip_variants(args.grip, plant):
+                    ov = node_overrides(plant, c, args.t_end, grip=grip)
+                    comp = comps[plant, c, grip] = Components.from_files(files, ov, grip=grip)
+                    try:
+                        TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
+                    except TrajectoryError as exc:
+                        raise ParamError(_reach_error(exc, files, ov)) from None
+        task = next(iter(comps.values())).task
         out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
         need = run_bytes(task.n_steps, len(comps))
         check_out_dir(out, overwrite=args.overwrite, need_bytes=need)
@@ -348,40 +379,42 @@ def main(argv=None) -> int:
 
 def _run(args, files, plants, controllers, comps, out: Path) -> int:
     if args.engine == "hardware":
-        return hardware_main(args, files, controllers, comps[plants[0], controllers[0]].task, out)
+        return hardware_main(args, files, controllers, next(iter(comps.values())).task, out)
     scenario = Path(args.scenario).stem
     summary = {}
     for plant in plants:
         pdir = out / plant if len(plants) > 1 else out
         runs = {}
-        for c in controllers:
+        for c, grip in [(c, g) for c in controllers for g in grip_variants(args.grip, plant)]:
+            name = c + (GRIP_SUFFIX if grip else "")
             try:
-                res = run_one(args.engine, files, plant, c, pdir, args)
+                res = run_one(args.engine, files, plant, c, pdir, args, grip=grip)
             except KeyboardInterrupt:
                 print("dualarm-run: interrupted; every process was stopped", file=sys.stderr)
                 return 130
             except Exception as exc:  # noqa: BLE001 - report any failure of the run plainly
-                print(f"dualarm-run: {plant}/{c} failed: {exc}", file=sys.stderr)
+                print(f"dualarm-run: {plant}/{name} failed: {exc}", file=sys.stderr)
                 return 1
             lost = res.info.get("ros", {}).get("bag_lost_messages")
             if lost:
                 print(
-                    f"dualarm-run: warning: {plant}/{c}: {sum(lost.values())} messages never "
+                    f"dualarm-run: warning: {plant}/{name}: {sum(lost.values())} messages never "
                     f"reached the recorder "
                     f"(the bag lacks them; the time series is complete): "
                     + ", ".join(f"{t} {n}" for t, n in lost.items()),
                     file=sys.stderr,
                 )
             if res.series_path is None:
-                write_csv(res.series, pdir / f"timeseries_{c}.csv")
-            write_events(res.events, pdir / f"events_{c}.json")
+                write_csv(res.series, pdir / f"timeseries_{name}.csv")
+            write_events(res.events, pdir / f"events_{name}.json")
+            task_c = comps[plant, c, grip].task
             if res.series is not None:
-                runs[c] = run_metrics(res.series, res.events, comps[plant, c].task)
+                runs[name] = run_metrics(res.series, res.events, task_c)
             else:
-                runs[c] = run_metrics_csv(res.series_path, res.events, comps[plant, c].task)
-            runs[c]["wall_s"] = res.wall_s
-            runs[c].update(res.info)
-        comp = comps[plant, controllers[0]]
+                runs[name] = run_metrics_csv(res.series_path, res.events, task_c)
+            runs[name]["wall_s"] = res.wall_s
+            runs[name].update(res.info)
+        comp = comps[plant, controllers[0], grip_variants(args.grip, plant)[0]]
         doc = build_metrics(
             runs,
             scenario=scenario,
