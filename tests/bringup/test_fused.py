@@ -70,7 +70,8 @@ def test_a_release_and_slip_events_come_out_of_the_fused_loop():
     r = run_fused(comp_for("closed_chain", "pi_pd", 2.3, plant={"slip_policy": "release"}))
     kinds = [e["kind"] for e in r.events]
     assert kinds[:3] == ["grasp_engaged", "slip", "release"]
-    assert r.series["grasped"][-1] == 0.0 and r.series["grasped"][2000] == 1.0
+    k_grasp = int(np.argmin(np.abs(r.series["t_s"] - 2.0)))  # the row at t = 2 s, any dt
+    assert r.series["grasped"][-1] == 0.0 and r.series["grasped"][k_grasp] == 1.0
 
 
 def test_configurations_the_fused_loop_does_not_cover_run_stepwise():
@@ -91,7 +92,8 @@ def test_today_engine_equals_the_pure_python_engine_to_1e9(case):
     column within 1e-9, infinities and NaN in the same places."""
     ref = np.load(BASELINE)
     plant, controller = case.split("/")
-    r = run_inprocess(comp_for(plant, controller))
+    # the baseline is of the paper's factors at dt = 1 ms (the default before issue 9's 0.5 ms)
+    r = run_inprocess(comp_for(plant, controller, shared={"dt_s": 0.001}))
     cols = [k.split("|")[1] for k in ref.files if k.startswith(case + "|")]
     assert len(cols) == 65 and set(cols) <= set(r.series)  # the columns the baseline had
     worst = 0.0
