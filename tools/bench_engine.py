@@ -51,7 +51,9 @@ for plant, ctl in cases:
     walls, totals = [], []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        comp = Components.from_files(default_param_files("paper"), node_overrides(plant, ctl))
+        ov = node_overrides(plant, ctl)
+        ov.setdefault("/**", {})["dt_s"] = 0.001  # the issue's 1 kHz case, whatever the default
+        comp = Components.from_files(default_param_files("paper"), ov)
         r = run_inprocess(comp)
         totals.append(time.perf_counter() - t0)
         walls.append(r.wall_s)
@@ -98,7 +100,7 @@ def max_diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 SWEEP_SPEC = """
-base: {scenario: paper, plant: closed_chain, controller: pi_pd}
+base: {scenario: paper, plant: closed_chain, controller: pi_pd, overrides: {/**.dt_s: 0.001}}
 samples: %d
 seed: 1
 axes:
