@@ -70,7 +70,8 @@ def test_a_release_and_slip_events_come_out_of_the_fused_loop():
     r = run_fused(comp_for("closed_chain", "pi_pd", 2.3, plant={"slip_policy": "release"}))
     kinds = [e["kind"] for e in r.events]
     assert kinds[:3] == ["grasp_engaged", "slip", "release"]
-    assert r.series["grasped"][-1] == 0.0 and r.series["grasped"][2000] == 1.0
+    k_grasp = int(np.argmin(np.abs(r.series["t_s"] - 2.0)))  # the row at t = 2 s, any dt
+    assert r.series["grasped"][-1] == 0.0 and r.series["grasped"][k_grasp] == 1.0
 
 
 def test_configurations_the_fused_loop_does_not_cover_run_stepwise():
