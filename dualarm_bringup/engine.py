@@ -17,7 +17,7 @@ import numpy as np
 from dualarm_fuzzy_control.controller import FuzzyJointController
 from dualarm_fuzzy_control.grip_control import GripController, sensor_to_world
 from dualarm_fuzzy_control.params import ControllerParams, GripParams
-from dualarm_msgs_util.names import CONTROLLER_NODES, GRIP_NODE
+from dualarm_msgs_util.names import CONTROLLER_NODES, GRIP_NODE, JOINT_NAMES
 from dualarm_msgs_util.params import WILDCARD, resolve_node_params
 from dualarm_msgs_util.robot import RobotParams, TaskParams, TASK_SCHEMA
 from dualarm_msgs_util.timing import step_time
@@ -162,8 +162,30 @@ def run_inprocess(
     ``progress``, when given, is called with the sim time (s) every 100 steps (500 when fused).
     """
     if fused_supported(comp):
-        return run_fused(comp, progress)
+        res = run_fused(comp, progress)
+        sat = _unsaturated_info(comp, res.series)
+        if sat is not None:
+            res.info["saturation"] = sat
+            return res
+        # An effort limit was reached: the fused core has no limits (nor anti-windup), so the run
+        # is done again on the step-wise path, whose controllers saturate as the nodes do.
     return run_stepwise(comp, progress)
+
+
+def _unsaturated_info(comp: Components, series) -> dict | None:
+    """:func:`saturation_info` of a fused run whose torques stayed strictly inside every joint's
+    effort limit (then the limits changed nothing: same bits as with them), else None."""
+    lims = [
+        p.effort_limit if p.effort_limit > 0.0 else float("inf") for p in comp.controller_params
+    ]
+    for j, lim in zip(JOINT_NAMES, lims):
+        if np.max(np.abs(series[f"u_{j}"]), initial=0.0) >= lim:
+            return None
+    return {
+        "effort_limit_N_m": [None if lim == float("inf") else lim for lim in lims],
+        "saturated_samples": [0] * len(lims),
+        "windup_held_samples": [0] * len(lims),
+    }
 
 
 def fused_supported(comp: Components) -> bool:

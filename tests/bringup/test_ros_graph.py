@@ -159,7 +159,7 @@ def test_saturated_commands_are_bit_identical_and_counted_alike_in_both_engines(
 
     ov = node_overrides("paper", "pi_pd", 0.4)
     for n in ("arm1_joint2_controller", "arm2_joint2_controller"):
-        ov[n] = {**ov.get(n, {}), "effort_limit_N_m": 150.0}
+        ov[n] = {**ov.get(n, {}), "effort_limit_N_m": 15.0}  # binds: paper_1khz peaks at 25 N m
     ref = run_inprocess(Components.from_files(FILES, ov))
     res = run_ros_graph(
         FILES,
@@ -175,9 +175,9 @@ def test_saturated_commands_are_bit_identical_and_counted_alike_in_both_engines(
     assert_series_equal(res.series, ref.series)
     sat = ref.info["saturation"]
     assert res.info["saturation"] == sat
-    assert sat["effort_limit_N_m"] == [2000.0, 150.0, 2000.0, 150.0]
+    assert sat["effort_limit_N_m"] == [2000.0, 15.0, 2000.0, 15.0]
     assert sat["saturated_samples"][1] > 0 and sat["windup_held_samples"][1] > 0
-    assert np.abs(ref.series["u_arm1_joint2"]).max() == 150.0
+    assert np.abs(ref.series["u_arm1_joint2"]).max() == 15.0
 
 
 @pytest.mark.ros
@@ -387,7 +387,7 @@ def check_markers(mcap_file: Path, series, states: set[str]) -> None:
         assert [mk["contact_forces", j].action for j in (0, 1)] == [0 if grasped else 2] * 2, k
         assert len(mk["load_path", 0].points) == max(2, i + 1)
         assert len(mk["load_reference", 0].points) == 101
-    assert seen == states, seen
+    assert states <= seen, seen  # the run went through these (more are fine: e.g. held)
 
 
 @pytest.mark.ros

@@ -23,12 +23,13 @@ from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files, params_dir
 
 BIN = Path(sys.executable).parent
+# A robot at 1 kHz runs the 1 kHz tuning (docs/hardware.md)
 T_END = 0.3
 N = round(T_END / 0.001)
 
 
 def _robot(tmp_path, env, procs, t_end=T_END, tail_s=0.3) -> subprocess.Popen:
-    files = default_param_files("paper") + [params_dir() / "hardware.yaml"]
+    files = default_param_files("paper_1khz") + [params_dir() / "hardware.yaml"]
     p = subprocess.Popen(
         [sys.executable, "-m", "dualarm_hardware.free_running_robot", "--no-fifo"]
         + [a for f in files for a in ("--params-file", str(f))]
@@ -57,7 +58,15 @@ def test_one_command_runs_the_controller_side_to_t_end_and_leaves_the_robot_at_z
 ):
     robot = _robot(tmp_path, ros_env, procs)
     run = subprocess.run(
-        [str(BIN / "dualarm-run"), "--engine", "hardware", "--controller", "pi_pd"]
+        [
+            str(BIN / "dualarm-run"),
+            "--engine",
+            "hardware",
+            "--controller",
+            "pi_pd",
+            "--scenario",
+            "paper_1khz",
+        ]
         + ["--t-end", repr(T_END), "--domain-id", str(ros_domain), "--no-progress"]
         + ["--out", str(tmp_path / "run")],
         env=ros_env,
@@ -111,7 +120,7 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
         threading.Thread(target=pause, daemon=True).start()
 
     res = run_hardware_graph(
-        default_param_files("paper"),
+        default_param_files("paper_1khz"),
         "pi_pd",
         tmp_path / "run",
         overrides={"/**": {"t_end_s": t_end}},
@@ -135,7 +144,15 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
 @pytest.mark.ros
 def test_without_a_robot_the_run_fails_naming_the_relay(tmp_path, ros_env, ros_domain, procs):
     run = subprocess.run(
-        [str(BIN / "dualarm-run"), "--engine", "hardware", "--controller", "pd"]
+        [
+            str(BIN / "dualarm-run"),
+            "--engine",
+            "hardware",
+            "--controller",
+            "pd",
+            "--scenario",
+            "paper_1khz",
+        ]
         + ["--t-end", "0.1", "--domain-id", str(ros_domain), "--no-progress", "--no-record"]
         + ["--robot-timeout", "2", "--out", str(tmp_path / "run")],
         env=ros_env,
