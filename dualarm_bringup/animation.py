@@ -287,11 +287,27 @@ def write_gif(frames: Sequence[np.ndarray], path: Path, fps: int = FPS) -> Path:
     return path
 
 
+def find_ffmpeg() -> str | None:
+    """An ffmpeg executable: the one on PATH, else the binary of the ``imageio-ffmpeg`` package
+    when it is installed; None without either."""
+    exe = shutil.which("ffmpeg")
+    if exe is not None:
+        return exe
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    try:
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError:
+        return None
+
+
 def write_mp4(
     frames: Sequence[np.ndarray], path: Path, fps: int = FPS, ffmpeg: str | None = None
 ) -> Path | None:
     """H.264 MP4 of ``frames`` through ffmpeg (``ffmpeg`` or the one on PATH); None without one."""
-    exe = ffmpeg or shutil.which("ffmpeg")
+    exe = ffmpeg or find_ffmpeg()
     if exe is None:
         return None
     h, w, _ = frames[0].shape

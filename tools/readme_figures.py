@@ -5,7 +5,9 @@ No rclpy.
 
 RUN_DIR is a ``dualarm-run --plant all`` directory (``paper/figures``, ``closed_chain/figures``,
 ``mujoco/figures``, ``<plant>/animation.gif``); each PNG lands in DEST_DIR as
-``<plant>_<figure>.png``, each animation as ``<plant>_animation.gif``.
+``<plant>_<figure>.png``, each animation as ``<plant>_animation.gif``; and
+``closed_chain_release_animation.gif``, a closed-chain PI+PD run with ``slip_policy: release``
+(the load let go at the slip), run in-process here.
 """
 
 from __future__ import annotations
@@ -36,13 +38,36 @@ def copy_figures(run_dir: str | Path, dest: str | Path) -> list[Path]:
     return out
 
 
+def release_animation(dest: str | Path) -> Path:
+    """``dest/closed_chain_release_animation.gif``: the closed-chain model, PI+PD, with the plant
+    letting the load go at the first slip (``slip_policy: release``), in-process."""
+    from dualarm_bringup.animation import write_animation
+    from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+    from dualarm_msgs_util.param_files import default_param_files
+
+    ov = node_overrides("closed_chain", "pi_pd", None)
+    ov.setdefault("plant", {})["slip_policy"] = "release"
+    comp = Components.from_files(default_param_files("paper"), ov)
+    res = run_inprocess(comp)
+    return write_animation(
+        res.series,
+        res.events,
+        comp.robot,
+        comp.task,
+        Path(dest) / "closed_chain_release_animation.gif",
+        title="closed_chain plant model, PI+PD fuzzy (pi_pd), slip_policy release",
+        slip_tolerance_N=comp.plant_params.slip_tolerance_N,
+        mp4=False,
+    ).gif
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) != 2:
         print(__doc__, file=sys.stderr)
         return 2
     try:
-        files = copy_figures(*argv)
+        files = copy_figures(*argv) + [release_animation(argv[1])]
     except FileNotFoundError as exc:
         print(f"readme_figures: error: {exc}", file=sys.stderr)
         return 1

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
+import re
 import struct
 import subprocess
 import sys
@@ -540,9 +540,16 @@ def test_report_without_animation(tmp_path):
     assert "animation" not in (d / "report.md").read_text()
 
 
-@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="no ffmpeg on PATH")
+def _ffmpeg():
+    from dualarm_bringup.animation import find_ffmpeg
+
+    return find_ffmpeg()
+
+
+@pytest.mark.skipif(_ffmpeg() is None, reason="no ffmpeg (PATH or imageio-ffmpeg)")
 def test_animation_mp4_where_ffmpeg_exists(tmp_path):
-    """With ffmpeg on PATH the same frames also go into animation.mp4 (an ISO media file)."""
+    """With ffmpeg the same frames also go into animation.mp4: an ISO media file whose H.264
+    stream ffmpeg itself reads back as 101 frames of 800 x 400 at 25 frames/s."""
     from dualarm_bringup.report import load_run, write_run_animation
 
     d = tmp_path / "run"
@@ -550,3 +557,11 @@ def test_animation_mp4_where_ffmpeg_exists(tmp_path):
     anim = write_run_animation(load_run(d))
     assert anim.mp4 == d / "animation.mp4" and anim.frames == 101
     assert anim.mp4.read_bytes()[4:8] == b"ftyp"
+    probe = subprocess.run(
+        [_ffmpeg(), "-i", str(anim.mp4), "-map", "0:v", "-f", "null", "-"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    ).stderr
+    assert "h264" in probe and "800x400" in probe and "25 fps" in probe, probe[-800:]
+    assert re.search(r"frame=\s*101\b", probe), probe[-800:]
