@@ -406,7 +406,9 @@ def test_two_graphs_that_meet_on_a_domain_both_fail_naming_the_foreign_node(
 
 # ---- foreign publishers ---------------------------------------------------------------------
 
-FAST_GARBAGE = ("cmd_now", "state_future")
+# state_future runs in `make soak` only: in a fresh-clone suite its run was seen detecting the
+# intruder (the collector logged it) and then not ending within 120 s -- an open hang (issue 11).
+FAST_GARBAGE = ("cmd_now",)
 ALL_GARBAGE = ("cmd_now", "cmd_future", "cmd_past", "state_future", "state_far")
 
 
