@@ -91,6 +91,8 @@ def graph_topics(namespace: str = "/") -> tuple[TopicSpec, ...]:
         TopicSpec(names.START_TOPIC, "std_msgs/msg/Empty", QOS_EVENTS),
         TopicSpec(names.DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray"),
         TopicSpec(names.MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray"),
+        TopicSpec(names.GRIP_TORQUES_TOPIC, js),
+        TopicSpec(names.GRIP_TERMS_TOPIC, fma),
     ]
     return tuple(TopicSpec(names.resolve(t.name, namespace), t.msgtype, t.qos) for t in topics)
 

@@ -42,12 +42,19 @@ from dualarm_msgs_util.conversions import (
     parse_labelled_raw,
 )
 from dualarm_msgs_util.guard import PublisherGuard, guarded, load_graph_publishers
-from dualarm_msgs_util.layouts import DISTURBANCE_FIELDS, INTERACTION_FIELDS, TERMS_FIELDS
+from dualarm_msgs_util.layouts import (
+    DISTURBANCE_FIELDS,
+    GRIP_TERMS_FIELDS,
+    INTERACTION_FIELDS,
+    TERMS_FIELDS,
+)
 from dualarm_msgs_util.names import (
     COLLECTOR_NODE,
     DIAGNOSTICS_TOPIC,
     DISTURBANCE_COMPONENTS_TOPIC,
     EVENTS_TOPIC,
+    GRIP_TERMS_TOPIC,
+    GRIP_TORQUES_TOPIC,
     INTERACTION_TOPIC,
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
@@ -65,7 +72,7 @@ from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
 from dualarm_msgs_util.timing import stamp_ns, step_index, step_time
 
 from .schemas import graph_schemas
-from .timeseries import CsvRowSink, TimeSeriesBuilder
+from .timeseries import COLUMNS, GRIP_COLUMNS, CsvRowSink, TimeSeriesBuilder
 
 #: Event kinds of the node layer that are reported in ``info``, not in the run's event list.
 NODE_REPORT_KINDS = ("run_complete", "lockstep_timeout")
@@ -116,9 +123,12 @@ class Collector:
         self.cfg = dict(cfg)
         self.robot, self.task = robot_task(cfg["files"], cfg.get("overrides"))
         self.dt, self.n = self.task.dt, self.task.n_steps
+        #: grip-force control: the grip torques and terms are part of every row
+        self.grip = bool(cfg.get("grip", False))
         # Rows go to the CSV as they are assembled (flat memory), when the config names one.
-        self.sink = CsvRowSink(cfg["series_csv"]) if cfg.get("series_csv") else None
-        self.builder = TimeSeriesBuilder(self.robot, self.task, sink=self.sink)
+        cols = COLUMNS + (GRIP_COLUMNS if self.grip else ())
+        self.sink = CsvRowSink(cfg["series_csv"], cols) if cfg.get("series_csv") else None
+        self.builder = TimeSeriesBuilder(self.robot, self.task, sink=self.sink, grip=self.grip)
         self.exit_request: tuple[int, str] | None = None
         self.done = False
         self.rejected: dict[str, int] = {}
@@ -128,6 +138,8 @@ class Collector:
         self.terms: list[dict[int, np.ndarray]] = [{} for _ in JOINT_NAMES]
         self.dist: dict[int, np.ndarray] = {}
         self.inter: dict[int, np.ndarray] = {}
+        self.grip_tau: dict[int, np.ndarray] = {}
+        self.grip_terms: dict[int, np.ndarray] = {}
         self.events: list[dict] = []
         self.node_events: list[dict] = []
         self.plant_report: dict | None = None
@@ -179,6 +191,9 @@ class Collector:
             self.data_subs.append(
                 raw(Float64MultiArray, terms_topic(joint), lambda b, j=j: self._on_terms(j, b))
             )
+        if self.grip:
+            self.data_subs.append(raw(JointState, GRIP_TORQUES_TOPIC, self._on_grip_torques))
+            self.data_subs.append(raw(Float64MultiArray, GRIP_TERMS_TOPIC, self._on_grip_terms))
         self.msg_subs = [
             sub(String, EVENTS_TOPIC, self._on_event, EVENTS_QOS),
             sub(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS),
@@ -367,10 +382,10 @@ class Collector:
         if k is not None and k >= self.next_row:
             self.cmd[j].setdefault(k, arrays[0][0])
 
-    def _labelled(self, topic, raw, fields, allow_inf=()):
+    def _labelled(self, topic, raw, fields, allow_inf=(), allow_nan=()):
         try:
             lab, data = parse_labelled_raw(raw)
-            v = check_labelled(lab, data, fields, allow_inf)
+            v = check_labelled(lab, data, fields, allow_inf, allow_nan)
             k = int(round(v[0] / self.dt))
             if k < 0 or abs(v[0] - step_time(k, self.dt)) > 1e-9:
                 raise MessageError("stamp", f"stamp_s = {v[0]!r} is not on the control grid")
@@ -396,6 +411,22 @@ class Collector:
         )
         if k is not None and k >= self.next_row:
             self.inter.setdefault(k, v)
+
+    def _on_grip_torques(self, raw) -> None:
+        k, a = self._joint_state(GRIP_TORQUES_TOPIC, raw, JOINT_NAMES, ("effort",))
+        if k is not None and k >= self.next_row:
+            self.grip_tau.setdefault(k, np.asarray(a[0], dtype=float))
+
+    def _on_grip_terms(self, raw) -> None:
+        # the sensed squeeze and shear are NaN before the grasp (nothing touches the tips)
+        k, v = self._labelled(
+            GRIP_TERMS_TOPIC,
+            raw,
+            GRIP_TERMS_FIELDS,
+            allow_nan=("squeeze_sensed_N", "shear_sensed_N"),
+        )
+        if k is not None and k >= self.next_row:
+            self.grip_terms.setdefault(k, v)
 
     def _on_event(self, msg: String) -> None:
         try:
@@ -428,6 +459,7 @@ class Collector:
             and all(k in c for c in self.cmd)
             and all(k in t for t in self.terms)
             and (k == self.n or k in self.applied)
+            and (not self.grip or (k in self.grip_tau and k in self.grip_terms))
         )
 
     def missing_parts(self, k: int) -> list[str]:
@@ -440,6 +472,8 @@ class Collector:
         ]
         parts += [(command_topic(j), c) for j, c in zip(JOINT_NAMES, self.cmd)]
         parts += [(terms_topic(j), t) for j, t in zip(JOINT_NAMES, self.terms)]
+        if self.grip:
+            parts += [(GRIP_TORQUES_TOPIC, self.grip_tau), (GRIP_TERMS_TOPIC, self.grip_terms)]
         ns = self.cfg.get("namespace", "/")
         out = [resolve(topic, ns) for topic, got in parts if k not in got]
         if k < self.n and k not in self.applied:
@@ -458,12 +492,19 @@ class Collector:
             q, dq = self.js.pop(k, (nan4, nan4))
             q_ref, dq_ref = self.ref.pop(k, (nan4, nan4))
             cmd = np.array([c.pop(k, np.nan) for c in self.cmd])
+            grip_row = None
+            sent = cmd
+            if self.grip:
+                g_tau = self.grip_tau.pop(k, np.full(4, np.nan))
+                g_terms = self.grip_terms.pop(k, np.full(len(GRIP_TERMS_FIELDS), np.nan))
+                grip_row = [*g_tau, *g_terms[1:5]]  # GRIP_COLUMNS
+                sent = cmd + g_tau  # what the plant adds up (plant_node._try_step)
             # The row records what the plant applied (the effort of s_k+1), not what anyone sent.
             # In lockstep the plant applies exactly the commands answering s_k, so a difference
             # means a command from elsewhere got in: the run fails rather than record it.
-            u = self.applied.pop(k, cmd)
-            if not self.realtime and k < self.n and not np.array_equal(u, cmd):
-                got, used = ", ".join(map(repr, cmd.tolist())), ", ".join(map(repr, u.tolist()))
+            u = self.applied.pop(k, sent)
+            if not self.realtime and k < self.n and not np.array_equal(u, sent):
+                got, used = ", ".join(map(repr, sent.tolist())), ", ".join(map(repr, u.tolist()))
                 msg = (
                     f"row {k}: the commands received ({got} N m) differ from the torques the "
                     f"plant applied ({used} N m): a publisher from outside the graph?"
@@ -472,6 +513,8 @@ class Collector:
                 self.node.get_logger().error(msg)
                 self.exit_request = (EXIT_RUN_FAILED, msg)
                 return
+            if self.grip:  # u is the joint controllers' part, u_grip the grip controller's
+                u = cmd
             nan_terms = np.full(len(TERMS_FIELDS), np.nan)
             terms = [t.pop(k, nan_terms) for t in self.terms]
             d = self.dist.pop(k, np.full(len(DISTURBANCE_FIELDS), np.nan))
@@ -499,6 +542,7 @@ class Collector:
                 Fs1z=i[11],
                 Fs2z=i[12],
                 load_z=i[13],
+                grip=grip_row,
             )
             self.next_row = k + 1
         if self.next_row != last:

@@ -51,6 +51,10 @@ def node_class(role: str):
         from dualarm_fuzzy_control.fuzzy_controller_node import FuzzyControllerNode
 
         return FuzzyControllerNode
+    if role == "grip":
+        from dualarm_fuzzy_control.grip_controller_node import GripControllerNode
+
+        return GripControllerNode
     if role == "relay":
         from dualarm_hardware.stamp_relay_node import StampRelayNode
 

@@ -28,7 +28,7 @@ from dualarm_trajectory.params import TrajectoryParams
 from dualarm_trajectory.reference import TrajectoryGenerator
 
 from . import fused
-from .timeseries import COLUMNS, GRIP_COLUMNS, TimeSeriesBuilder
+from .timeseries import COLUMNS, TimeSeriesBuilder
 
 
 def node_overrides(
@@ -39,15 +39,17 @@ def node_overrides(
 ) -> dict[str, dict[str, Any]]:
     """Per-node parameter overrides of a run (``'/**'`` for all nodes): what ``dualarm-run``
     options change. The orchestrator passes the same values as ``-p name:=value`` to each
-    process. ``grip``: grip-force control on; the trajectory's open-loop grip feed-forward is
-    then off (the grip controller sets the squeeze)."""
+    process. ``grip``: grip-force control on: the trajectory's open-loop grip feed-forward is
+    then off (the grip controller sets the squeeze), and the plant adds the grip torques (in the
+    graph it waits for them, so the orchestrator starts the grip controller's node)."""
     out: dict[str, dict[str, Any]] = {}
     if grip:
         out["trajectory"] = {"grip_feedforward_enabled": False}
+        out["plant"] = {"grip_torques_enabled": True}
     if t_end is not None:
         out[WILDCARD] = {"t_end_s": float(t_end)}
     if plant_model is not None:
-        out["plant"] = {"model": plant_model}
+        out.setdefault("plant", {})["model"] = plant_model
     if controller is not None:
         for n in CONTROLLER_NODES:
             out[n] = {"controller_type": controller}
@@ -344,8 +346,7 @@ def run_stepwise(
         c.reset()
     grip = None if comp.grip_params is None else GripController(robot, task, comp.grip_params)
     sensor = _TipSensor(plant, comp.plant_params) if grip is not None else None
-    grip_rows: list[list[float]] = []
-    builder = TimeSeriesBuilder(robot, task)
+    builder = TimeSeriesBuilder(robot, task, grip=grip is not None)
     events: list[dict] = []
     n = task.n_steps
     wall0 = time.perf_counter()
@@ -359,10 +360,12 @@ def run_stepwise(
         ]
         u = np.array([o.u for o in outs])
         tau_c = u
+        grip_row = None
         if grip is not None:
-            g = grip.step(k, s.q, r.load_acc, sensor.read(k, s.q))
+            # the node's inputs: s_k's angles, the tip wrenches published with s_k, t_k
+            g = grip.step(k, s.q, grip.load_acc(k), sensor.read(k, s.q))
             tau_c = u + g.tau
-            grip_rows.append([*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear])
+            grip_row = [*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear]
         inter = plant.interaction(tau_c, d.total)
         builder.add_row(
             k,
@@ -387,6 +390,7 @@ def run_stepwise(
             Fs1z=inter.Fs1z,
             Fs2z=inter.Fs2z,
             load_z=s.load_z,
+            grip=grip_row,
         )
         if k < n:
             events.extend(event_dict(ev) for ev in plant.step(tau_c, d.total))
@@ -394,9 +398,6 @@ def run_stepwise(
             progress(t)
     wall = time.perf_counter() - wall0
     series = builder.finish()
-    if grip is not None:
-        cols = np.array(grip_rows, dtype=float).reshape(len(grip_rows), len(GRIP_COLUMNS))
-        series.update({c: cols[:, i].copy() for i, c in enumerate(GRIP_COLUMNS)})
     return EngineResult(
         series=series,
         events=events,

@@ -50,6 +50,9 @@ from dualarm_msgs_util.names import (
     DISTURBANCE_NODE,
     DISTURBANCE_TORQUES_TOPIC,
     EVENTS_TOPIC,
+    GRIP_NODE,
+    GRIP_TERMS_TOPIC,
+    GRIP_TORQUES_TOPIC,
     MARKERS_TOPIC,
     INTERACTION_TOPIC,
     JOINT_NAMES,
@@ -87,6 +90,7 @@ NODE_EXECUTABLES = {
         n: ("fuzzy_controller_node", "dualarm_fuzzy_control.fuzzy_controller_node")
         for n in CONTROLLER_NODES
     },
+    GRIP_NODE: ("grip_controller_node", "dualarm_fuzzy_control.grip_controller_node"),
 }
 #: Role of each node (the composed process builds nodes by role).
 NODE_ROLES = {
@@ -94,13 +98,21 @@ NODE_ROLES = {
     TRAJECTORY_NODE: "trajectory",
     DISTURBANCE_NODE: "disturbance",
     **{n: "controller" for n in CONTROLLER_NODES},
+    GRIP_NODE: "grip",
 }
 RECORDER_NODE = "recorder"
 #: Longest wait (s) at the end of a run for the recorder to hold every message of the run.
 RECORDER_CATCH_UP_S = 10.0
 #: Wall time without progress of sim time after which a started run is declared hung (s).
 STALL_TIMEOUT_S = 60.0
-GRAPH_NODES = tuple(NODE_EXECUTABLES)
+#: The nodes of every simulated run; a run with grip-force control adds GRIP_NODE (graph_nodes).
+GRAPH_NODES = tuple(n for n in NODE_EXECUTABLES if n != GRIP_NODE)
+
+
+def graph_nodes(grip: bool = False) -> tuple[str, ...]:
+    """The graph's nodes, with the grip-force controller when ``grip``."""
+    return GRAPH_NODES + ((GRIP_NODE,) if grip else ())
+
 
 # : Default range of per-run domain ids (Fast DDS: 0..232; 0 is everyone's default, stay away from
 # it).
@@ -130,7 +142,11 @@ def _executable(script: str, module: str) -> list[str]:
 
 
 def recorded_counts(
-    timing_mode: str, n_steps: int, namespace: str = "/", marker_every: int = 0
+    timing_mode: str,
+    n_steps: int,
+    namespace: str = "/",
+    marker_every: int = 0,
+    grip: bool = False,
 ) -> dict[str, int]:
     """Messages per topic (fully qualified in ``namespace``, as the bag names them) a complete run
     publishes at least (steps 0..N; resends add more): in lockstep every data topic answers every
@@ -140,6 +156,8 @@ def recorded_counts(
     if timing_mode == "lockstep":
         topics += [REFERENCE_TOPIC, DISTURBANCE_TORQUES_TOPIC, DISTURBANCE_COMPONENTS_TOPIC]
         topics += [t for j in JOINT_NAMES for t in (command_topic(j), terms_topic(j))]
+        if grip:
+            topics += [GRIP_TORQUES_TOPIC, GRIP_TERMS_TOPIC]
     out = {resolve(t, namespace): n_steps + 1 for t in topics}
     frames = len(marker_steps(n_steps, marker_every))
     if frames:
@@ -147,20 +165,28 @@ def recorded_counts(
     return out
 
 
-def plant_marker_every(files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]]) -> int:
-    """Steps between two marker frames of the run's plant (its ``marker_period_s`` and dt)."""
+def plant_values(
+    files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]]
+) -> Mapping[str, Any]:
+    """The run's plant parameters, resolved (files, then overrides)."""
     schemas = graph_schemas()
-    v = resolve_node_params(
+    return resolve_node_params(
         files, PLANT_NODE, schemas[PLANT_NODE], node_params(PLANT_NODE, overrides, schemas)
     ).values
+
+
+def plant_marker_every(files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]]) -> int:
+    """Steps between two marker frames of the run's plant (its ``marker_period_s`` and dt)."""
+    v = plant_values(files, overrides)
     return marker_every(v["marker_period_s"], v["dt_s"])
 
 
 def expected_graph(
-    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/"
+    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/", grip: bool = False
 ) -> dict[str, dict[str, list[str]]]:
     """{topic: {"pub": [nodes], "sub": [nodes]}} that must be present before sim time starts;
-    topics fully qualified in ``namespace`` (as the nodes' diagnostics report them)."""
+    topics fully qualified in ``namespace`` (as the nodes' diagnostics report them); ``grip``:
+    with the grip-force controller."""
     ctrl = list(CONTROLLER_NODES)
     g: dict[str, dict[str, list[str]]] = {
         JOINT_STATES_TOPIC: {
@@ -180,6 +206,11 @@ def expected_graph(
     for j, n in zip(JOINT_NAMES, ctrl):
         g[command_topic(j)] = {"pub": [n], "sub": [PLANT_NODE]}
         g[terms_topic(j)] = {"pub": [n], "sub": []}
+    if grip:
+        for t in (JOINT_STATES_TOPIC, ARM1_TIP_WRENCH_TOPIC, ARM2_TIP_WRENCH_TOPIC):
+            g[t]["sub"].append(GRIP_NODE)
+        g[GRIP_TORQUES_TOPIC] = {"pub": [GRIP_NODE], "sub": [PLANT_NODE]}
+        g[GRIP_TERMS_TOPIC] = {"pub": [GRIP_NODE], "sub": []}
     g = {resolve(t, namespace): spec for t, spec in g.items()}
     if record:
         for topic in recorded_topics:
@@ -189,15 +220,15 @@ def expected_graph(
 
 
 def graph_publishers(
-    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/"
+    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/", grip: bool = False
 ) -> dict[str, list[str]]:
     """{fully qualified topic: [the nodes that publish it]} of every topic a node of the graph
     subscribes to: the graph file of :mod:`dualarm_msgs_util.guard` (a publisher of any other node,
     or a second one of a listed name, is foreign)."""
-    exp = expected_graph(record, recorded_topics, namespace)
+    exp = expected_graph(record, recorded_topics, namespace, grip)
     pubs = {t: list(spec["pub"]) for t, spec in exp.items()}
     pubs[resolve(START_TOPIC, namespace)] = [COLLECTOR_NODE]
-    pubs[DIAGNOSTICS_TOPIC] = list(GRAPH_NODES)
+    pubs[DIAGNOSTICS_TOPIC] = list(graph_nodes(grip))
     pubs[CLOCK_TOPIC] = [PLANT_NODE]
     for t in recorded_topics:  # recorded, but published by nobody in a simulated run (hardware)
         pubs.setdefault(t, [])
@@ -248,12 +279,14 @@ def run_overrides(
     return ov
 
 
-def check_run(files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]]) -> None:
+def check_run(
+    files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]], grip: bool = False
+) -> None:
     """Every file against every schema, then each node's resolved values with its overrides
     (ParamError)."""
     schemas = graph_schemas()
     check_files(files, schemas)
-    for node in GRAPH_NODES:
+    for node in graph_nodes(grip):
         resolve_node_params(files, node, schemas[node], node_params(node, overrides, schemas))
 
 
@@ -301,6 +334,7 @@ def run_ros_graph(
     namespace: str = "/",
     on_started: Callable[[dict[str, supervisor.Child]], None] | None = None,
     load_series: bool = True,
+    run_name: str | None = None,
 ) -> EngineResult:
     """Run ``controller`` on ``plant_model`` through the ROS graph; return the collected result.
 
@@ -322,7 +356,8 @@ def run_ros_graph(
     every
     node (``-r __ns:=``), so the graph's relative topic names resolve under it. on_started: called
     with the children once sim time started
-    (tests use it to kill a node).
+    (tests use it to kill a node). run_name: the run's name in ``out_dir`` (logs, bag, time series;
+    default ``controller``; ``dualarm-run --grip`` names a grip run ``<controller>_grip``).
 
     Raises ParamError (bad parameters; nothing was started), GraphError (a node failed; every
     process stopped), KeyboardInterrupt (after stopping every process).
@@ -335,13 +370,19 @@ def run_ros_graph(
     namespace = check_namespace(namespace)
     ov = run_overrides(plant_model, controller, timing_mode, overrides)
     check_run(files, ov)
+    # grip-force control: the plant waits for the grip torques, so the grip node must run too
+    grip = bool(plant_values(files, ov)["grip_torques_enabled"])
+    if grip:
+        check_run(files, ov, grip)
+    nodes = graph_nodes(grip)
     schemas = graph_schemas()
     from .collector import robot_task
 
     _, task = robot_task(files, ov)
 
     out_dir = Path(out_dir)
-    log_dir = out_dir / "logs" / controller
+    run_name = run_name or controller
+    log_dir = out_dir / "logs" / run_name
     log_dir.mkdir(parents=True, exist_ok=True)
     result_path = log_dir / "result.pkl"
     if result_path.exists():
@@ -352,7 +393,7 @@ def run_ros_graph(
     env[lifeline.PARENT_ENV] = str(os.getpid())  # every child dies with us (lifeline.install)
 
     recorded: Sequence[str] = ()
-    bag_dir = out_dir / "bag" / controller
+    bag_dir = out_dir / "bag" / run_name
     if record:
         recorded = [t.name for t in graph_topics(namespace)]
         if bag_dir.exists():
@@ -362,35 +403,33 @@ def run_ros_graph(
         "files": [str(f) for f in files],
         "overrides": ov,
         "result": str(result_path),
-        "expect": expected_graph(record, recorded, namespace),
+        "expect": expected_graph(record, recorded, namespace, grip),
         "namespace": namespace,
         "connect_timeout_s": connect_timeout_s,
         "final_wait_s": 2.0,
         "progress": True,
-        "diagnostics_from": list(GRAPH_NODES),
+        "diagnostics_from": list(nodes),
+        "grip": grip,
         "timing_mode": timing_mode,
         # rows streamed to the run directory as they are assembled (flat memory)
-        "series_csv": str(out_dir / f"timeseries_{controller}.csv"),
+        "series_csv": str(out_dir / f"timeseries_{run_name}.csv"),
     }
 
     graph_file = log_dir / "graph.json"
     graph_file.write_text(
-        json.dumps(graph_publishers(record, recorded, namespace), indent=1) + "\n"
+        json.dumps(graph_publishers(record, recorded, namespace, grip), indent=1) + "\n"
     )
     env[GRAPH_FILE_ENV] = str(graph_file)  # only the graph's own publishers (guard.py)
 
     children: dict[str, supervisor.Child] = {}
-    node_args = {
-        n: ros_args(n, files, node_params(n, ov, schemas), namespace) for n in GRAPH_NODES
-    }
+    node_args = {n: ros_args(n, files, node_params(n, ov, schemas), namespace) for n in nodes}
     if composed:
         cfg_path = log_dir / "composed.json"
         cfg_path.write_text(
             json.dumps(
                 {
                     "nodes": [
-                        {"name": n, "role": NODE_ROLES[n], "ros_args": node_args[n]}
-                        for n in GRAPH_NODES
+                        {"name": n, "role": NODE_ROLES[n], "ros_args": node_args[n]} for n in nodes
                     ],
                     "collector": collector_cfg,
                 },
@@ -413,7 +452,7 @@ def run_ros_graph(
             log_dir / f"{COLLECTOR_NODE}.log",
             stdout_pipe=True,
         )
-        for n in GRAPH_NODES:
+        for n in nodes:
             children[n] = supervisor.Child(
                 n, _executable(*NODE_EXECUTABLES[n]) + node_args[n], log_dir / f"{n}.log"
             )
@@ -446,7 +485,7 @@ def run_ros_graph(
 
         bar = tqdm(
             total=round(task.t_end, 6),
-            desc=f"{plant_model}/{controller} (ros{', composed' if composed else ''})",
+            desc=f"{plant_model}/{run_name} (ros{', composed' if composed else ''})",
             unit="s",
             leave=False,
             mininterval=0.5,
@@ -529,7 +568,7 @@ def run_ros_graph(
             graph = [c for n, c in children.items() if n != RECORDER_NODE]
             expected = (
                 recorded_counts(
-                    timing_mode, task.n_steps, namespace, plant_marker_every(files, ov)
+                    timing_mode, task.n_steps, namespace, plant_marker_every(files, ov), grip
                 )
                 if record
                 else {}

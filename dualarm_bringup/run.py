@@ -280,6 +280,7 @@ def run_one(
         progress=not args.no_progress,
         namespace=args.namespace,
         load_series=False,  # the collector streamed it to the run directory: metrics from the file
+        run_name=controller + (GRIP_SUFFIX if grip else ""),
     )
 
 
@@ -331,11 +332,12 @@ def main(argv=None) -> int:
         plants = list(PLANT_GROUPS.get(args.plant, (args.plant,)))
         controllers = list(CONTROLLER_TYPES) if args.controller == "both" else [args.controller]
         comps = {}
-        if args.grip != "off" and args.engine != "inprocess":
+        if args.grip != "off" and (args.engine == "hardware" or args.timing != "lockstep"):
             raise ValueError(
-                "--grip on|both needs --engine inprocess for now: the grip controller's node "
-                "waits for the tip wrench topics of the plant (docs/controller.md, "
-                '"Grip-force control")'
+                f"--grip {args.grip}: grip-force control runs in the in-process engine and in "
+                "the lockstep ROS graph only (the plant waits for the grip torques like for "
+                "every other torque; docs/interfaces.md, grip/torques), not with "
+                + ("--engine hardware" if args.engine == "hardware" else "--timing realtime")
             )
         for plant in plants:
             for c in controllers:

@@ -12,7 +12,7 @@ import csv
 import itertools
 import json
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -78,13 +78,13 @@ class CsvRowSink:
     memory stays flat however long the run. Written to ``<path>.part`` and renamed to ``path`` by
     :meth:`close` (``complete=True``), so an interrupted run leaves no CSV that looks complete."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, columns: Sequence[str] = COLUMNS):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.part = self.path.with_name(self.path.name + ".part")
         self._fh = self.part.open("w", newline="")
         self._w = csv.writer(self._fh)
-        self._w.writerow(COLUMNS)
+        self._w.writerow(columns)
         self.rows = 0
 
     def write(self, row) -> None:
@@ -103,10 +103,19 @@ class CsvRowSink:
 class TimeSeriesBuilder:
     """Collects rows k = 0..N; :meth:`add_row` derives tips and the load reference from the
     inputs. With a ``sink`` (:class:`CsvRowSink`) each row goes to it at once and nothing is kept
-    (:meth:`finish` then returns None)."""
+    (:meth:`finish` then returns None). ``grip``: rows also carry :data:`GRIP_COLUMNS`
+    (:meth:`add_row`'s ``grip``)."""
 
-    def __init__(self, robot: RobotParams, task: TaskParams, sink: CsvRowSink | None = None):
+    def __init__(
+        self,
+        robot: RobotParams,
+        task: TaskParams,
+        sink: CsvRowSink | None = None,
+        grip: bool = False,
+    ):
         self.robot, self.task = robot, task
+        self.grip = grip
+        self.columns = COLUMNS + (GRIP_COLUMNS if grip else ())
         self._load_ref = LoadReference(task)
         self._rows: list[list[float]] = []
         self.sink = sink
@@ -137,11 +146,16 @@ class TimeSeriesBuilder:
         Fs1z=0.0,
         Fs2z=0.0,
         load_z=0.0,
+        grip=None,
     ) -> None:
         """Append row k. Arrays are (4,) in joint order (rad, rad/s, N m); forces N; lengths m
-        (``Fs1z``, ``Fs2z``: out-of-plane friction on the load, ``load_z``: its height)."""
+        (``Fs1z``, ``Fs2z``: out-of-plane friction on the load, ``load_z``: its height).
+        ``grip``: the :data:`GRIP_COLUMNS` values of the row (8,), required exactly when the
+        builder was made with ``grip=True``."""
         if k != self._n:
             raise ValueError(f"row {k} added out of order (expected row {self._n})")
+        if (grip is not None) != self.grip:
+            raise ValueError(f"row {k}: grip values {'given' if grip is not None else 'missing'}")
         t = k * self.task.dt
         q = np.asarray(q, dtype=float)
         q_ref = np.asarray(q_ref, dtype=float)
@@ -178,6 +192,10 @@ class TimeSeriesBuilder:
                 float(load_z),
             ]
         )
+        if grip is not None:
+            if len(grip) != len(GRIP_COLUMNS):
+                raise ValueError(f"row {k}: {len(grip)} grip values for {len(GRIP_COLUMNS)}")
+            row.extend(float(x) for x in grip)
         self._n += 1
         if self.sink is not None:
             self.sink.write(row)
@@ -191,8 +209,9 @@ class TimeSeriesBuilder:
         """The series as {column: (n_rows,) array} (None when the rows went to a sink)."""
         if self.sink is not None:
             return None
-        data = np.array(self._rows, dtype=float).reshape(len(self._rows), len(COLUMNS))
-        return {c: data[:, i].copy() for i, c in enumerate(COLUMNS)}
+        cols = self.columns
+        data = np.array(self._rows, dtype=float).reshape(len(self._rows), len(cols))
+        return {c: data[:, i].copy() for i, c in enumerate(cols)}
 
 
 def write_csv(series: Mapping[str, np.ndarray], path: str | Path) -> Path:

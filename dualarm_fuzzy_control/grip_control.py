@@ -45,8 +45,9 @@ from typing import NamedTuple
 import numpy as np
 
 from dualarm_model.kinematics import jacobian
-from dualarm_model.load_reference import min_grip_forces
+from dualarm_model.load_reference import LoadReference, min_grip_forces
 from dualarm_msgs_util.robot import RobotParams, TaskParams
+from dualarm_msgs_util.timing import step_time
 
 from .fuzzy import FuzzySystem
 from .params import GripParams
@@ -167,7 +168,13 @@ class GripController:
         # estimate starts with the next one.
         self._k_noise = self.k_grasp + 1
         self._a_min = dt / p.noise_time_constant
+        self._load_ref = LoadReference(task)
         self.reset()
+
+    def load_acc(self, k: int) -> np.ndarray:
+        """The load's reference acceleration (2,) m/s^2 at t_k (Eqs. 29-30, a function of time
+        only): what the engine and the node both pass to :meth:`step`."""
+        return self._load_ref.acceleration(step_time(k, self.task.dt))
 
     def reset(self) -> None:
         self._pi_sq.reset()

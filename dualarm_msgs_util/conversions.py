@@ -385,9 +385,14 @@ def parse_labelled_raw(buf) -> tuple[str, np.ndarray]:
 
 
 def check_labelled(
-    lab: str, data: np.ndarray, fields: Sequence[str], allow_inf: Sequence[str] = ()
+    lab: str,
+    data: np.ndarray,
+    fields: Sequence[str],
+    allow_inf: Sequence[str] = (),
+    allow_nan: Sequence[str] = (),
 ) -> np.ndarray:
-    """The checks of :func:`read_labelled` on already decoded label and data."""
+    """The checks of :func:`read_labelled` on already decoded label and data; ``allow_nan`` names
+    fields where NaN means "not measured" (the grip terms before the grasp)."""
     if lab != label(fields):
         raise MessageError("layout", f"layout {lab!r} != expected {label(fields)!r}")
     if len(data) != len(fields):
@@ -395,6 +400,8 @@ def check_labelled(
     bad = ~np.isfinite(data)
     if bad.any():
         for i in np.flatnonzero(bad):
+            if math.isnan(data[i]) and fields[i] in allow_nan:
+                continue
             if fields[i] not in allow_inf or math.isnan(data[i]):
                 raise MessageError("non_finite", f"{fields[i]} = {data[i]!r} is not finite")
     return data

@@ -37,6 +37,19 @@ INTERACTION_FIELDS = (
     "load_z_m",
 )
 
+#: /grip/terms: what the grip-force controller's torques of step k came from (N): the squeeze the
+#: friction cones need (F_req), its target (F_des), the squeeze and shear it sensed (NaN before the
+#: grasp) and the internal force pair it commanded (f, s).
+GRIP_TERMS_FIELDS = (
+    "stamp_s",
+    "squeeze_req_N",
+    "squeeze_des_N",
+    "squeeze_sensed_N",
+    "shear_sensed_N",
+    "squeeze_cmd_N",
+    "shear_cmd_N",
+)
+
 #: /effort_controller/commands: JointGroupEffortController input, joint order (N m).
 EFFORT_COMMAND_FIELDS = tuple(JOINT_NAMES)
 
@@ -44,6 +57,7 @@ LAYOUTS = {
     "terms": TERMS_FIELDS,
     "disturbance": DISTURBANCE_FIELDS,
     "interaction": INTERACTION_FIELDS,
+    "grip_terms": GRIP_TERMS_FIELDS,
     "effort_commands": EFFORT_COMMAND_FIELDS,
 }
 

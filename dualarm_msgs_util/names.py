@@ -57,8 +57,15 @@ EFFORT_COMMANDS_TOPIC = "effort_controller/commands"
 ARM1_TIP_WRENCH_TOPIC = "arm1/tip_wrench"
 ARM2_TIP_WRENCH_TOPIC = "arm2/tip_wrench"
 TIP_WRENCH_TOPICS = (ARM1_TIP_WRENCH_TOPIC, ARM2_TIP_WRENCH_TOPIC)
+#: ``header.frame_id`` of each tip's wrench (docs/interfaces.md, ``arm<i>/tip_wrench``).
+TIP_FRAMES = ("arm1_tip", "arm2_tip")
 #: The robot as visualization_msgs/MarkerArray in frame ``world`` (plant; Foxglove, RViz).
 MARKERS_TOPIC = "visualization/markers"
+#: The grip-force controller's internal-force torques (sensor_msgs/JointState effort, N m), which
+#: the plant adds to the joint commands when its ``grip_torques_enabled`` is set.
+GRIP_TORQUES_TOPIC = "grip/torques"
+#: What the grip torques came from (labelled vector, layouts.GRIP_TERMS_FIELDS).
+GRIP_TERMS_TOPIC = "grip/terms"
 
 
 def command_topic(joint: str) -> str:

@@ -295,6 +295,14 @@ _NODE_ONLY = (
         min=0.0,
     ),
     ParamSpec(
+        "grip_torques_enabled",
+        "bool",
+        False,
+        "lockstep: also wait for grip/torques stamped t_k (the grip-force controller's "
+        "internal-force torques, N m) and add them to the four joint commands (dualarm-run --grip "
+        "on); false: no grip-force loop",
+    ),
+    ParamSpec(
         "match_timeout_s",
         "double",
         5.0,

@@ -8,13 +8,15 @@ contact forces), the tip force/torque sensors ``arm1/tip_wrench`` and ``arm2/tip
 s_k, stamp t_k: the load's force on each tip over the period that ended at t_k,
 ``dualarm_sim.sensing``), ``/plant/events`` and ``visualization/markers`` (the scene of
 ``dualarm_model.scene`` every ``marker_period_s`` of sim time); subscribes to the four
-``/fuzzy/<joint>/command`` and ``/disturbance/torques``. All numerics are the core
-:class:`~dualarm_sim.plant.Plant`'s.
+``/fuzzy/<joint>/command`` and ``/disturbance/torques`` and, with ``grip_torques_enabled``,
+``grip/torques`` (the grip-force controller's torques, added to the commands). All numerics are
+the core :class:`~dualarm_sim.plant.Plant`'s.
 
 Timing (parameter ``timing_mode``, docs/interfaces.md):
 
 * ``lockstep``: the plant owns sim time. For k = 0..N it publishes s_k, waits for the four commands
-  and the disturbance *stamped t_k*, computes the interaction, and (k < N) integrates one period.
+  and the disturbance (and the grip torques) *stamped t_k*, computes the interaction, and (k < N)
+  integrates one period with u_k + g_k.
   Exactly "One control step" of docs/architecture.md, so the result equals the in-process engine
   bit for bit. Missing answers: the state is published again after ``resend_after_s`` (answers are
   idempotent by stamp), and after ``lockstep_timeout_s`` the run ends with an error naming them.
@@ -58,6 +60,8 @@ from dualarm_msgs_util.names import (
     CLOCK_TOPIC,
     DISTURBANCE_TORQUES_TOPIC,
     EVENTS_TOPIC,
+    GRIP_NODE,
+    GRIP_TORQUES_TOPIC,
     INTERACTION_TOPIC,
     JOINT_NAMES,
     JOINT_STATES_TOPIC,
@@ -66,6 +70,7 @@ from dualarm_msgs_util.names import (
     START_TOPIC,
     command_topic,
 )
+from dualarm_msgs_util.params import ParamError
 from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, EVENTS_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_RUN_FAILED, GraphNode, main_for
@@ -102,6 +107,12 @@ class PlantNode(GraphNode):
         self.period_s = self.dt / v["real_time_factor"]  # realtime: wall period of a step
         self.match_timeout_s = v["match_timeout_s"]
         self.clock_every = max(1, int(round(v["clock_period_s"] / self.dt)))
+        self.grip = bool(v["grip_torques_enabled"])
+        if self.grip and self.mode != "lockstep":
+            raise ParamError(
+                f"{self.get_name()}.grip_torques_enabled = true: needs timing_mode lockstep "
+                f"(timing_mode = {self.mode!r})"
+            )
 
         self._js = JointStateCodec(JOINT_NAMES)
         self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
@@ -136,6 +147,12 @@ class PlantNode(GraphNode):
                 JointState, DISTURBANCE_TORQUES_TOPIC, self._on_disturbance, DATA_QOS, raw=True
             )
         )
+        if self.grip:
+            self.subs.append(
+                self.create_subscription(
+                    JointState, GRIP_TORQUES_TOPIC, self._on_grip, DATA_QOS, raw=True
+                )
+            )
         self.create_subscription(Empty, START_TOPIC, self._on_start, START_QOS)
 
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -148,6 +165,7 @@ class PlantNode(GraphNode):
         # lockstep
         self._u = [None] * 4
         self._d = None
+        self._g = None  # grip torques of step k (grip_torques_enabled)
         self._step_t0 = 0.0
         self._last_send = 0.0
         self._loop_t0 = 0.0
@@ -347,6 +365,16 @@ class PlantNode(GraphNode):
         self._d = effort
         self._try_step()
 
+    def _on_grip(self, msg: JointState) -> None:
+        got = self._check(GRIP_TORQUES_TOPIC, msg, self._js)
+        if got is None:
+            return
+        k, effort = got
+        if not self._accept(GRIP_TORQUES_TOPIC, k, self._g):
+            return
+        self._g = effort
+        self._try_step()
+
     def _accept(self, topic: str, k: int, current) -> bool:
         """Lockstep: is an answer stamped step k the one the plant waits for?"""
         if self.k is None or self.finished or k < self.k:
@@ -368,10 +396,15 @@ class PlantNode(GraphNode):
     def _try_step(self) -> None:
         if self._d is None or any(u is None for u in self._u):
             return
+        if self.grip and self._g is None:
+            return
         u = np.array(self._u)
+        if self.grip:
+            u = u + self._g  # the in-process engine's tau_c = u + g.tau, the same bits
         d = self._d
         self._u = [None] * 4
         self._d = None
+        self._g = None
         self._advance(u, d)
 
     def _advance(self, u: np.ndarray, d: np.ndarray) -> None:
@@ -398,6 +431,8 @@ class PlantNode(GraphNode):
         ]
         if self._d is None:
             out.append(f"{DISTURBANCE_TORQUES_TOPIC} (disturbance)")
+        if self.grip and self._g is None:
+            out.append(f"{GRIP_TORQUES_TOPIC} ({GRIP_NODE})")
         return out
 
     def _lockstep_watch(self) -> None:
@@ -433,6 +468,9 @@ class PlantNode(GraphNode):
         self.stats["resends"] += 1
         s = self.plant.state
         self.pub_js.publish(self._js.encode(stamp_ns(self.k, self.dt), s.q, s.dq, self.applied))
+        if self.grip:  # the grip controller answers s_k only with its wrenches
+            for i in (0, 1):
+                self.pub_wrench[i].publish(self._wrench_msgs[i])
         self._last_send = time.monotonic()
 
     # -- realtime

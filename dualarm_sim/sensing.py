@@ -19,10 +19,9 @@ import math
 
 import numpy as np
 
-__all__ = ["TIP_FRAMES", "TipWrenchSensor", "sensor_to_world", "world_to_sensor"]
+from dualarm_msgs_util.names import TIP_FRAMES  # frame_id of the sensor of arm 1 and arm 2
 
-#: frame_id of the sensor of arm 1 and arm 2.
-TIP_FRAMES = ("arm1_tip", "arm2_tip")
+__all__ = ["TIP_FRAMES", "TipWrenchSensor", "sensor_to_world", "world_to_sensor"]
 
 
 def _rot(theta: float) -> np.ndarray:

@@ -11,6 +11,7 @@
   <exec_depend>dualarm_msgs_util</exec_depend>
   <exec_depend>dualarm_model</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -51,6 +51,7 @@ def make_payload(spec: Spec, rid: str, values: dict[str, Any], shipped=None) -> 
         "plant": spec.plant,
         "controller": spec.controller,
         "t_end": spec.t_end,
+        "grip": spec.grip,
     }
 
 
@@ -77,7 +78,8 @@ def spec_fingerprint(spec: Spec, pl: Sequence[dict]) -> str:
                     p["plant"],
                     p["controller"],
                     p["t_end"],
-                ],
+                ]
+                + ([True] if p.get("grip") else []),  # so that grip-off fingerprints stay
                 sort_keys=True,
                 default=str,
             ).encode()
@@ -103,6 +105,8 @@ def rerun_command(spec: Spec, params_file: Path) -> str:
     parts += ["--params", str(params_file)]
     if spec.t_end is not None:
         parts += ["--t-end", repr(spec.t_end)]
+    if spec.grip:
+        parts += ["--grip", "on"]
     return " ".join(parts)
 
 
@@ -127,6 +131,7 @@ def prepare_out(spec: Spec, out: Path, pl: Sequence[dict]) -> None:
             "axis_kinds": {a.key: a.kind for a in spec.axes},
             "plant": spec.plant,
             "controller": spec.controller,
+            "grip": spec.grip,
             "scenario": spec.scenario,
             "spec_text": spec.path.read_text(),
         }

@@ -38,6 +38,11 @@ METRIC_COLUMNS = (
     "max_sign_reversal_fraction",  # max of torque_sign_reversal_fraction
     "limit_cycle",  # the limit-cycle flag
     "max_grasp_mismatch_m",
+    "load_drop_m",  # the load's sag below its first grasped height (mujoco; 0 in planar models)
+    # grip-force control (base.grip on; empty otherwise), dualarm_bringup.metrics.grip_metrics:
+    "squeeze_rel_rms_error",  # RMS of (squeeze - F_des) / F_des from t_grasp + 0.3 s
+    "shear_rms_N",  # RMS of the internal shear from t_grasp + 0.3 s
+    "max_abs_grip_torque_N_m",
 )
 
 
@@ -49,6 +54,7 @@ def flat_metrics(series: Mapping[str, np.ndarray], events, task) -> dict[str, An
     m = run_metrics(series, events, task)
     e = np.column_stack([series[c] for c in joint_columns("e")])
     releases = [ev for ev in events if ev.get("kind") == "release"]
+    grip = m.get("grip") or {}
 
     def mx(vals):
         vals = [v for v in vals if v is not None]
@@ -74,6 +80,10 @@ def flat_metrics(series: Mapping[str, np.ndarray], events, task) -> dict[str, An
         "max_sign_reversal_fraction": mx(m["torque_sign_reversal_fraction"]),
         "limit_cycle": bool(m["limit_cycle"]),
         "max_grasp_mismatch_m": float(m["max_grasp_mismatch_m"]),
+        "load_drop_m": float(m.get("load_drop_m", 0.0)),
+        "squeeze_rel_rms_error": grip.get("squeeze_rel_rms_error"),
+        "shear_rms_N": grip.get("shear_rms_N"),
+        "max_abs_grip_torque_N_m": mx(grip.get("max_abs_grip_torque_Nm") or []),
     }
 
 
@@ -81,7 +91,7 @@ def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
     """Run one sweep run in this process. Never raises for a failing run: the row has its error.
 
     payload: {"run_id", "values" {axis: value}, "params_text" (the run's params file), "scenario",
-    "extra_files" [(name, text)], "plant", "controller", "t_end"}.
+    "extra_files" [(name, text)], "plant", "controller", "t_end", "grip" (bool, optional)}.
     """
     from dualarm_msgs_util.params import check_files
     from dualarm_msgs_util.param_files import default_param_files
@@ -109,9 +119,13 @@ def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
             own.write_text(payload["params_text"])
             files = default_param_files(scenario) + extra + [own]
             check_files(files, graph_schemas())
+            grip = bool(payload.get("grip", False))
             comp = Components.from_files(
                 files,
-                node_overrides(payload["plant"], payload["controller"], payload.get("t_end")),
+                node_overrides(
+                    payload["plant"], payload["controller"], payload.get("t_end"), grip=grip
+                ),
+                grip=grip,
             )
             res = run_inprocess(comp)  # checks the trajectory first (TrajectoryError)
         row.update(flat_metrics(res.series, res.events, comp.task))

@@ -10,6 +10,7 @@ A spec::
       params: []               # extra params files after the defaults (relative to the spec)
       overrides: {}            # {"node.param": value} applied to every run
       t_end_s: 4.0             # optional, as dualarm-run --t-end
+      grip: off                # optional, as dualarm-run --grip on|off (grip-force control)
     samples: 200               # random sampling; none: a full grid (every axis 'values')
     seed: 1
     axes:                      # "node.param" ("/**" for shared values); one distribution each
@@ -40,7 +41,7 @@ from dualarm_msgs_util.names import CONTROLLER_TYPES, PLANT_MODELS
 from dualarm_msgs_util.params import WILDCARD, ParamError, check_value, yaml_text
 
 DISTRIBUTIONS = ("uniform", "loguniform", "integers", "values")
-BASE_KEYS = ("scenario", "plant", "controller", "params", "overrides", "t_end_s")
+BASE_KEYS = ("scenario", "plant", "controller", "params", "overrides", "t_end_s", "grip")
 TOP_KEYS = ("base", "samples", "seed", "axes")
 #: Parameters a sweep may not vary: the base's plant and controller options set them for every run.
 RESERVED = {"model": "base.plant", "controller_type": "base.controller"}
@@ -79,6 +80,8 @@ class Spec:
     seed: int
     axes: list[Axis]
     raw: dict = field(default_factory=dict)
+    #: grip-force control on (``base.grip``)
+    grip: bool = False
 
     @property
     def grid(self) -> bool:
@@ -184,6 +187,13 @@ def load_spec(path: str | Path, schemas: Mapping | None = None, optimize: bool =
         isinstance(t_end, bool) or not isinstance(t_end, (int, float)) or t_end <= 0
     ):
         fail("base.t_end_s", t_end, "expected a number of seconds > 0")
+    grip = base.get("grip", False)
+    if isinstance(grip, str) and grip in ("on", "off"):
+        grip = grip == "on"
+    if not isinstance(grip, bool):
+        fail("base.grip", grip, "expected on or off")
+    if grip and plant == "paper":
+        fail("base.grip", "on", "the paper model prescribes its forces: no grip-force control")
     overrides = base.get("overrides") or {}
     if not isinstance(overrides, Mapping):
         fail("base.overrides", overrides, 'expected a mapping {"node.param": value}')
@@ -307,6 +317,7 @@ def load_spec(path: str | Path, schemas: Mapping | None = None, optimize: bool =
         seed=seed,
         axes=axes,
         raw=dict(doc),
+        grip=grip,
     )
     _check_base_files(spec, schemas)
     return spec

@@ -37,6 +37,7 @@ EXECUTABLES = (
     ("dualarm_sim", "disturbance_node", "disturbance"),
     ("dualarm_trajectory", "trajectory_node", "trajectory"),
     ("dualarm_fuzzy_control", "fuzzy_controller_node", "arm1_joint1_controller"),
+    ("dualarm_fuzzy_control", "grip_controller_node", "grip_controller"),
     ("dualarm_hardware", "effort_bridge_node", "effort_bridge"),
     ("dualarm_hardware", "stamp_relay_node", "stamp_relay"),
 )

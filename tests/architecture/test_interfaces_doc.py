@@ -247,6 +247,7 @@ FILE_NODE = {
     "trajectory_node.py": "trajectory",
     "disturbance_node.py": "disturbance",
     "fuzzy_controller_node.py": "controller",
+    "grip_controller_node.py": "grip_controller",
     "effort_bridge_node.py": "effort_bridge",
     "stamp_relay_node.py": "stamp_relay",
     "collector.py": "collector",
@@ -381,6 +382,7 @@ LABELLED = {
     names.DISTURBANCE_COMPONENTS_TOPIC: layouts.DISTURBANCE_FIELDS,
     names.INTERACTION_TOPIC: layouts.INTERACTION_FIELDS,
     names.EFFORT_COMMANDS_TOPIC: layouts.EFFORT_COMMAND_FIELDS,
+    names.GRIP_TERMS_TOPIC: layouts.GRIP_TERMS_FIELDS,
 }
 
 

@@ -87,16 +87,23 @@ def test_paper_model_runs_without_grip_control():
     assert grip_variants("off", "closed_chain") == [False]
 
 
-def test_ros_engine_refuses_grip_for_now(tmp_path):
+@pytest.mark.parametrize(
+    "extra, where",
+    [(["--engine", "ros", "--timing", "realtime"], "--timing realtime"),
+     (["--engine", "hardware"], "--engine hardware")],
+)
+def test_grip_outside_lockstep_is_refused_before_anything_starts(tmp_path, extra, where):
     exe = Path(sys.executable).parent / "dualarm-run"
+    out = tmp_path / "out"
     r = subprocess.run(
-        [str(exe), "--engine", "ros", "--grip", "on", "--out", str(tmp_path), "--no-progress"],
+        [str(exe), *extra, "--grip", "on", "--out", str(out), "--no-progress"],
         capture_output=True,
         text=True,
         timeout=120,
     )
-    assert r.returncode == 2
-    assert "--grip on|both needs --engine inprocess" in r.stderr
+    assert r.returncode == 2, r.stderr
+    assert "--grip on" in r.stderr and where in r.stderr
+    assert not out.exists()
 
 
 def test_grip_figure_and_report(held, tmp_path):
