@@ -89,8 +89,10 @@ def test_paper_model_runs_without_grip_control():
 
 @pytest.mark.parametrize(
     "extra, where",
-    [(["--engine", "ros", "--timing", "realtime"], "--timing realtime"),
-     (["--engine", "hardware"], "--engine hardware")],
+    [
+        (["--engine", "ros", "--timing", "realtime"], "--timing realtime"),
+        (["--engine", "hardware"], "--engine hardware"),
+    ],
 )
 def test_grip_outside_lockstep_is_refused_before_anything_starts(tmp_path, extra, where):
     exe = Path(sys.executable).parent / "dualarm-run"
