@@ -18,16 +18,14 @@ $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* a
 venv: $(STAMP)
 
 # The main job: the paper scenario through the ROS graph (separate processes, lockstep) for both
-# controllers on every plant model (paper, closed_chain, mujoco), recorded (MCAP bags) and
-# reported, then the control surfaces. $(OUT) is overwritten on purpose (--overwrite: an earlier
-# run there is cleared first; a run directory is otherwise never reused).
-# Then the closed chain and mujoco with grip-force control off and on (in-process, at the
-# 1 kHz tuning).
+# controllers on every plant model (paper, closed_chain, mujoco), and on closed_chain and mujoco
+# each also with grip-force control (runs pd_grip, pi_pd_grip; the paper model prescribes its
+# forces), recorded (MCAP bags) and reported (figures, an animation per run), then the control
+# surfaces. $(OUT) is overwritten on purpose (--overwrite: an earlier run there is cleared first;
+# a run directory is otherwise never reused).
 run: $(STAMP)
-	$(BIN)/dualarm-run --engine ros --controller both --plant all --out $(OUT) --overwrite
+	$(BIN)/dualarm-run --engine ros --controller both --plant all --grip both --out $(OUT) --overwrite
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
-	$(BIN)/dualarm-run --engine inprocess --scenario paper_1khz --controller pi_pd --plant closed_chain --grip both --out $(OUT)/grip/closed_chain
-	$(BIN)/dualarm-run --engine inprocess --scenario paper_1khz --controller pi_pd --plant mujoco --grip both --out $(OUT)/grip/mujoco
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -22,7 +22,12 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from dualarm_msgs_util.names import JOINT_NAMES  # noqa: E402
 from dualarm_msgs_util.robot import RobotParams  # noqa: E402
 
-LABEL = {"pi_pd": "PI+PD fuzzy", "pd": "PD fuzzy only"}
+LABEL = {
+    "pi_pd": "PI+PD fuzzy",
+    "pd": "PD fuzzy only",
+    "pi_pd_grip": "PI+PD fuzzy with grip-force control",
+    "pd_grip": "PD fuzzy only with grip-force control",
+}
 COLOR = {"pi_pd": "tab:blue", "pd": "tab:red"}
 STYLE = {"pi_pd": "-", "pd": "--"}
 REF = dict(color="black", ls=":", lw=1.4)

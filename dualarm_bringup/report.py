@@ -29,7 +29,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 
 from .animation import FPS, FRAME_PERIOD_S, Animation, write_animation
 from .figures import FIGURES, LABEL, save_all
-from .grip_figures import GRIP_CAPTION, save_grip_figure
+from .grip_figures import GRIP_CAPTION, GRIP_SUFFIX, save_grip_figure
 from .metrics import run_metrics
 from .timeseries import COLUMNS, read_csv
 
@@ -426,19 +426,24 @@ def _limit_cycle_lines(metrics: Mapping) -> list[str]:
     ]
 
 
-def write_run_animation(run: RunData) -> Animation:
+def write_run_animation(run: RunData, controller: str | None = None) -> Animation:
     """``run.directory/animation.gif`` (and ``.mp4`` where ffmpeg exists) of the run's first
-    controller (PI+PD when it is there)."""
-    c = _controllers(run)[0]
+    controller (PI+PD when it is there); of ``controller``: ``animation_<controller>.gif``."""
+    c = controller or _controllers(run)[0]
     return write_animation(
         run.series[c],
         run.events[c],
         run.robot,
         run.task,
-        run.directory / ANIMATION,
+        run.directory / (animation_name(c) if controller else ANIMATION),
         title=f"{run.plant_model} plant model, {LABEL.get(c, c)} ({c})",
         slip_tolerance_N=run.slip_tolerance_N,
     )
+
+
+def animation_name(controller: str) -> str:
+    """File name of the animation of one more run of a directory (a grip-force run)."""
+    return f"animation_{controller}.gif"
 
 
 def _controllers(run: RunData) -> list[str]:
@@ -505,6 +510,16 @@ def write_run_report(run: RunData, animation: bool = True) -> Path:
             + "."
         )
         lines += ["", f"![animation of the {LABEL.get(c0, c0)} run]({ANIMATION})"]
+        # the grip-force runs: the same loop with the squeeze controlled, to compare side by side
+        for c in ctrls[1:]:
+            if not c.endswith(GRIP_SUFFIX):
+                continue
+            a = write_run_animation(run, c)
+            lines += [
+                "",
+                f"The {LABEL.get(c, c)} run ({a.frames} frames): "
+                f"![animation of the {LABEL.get(c, c)} run]({a.gif.name})",
+            ]
     lines += ["", "## Figures", ""]
     for name, path in figs.items():
         lines += [f"### {FIGURES[name]}", "", f"![{FIGURES[name]}](figures/{path.name})", ""]

@@ -7,7 +7,8 @@ RUN_DIR is a ``dualarm-run --plant all`` directory (``paper/figures``, ``closed_
 ``mujoco/figures``, ``<plant>/animation.gif``); each PNG lands in DEST_DIR as
 ``<plant>_<figure>.png``, each animation as ``<plant>_animation.gif``; and
 ``closed_chain_release_animation.gif``, a closed-chain PI+PD run with ``slip_policy: release``
-(the load let go at the slip), run in-process here.
+(the load let go at the slip), and ``<plant>_grip_animation.gif``, the closed-chain and MuJoCo
+PI+PD runs with grip-force control (``--grip on``), run in-process here.
 """
 
 from __future__ import annotations
@@ -61,6 +62,29 @@ def release_animation(dest: str | Path) -> Path:
     ).gif
 
 
+def grip_animation(dest: str | Path, plant: str) -> Path:
+    """``dest/<plant>_grip_animation.gif``: ``plant``, PI+PD, with grip-force control, in-process
+    (the default scenario, as the rest of the README's figures)."""
+    from dualarm_bringup.animation import write_animation
+    from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+    from dualarm_msgs_util.param_files import default_param_files
+
+    comp = Components.from_files(
+        default_param_files("paper"), node_overrides(plant, "pi_pd", None, grip=True), grip=True
+    )
+    res = run_inprocess(comp)
+    return write_animation(
+        res.series,
+        res.events,
+        comp.robot,
+        comp.task,
+        Path(dest) / f"{plant}_grip_animation.gif",
+        title=f"{plant} plant model, PI+PD fuzzy with grip-force control (pi_pd_grip)",
+        slip_tolerance_N=comp.plant_params.slip_tolerance_N,
+        mp4=False,
+    ).gif
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) != 2:
@@ -68,6 +92,7 @@ def main(argv=None) -> int:
         return 2
     try:
         files = copy_figures(*argv) + [release_animation(argv[1])]
+        files += [grip_animation(argv[1], p) for p in ("closed_chain", "mujoco")]
     except FileNotFoundError as exc:
         print(f"readme_figures: error: {exc}", file=sys.stderr)
         return 1

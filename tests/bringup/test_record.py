@@ -577,7 +577,7 @@ def test_select_topics():
     from dualarm_bringup.bag import graph_topics, select_topics
 
     allt = graph_topics()
-    assert len(allt) == 22 and len({t.name for t in allt}) == 22
+    assert len(allt) == 24 and len({t.name for t in allt}) == 24
     assert select_topics(None) == allt
     assert [t.name for t in select_topics(["/clock", "/x:std_msgs/msg/String"])] == [
         "/clock",
