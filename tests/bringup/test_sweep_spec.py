@@ -99,6 +99,14 @@ def test_bad_axis_exits_2_naming_key_and_value(tmp_path, capsys, axes, key, valu
             "base: {params: [missing.yaml]}\nsamples: 2\naxes: {plant.substeps: {values: [8]}}\n",
             "base.params[0]",
         ),
+        (
+            "base: {grip: maybe}\nsamples: 2\naxes: {plant.substeps: {values: [8]}}\n",
+            "base.grip = 'maybe'",
+        ),
+        (
+            "base: {plant: paper, grip: on}\nsamples: 2\naxes: {plant.substeps: {values: [8]}}\n",
+            "base.grip = 'on': the paper model prescribes its forces",
+        ),
     ],
 )
 def test_bad_spec_exits_2(tmp_path, capsys, text, needle):
@@ -182,3 +190,46 @@ def test_run_params_file_gives_each_node_the_values(tmp_path):
     assert robot["load_mass_kg"] == values["/**.load_mass_kg"]  # the axis wins over the override
     assert robot["friction_coefficient"] == values["/**.friction_coefficient"]
     assert not math.isnan(robot["load_mass_kg"])
+
+
+def test_a_grip_run_is_exactly_dualarm_run_with_grip_on(tmp_path):
+    """``base.grip: on``: a sweep run equals ``dualarm-run --grip on`` with its params file, every
+    metric column bit for bit (a short grasp: 0.3 s approach, 0.4 s held)."""
+    import json
+    import subprocess
+    import sys
+
+    from dualarm_bringup.sweep.cli import make_payload, rerun_command
+    from dualarm_bringup.sweep.runner import METRIC_COLUMNS, flat_metrics, run_payload
+    from dualarm_bringup.timeseries import read_csv
+    from dualarm_msgs_util.param_files import default_param_files
+    from dualarm_msgs_util.robot import TaskParams
+
+    spec_file = write(
+        tmp_path,
+        "base: {plant: closed_chain, grip: on, t_end_s: 0.7,\n"
+        "       overrides: {/**.t_grasp_s: 0.3, disturbance.elastic_onset_s: 0.4}}\n"
+        "samples: 1\nseed: 2\n"
+        "axes:\n  /**.load_mass_kg: {uniform: [0.5, 3.0]}\n"
+        "  plant.tip_wrench_noise_std_N: {uniform: [0.0, 1.0]}\n",
+    )
+    spec = load_spec(spec_file)
+    assert spec.grip
+    (values,) = design(spec)
+    row = run_payload(make_payload(spec, "r0000", values))
+    assert row["status"] == "ok", row.get("traceback")
+    assert row["shear_rms_N"] is not None and row["max_abs_grip_torque_N_m"] > 1.0
+    own = tmp_path / "r0000.yaml"
+    own.write_text(make_payload(spec, "r0000", values)["params_text"])
+    cmd = rerun_command(spec, own).split()
+    assert cmd[-2:] == ["--grip", "on"]
+    exe = Path(sys.executable).parent / cmd[0]
+    out = tmp_path / "run"
+    cmd = [str(exe), *cmd[1:], "--out", str(out), "--no-report", "--no-progress"]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    series = read_csv(out / "timeseries_pi_pd_grip.csv")
+    events = json.loads((out / "events_pi_pd_grip.json").read_text())
+    task = TaskParams.from_files(
+        default_param_files("paper"), overrides={"t_end_s": 0.7, "t_grasp_s": 0.3}
+    )
+    assert {m: row[m] for m in METRIC_COLUMNS} == flat_metrics(series, events, task)
