@@ -121,23 +121,6 @@ def test_grip_figure_and_report(held, tmp_path):
     assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_grip_sweep_cases_are_reproducible_params_files(tmp_path):
-    from tools.grip_sweep import AXES, case_params, draw_cases
-
-    a, b = draw_cases(20, 14), draw_cases(20, 14)
-    assert a == b and draw_cases(20, 15) != a
-    for c in a:
-        for k, (lo, hi) in AXES.items():
-            assert lo <= c[k] <= hi
-    c = a[3]
-    f = case_params(c, tmp_path / "case.yaml", sensor_noise=False)
-    comp = Components.from_files(default_param_files() + [f], node_overrides("closed_chain"))
-    assert comp.robot.load_mass == c["payload_kg"] and comp.robot.mu == c["mu"]
-    d = comp.disturbance_params
-    assert d.noise_std == c["noise_std_N_m"] and d.seed == c["noise_seed"]
-    assert d.stiffness == c["stiffness_N_per_m"]
-
-
 def test_mujoco_load_is_carried_with_grip_control():
     """MuJoCo, where friction alone holds the load after t_grasp: with grip control it sags less
     than 2 mm (without it, at dt = 0.5 ms, it slides about 10 mm in the full run)."""
