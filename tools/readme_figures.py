@@ -39,50 +39,46 @@ def copy_figures(run_dir: str | Path, dest: str | Path) -> list[Path]:
     return out
 
 
-def release_animation(dest: str | Path) -> Path:
-    """``dest/closed_chain_release_animation.gif``: the closed-chain model, PI+PD, with the plant
-    letting the load go at the first slip (``slip_policy: release``), in-process."""
+def _inprocess_animation(dest: Path, name: str, ov: dict, grip: bool, title: str) -> Path:
+    """``dest/<name>``: the animation of an in-process PI+PD run of the default scenario with
+    node overrides ``ov``."""
     from dualarm_bringup.animation import write_animation
-    from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+    from dualarm_bringup.engine import Components, run_inprocess
     from dualarm_msgs_util.param_files import default_param_files
 
-    ov = node_overrides("closed_chain", "pi_pd", None)
-    ov.setdefault("plant", {})["slip_policy"] = "release"
-    comp = Components.from_files(default_param_files("paper"), ov)
+    comp = Components.from_files(default_param_files("paper"), ov, grip=grip)
     res = run_inprocess(comp)
     return write_animation(
         res.series,
         res.events,
         comp.robot,
         comp.task,
-        Path(dest) / "closed_chain_release_animation.gif",
-        title="closed_chain plant model, PI+PD fuzzy (pi_pd), slip_policy release",
+        Path(dest) / name,
+        title=title,
         slip_tolerance_N=comp.plant_params.slip_tolerance_N,
         mp4=False,
     ).gif
+
+
+def release_animation(dest: str | Path) -> Path:
+    """``dest/closed_chain_release_animation.gif``: the closed-chain model, PI+PD, with the plant
+    letting the load go at the first slip (``slip_policy: release``), in-process."""
+    from dualarm_bringup.engine import node_overrides
+
+    ov = node_overrides("closed_chain", "pi_pd", None)
+    ov.setdefault("plant", {})["slip_policy"] = "release"
+    title = "closed_chain plant model, PI+PD fuzzy (pi_pd), slip_policy release"
+    return _inprocess_animation(Path(dest), "closed_chain_release_animation.gif", ov, False, title)
 
 
 def grip_animation(dest: str | Path, plant: str) -> Path:
     """``dest/<plant>_grip_animation.gif``: ``plant``, PI+PD, with grip-force control, in-process
     (the default scenario, as the rest of the README's figures)."""
-    from dualarm_bringup.animation import write_animation
-    from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-    from dualarm_msgs_util.param_files import default_param_files
+    from dualarm_bringup.engine import node_overrides
 
-    comp = Components.from_files(
-        default_param_files("paper"), node_overrides(plant, "pi_pd", None, grip=True), grip=True
-    )
-    res = run_inprocess(comp)
-    return write_animation(
-        res.series,
-        res.events,
-        comp.robot,
-        comp.task,
-        Path(dest) / f"{plant}_grip_animation.gif",
-        title=f"{plant} plant model, PI+PD fuzzy with grip-force control (pi_pd_grip)",
-        slip_tolerance_N=comp.plant_params.slip_tolerance_N,
-        mp4=False,
-    ).gif
+    ov = node_overrides(plant, "pi_pd", None, grip=True)
+    title = f"{plant} plant model, PI+PD fuzzy with grip-force control (pi_pd_grip)"
+    return _inprocess_animation(Path(dest), f"{plant}_grip_animation.gif", ov, True, title)
 
 
 def main(argv=None) -> int:

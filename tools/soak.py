@@ -1,6 +1,7 @@
 """``make soak``: memory of long runs (issue 11). Not a test.
 
-    python -m tools.soak [--t-end 600] [--modes composed,separate] [--out DIR] [--record]
+    python -m tools.soak [--t-end 600] [--modes composed,separate] [--scenario paper] [--out DIR]
+                         [--record]
 
 Runs ``dualarm-run`` (lockstep, paper plant, PI+PD, no report) for ``--t-end`` seconds of sim
 time per mode and samples the resident set size (``VmRSS`` of ``/proc/<pid>/status``) of
@@ -61,10 +62,19 @@ def children(pid: int) -> dict[int, str]:
     return out
 
 
-def soak(mode: str, t_end: float, out: Path, record: bool, domain: int | None = None) -> dict:
+def soak(
+    mode: str,
+    t_end: float,
+    out: Path,
+    record: bool,
+    domain: int | None = None,
+    scenario: str = "paper",
+) -> dict:
     run_dir = out / f"run_{mode}"
     cmd = [
         str(Path(sys.executable).parent / "dualarm-run"),
+        "--scenario",
+        scenario,
         "--plant",
         "paper",
         "--controller",
@@ -113,6 +123,7 @@ def soak(mode: str, t_end: float, out: Path, record: bool, domain: int | None = 
     out_text = p.stdout.read()
     result = {
         "mode": mode,
+        "scenario": scenario,
         "t_end_s": t_end,
         "exit_code": p.returncode,
         "record": record,
@@ -142,6 +153,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="soak", description=__doc__.split("\n\n")[0])
     ap.add_argument("--t-end", type=float, default=600.0, help="sim time per run (s)")
     ap.add_argument("--modes", default="composed,separate")
+    ap.add_argument(
+        "--scenario", default="paper", help="params/scenarios name (paper_1khz: half the steps)"
+    )
     ap.add_argument("--out", type=Path, default=Path("results/soak"))
     ap.add_argument("--record", action="store_true", help="record a bag too")
     ap.add_argument("--domain-id", type=int, default=None, help="default: a free one")
@@ -150,7 +164,7 @@ def main(argv=None) -> int:
     results = []
     for mode in args.modes.split(","):
         with tempfile.TemporaryDirectory() as tmp:
-            r = soak(mode, args.t_end, Path(tmp), args.record, args.domain_id)
+            r = soak(mode, args.t_end, Path(tmp), args.record, args.domain_id, args.scenario)
         results.append(r)
         print(f"{mode}: exit {r['exit_code']}, {r['wall_s']:.0f} s wall for {args.t_end:g} s sim")
         head = f"  {'process':<26} {'RSS at 60 s sim MiB':>20} {'peak after MiB':>15}"
