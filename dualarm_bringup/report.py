@@ -29,7 +29,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 
 from .animation import FPS, FRAME_PERIOD_S, Animation, write_animation
 from .figures import FIGURES, LABEL, save_all
-from .grip_figures import GRIP_CAPTION, GRIP_SUFFIX, save_grip_figure
+from .grip_figures import GRIP_CAPTION, save_grip_figure
 from .metrics import run_metrics
 from .timeseries import COLUMNS, read_csv
 
@@ -442,7 +442,7 @@ def write_run_animation(run: RunData, controller: str | None = None) -> Animatio
 
 
 def animation_name(controller: str) -> str:
-    """File name of the animation of one more run of a directory (a grip-force run)."""
+    """File name of the animation of a directory's other runs (``animation.gif``: the first)."""
     return f"animation_{controller}.gif"
 
 
@@ -510,10 +510,8 @@ def write_run_report(run: RunData, animation: bool = True) -> Path:
             + "."
         )
         lines += ["", f"![animation of the {LABEL.get(c0, c0)} run]({ANIMATION})"]
-        # the grip-force runs: the same loop with the squeeze controlled, to compare side by side
+        # every other run of the directory too (PD only, the grip-force runs), to compare
         for c in ctrls[1:]:
-            if not c.endswith(GRIP_SUFFIX):
-                continue
             a = write_run_animation(run, c)
             lines += [
                 "",

@@ -376,8 +376,15 @@ def check_table_matches(report: Path, doc: dict, controllers) -> int:
 
 def check_figures(d: Path, report: Path):
     _, images, _ = parse_report(report)
-    images = [i for i in images if i != "animation.gif"]
+    anims = [i for i in images if i.startswith("animation")]
+    images = [i for i in images if not i.startswith("animation")]
     assert [Path(i).stem for i in images] == list(FIG_NAMES)
+    # an animation of every run: the first's animation.gif, animation_<run>.gif of the others
+    runs = sorted(p.stem[len("timeseries_") :] for p in d.glob("timeseries_*.csv"))
+    runs = runs or sorted(p.name for p in (d / "bag").iterdir())  # a report from bags only
+    assert anims[0] == "animation.gif" and len(anims) == len(runs) == len(set(anims))
+    for a in anims[1:]:
+        assert a[len("animation_") : -len(".gif")] in runs and (d / a).stat().st_size > 0
     for i in images:
         assert not Path(i).is_absolute()
         w, h = png_size(report.parent / i)
