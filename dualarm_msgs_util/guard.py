@@ -18,7 +18,8 @@ which nodes of the graph publish it (the orchestrator's graph file, :data:`GRAPH
    writer that matched and left between two checks), or a refused message makes
    :meth:`PublisherGuard.check` look at the endpoint GIDs and fail the node, naming the foreign
    node, its GID and the topic. A writer gone before discovery could name it still fails the run
-   (after :data:`NAME_WAIT_S`).
+   (after :data:`NAME_WAIT_S`); one still matched but not named fails it after
+   :data:`UNNAMED_WAIT_S`.
 
 Without the graph file (a node started by hand, the hardware swap) there is no guard.
 """
@@ -33,7 +34,13 @@ from typing import Callable, Mapping, Sequence
 
 from .names import resolve
 
-__all__ = ["GRAPH_FILE_ENV", "NAME_WAIT_S", "PublisherGuard", "load_graph_publishers"]
+__all__ = [
+    "GRAPH_FILE_ENV",
+    "NAME_WAIT_S",
+    "UNNAMED_WAIT_S",
+    "PublisherGuard",
+    "load_graph_publishers",
+]
 
 #: Environment variable naming the JSON file {topic: [publisher node names]} of the run's graph.
 GRAPH_FILE_ENV = "DUALARM_GRAPH_FILE"
@@ -42,6 +49,11 @@ UNKNOWN_NAME = "_NODE_NAME_UNKNOWN_"
 #: Wall time (s) a refused message or an extra matched publisher may stay unnamed before the run
 # fails.
 NAME_WAIT_S = 1.0
+#: The same wait while the foreign writer is still matched (it has not left): on a loaded machine
+# rmw's graph can lag the match by more than a second (seen at a load of 10 on 2 cores: three
+# nodes failed "left before discovery could name it" with the intruder alive); the run still
+# fails well within the plant's lockstep timeout.
+UNNAMED_WAIT_S = 5.0
 
 
 def load_graph_publishers(path: str | Path | None = None) -> dict[str, list[str]] | None:
@@ -184,7 +196,8 @@ class PublisherGuard:
                 if g not in self.gids[topic]
             ]
             named = [f for f in foreign if f[2] != UNKNOWN_NAME]
-            if foreign and not named and now - self._suspect.setdefault(topic, now) < NAME_WAIT_S:
+            wait_s = UNNAMED_WAIT_S if extra else NAME_WAIT_S
+            if foreign and not named and now - self._suspect.setdefault(topic, now) < wait_s:
                 continue  # give discovery a moment to name it
             if foreign:
                 g, pns, name = (named or foreign)[0]
@@ -199,11 +212,15 @@ class PublisherGuard:
                 )
             if extra or topic in self._suspect:
                 t0 = self._suspect.setdefault(topic, now)
-                if now - t0 >= NAME_WAIT_S:
+                if now - t0 >= wait_s:
                     return self._fail(
                         f"a publisher that is not part of this run's graph on topic {topic} "
-                        f"({self.refused.get(topic, 0)} messages refused); it left before "
-                        "discovery could name it"
+                        f"({self.refused.get(topic, 0)} messages refused); "
+                        + (
+                            f"discovery did not name it within {wait_s:g} s"
+                            if extra
+                            else "it left before discovery could name it"
+                        )
                     )
             elif grew:
                 # Matched and gone between two checks, nothing refused: our own writer rematched

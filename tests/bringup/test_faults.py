@@ -406,9 +406,9 @@ def test_two_graphs_that_meet_on_a_domain_both_fail_naming_the_foreign_node(
 
 # ---- foreign publishers ---------------------------------------------------------------------
 
-# state_future runs in `make soak` only: in a fresh-clone suite its run was seen detecting the
-# intruder (the collector logged it) and then not ending within 120 s -- an open hang (issue 11).
-FAST_GARBAGE = ("cmd_now",)
+# One command and one state mode in `make test`, the rest in `make soak`. (state_future was out
+# for a while: a "hang" in a loaded suite that was the intruder, not the run -- see _garbage.)
+FAST_GARBAGE = ("cmd_now", "state_future")
 ALL_GARBAGE = ("cmd_now", "cmd_future", "cmd_past", "state_future", "state_far")
 
 
@@ -426,7 +426,13 @@ def _garbage(tmp_path, ros_env, ros_domain, procs, mode: str, composed: bool = F
     )
     procs.append(bad)
     code, err = run.wait(120)
-    bad.wait(60)
+    # The run is over: the intruder has nothing left to do, so stop it rather than wait for it.
+    # It may still be waiting for its first state -- the guards fail the run as soon as discovery
+    # shows its publisher, often before any state reached it, or the run ended before it joined
+    # -- and would wait its --timeout-s (120 s) for a graph that is gone (that wait, not the run,
+    # was the state_future "hang").
+    bad.kill()
+    bad.wait(5)
     topic = "/joint_states" if mode.startswith("state") else "/fuzzy/arm1_joint1/command"
     if code == 0:  # the run ended before the intruder got in: it must equal a clean run
         ref = _inprocess_csv(tmp_path, "pd", "1.0")
