@@ -3,8 +3,9 @@ well-formed messages that are not the graph's.
 
     python tests/intruder.py MODE [--count N] [--period-s S] [--t-end S] [--name NODE]
 
-It waits until the graph's first state (``/joint_states``) arrives, then publishes ``--count``
-messages ``--period-s`` apart, each stamped relative to the newest state k it has seen:
+It waits until the graph's first state (``/joint_states``) arrives, then creates its publisher and
+publishes ``--count`` messages ``--period-s`` apart, each stamped relative to the newest state k
+it has seen:
 
 * ``cmd_future``: 1000 N m on arm1_joint1's command topic, stamped k + 30;
 * ``cmd_past``:   the same, stamped max(k - 50, 0);
@@ -59,10 +60,12 @@ def main(argv=None) -> int:
         topic, names = command_topic(JOINT_NAMES[0]), [JOINT_NAMES[0]]
     else:
         topic, names = JOINT_STATES_TOPIC, list(JOINT_NAMES)
-    pub = node.create_publisher(JointState, topic, DATA_QOS)
     t0 = time.monotonic()
     while newest[0] < 0 and time.monotonic() - t0 < args.timeout_s:
         rclpy.spin_once(node, timeout_sec=0.05)
+    # The writer only once the graph runs: created earlier, the guards fail the run as soon as
+    # discovery shows it, before a single foreign message was sent (nothing would be tested).
+    pub = node.create_publisher(JointState, topic, DATA_QOS)
     sent = 0
     for _ in range(args.count):
         rclpy.spin_once(node, timeout_sec=0.0)

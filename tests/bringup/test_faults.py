@@ -384,7 +384,9 @@ def test_two_graphs_that_meet_on_a_domain_both_fail_naming_the_foreign_node(
     a = Run(
         procs,
         ros_env,
-        *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "1.0", "--no-record"),
+        # 4 s of sim time: graph a must still run when graph b's nodes come up (with 1 s, a
+        # loaded machine let a finish first, and neither run met the other)
+        *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "4.0", "--no-record"),
     )
     assert a.progressed.wait(60.0), "".join(a.err)[-2000:]
     with pytest.raises(GraphError) as exc:
