@@ -70,6 +70,9 @@ LINK_WIDTH_M = 0.04
 JOINT_DIAMETER_M = 0.07
 TIP_DIAMETER_M = 0.05
 PATH_WIDTH_M = 0.01
+#: Most points the load's path so far keeps (``SceneBuilder``): even, so that halving keeps the
+#: stride aligned; 1000 frames are 20 s of sim time at the default 50 Hz.
+MAX_PATH_POINTS = 1000
 #: ARROW scale: shaft diameter, head diameter, head length (m).
 ARROW_SCALE_M = (0.02, 0.04, 0.05)
 TEXT_HEIGHT_M = 0.06
@@ -82,7 +85,7 @@ NAMESPACES = {
     "load": 1,  # CUBE d1 x d1 x d1 at the load centre, coloured by friction state
     "contact_forces": 2,  # ARROW per tip (DELETE while there is no contact force)
     "load_reference": 1,  # LINE_STRIP: the load reference path (Eqs. 29-30) from t_grasp to t_end
-    "load_path": 1,  # LINE_STRIP: the load centre at every frame so far
+    "load_path": 1,  # LINE_STRIP: the load centre at every frame so far (at most MAX_PATH_POINTS)
     "status": 1,  # TEXT_VIEW_FACING above the load: sim time, friction margin, state
 }
 MARKERS_PER_FRAME = sum(NAMESPACES.values())
@@ -163,7 +166,10 @@ class SceneBuilder:
         slip_tolerance_N: the plant's slip tolerance (N). force_scale_m_per_N: arrow length per N.
 
     :meth:`frame` adds the load centre to the path so far: call it once per frame, in time order,
-    and :meth:`reset` before a new run.
+    and :meth:`reset` before a new run. The path keeps at most :data:`MAX_PATH_POINTS` points:
+    past that it keeps every other one and from then on every other frame (and so on), so a long
+    run's markers stay the same size and the whole path keeps its shape; the newest point is
+    always drawn.
     """
 
     bases: np.ndarray
@@ -174,6 +180,8 @@ class SceneBuilder:
     slip_tolerance_N: float = 1e-6
     force_scale_m_per_N: float = FORCE_SCALE_M_PER_N
     path: list = field(default_factory=list)
+    _stride: int = 1  # frames per stored path point
+    _frames: int = 0
 
     @classmethod
     def for_robot(cls, robot, task, slip_tolerance_N: float = 1e-6) -> "SceneBuilder":
@@ -194,6 +202,20 @@ class SceneBuilder:
 
     def reset(self) -> None:
         self.path.clear()
+        self._stride, self._frames = 1, 0
+
+    def _add_to_path(self, load: Point3) -> tuple[Point3, ...]:
+        """Store ``load`` (every ``_stride``-th frame) and return the path to draw."""
+        if self._frames % self._stride == 0:
+            self.path.append(load)
+            if len(self.path) > MAX_PATH_POINTS:
+                del self.path[1::2]
+                self._stride *= 2
+        self._frames += 1
+        path = tuple(self.path)
+        if path[-1] != load:
+            path += (load,)
+        return path if len(path) > 1 else (load, load)
 
     def force_arrows(self, tips, F1: float, F2: float, Fs1y: float, Fs2y: float) -> np.ndarray:
         """(2, 2, 2): per tip the arrow (tail, head) in m, head at the tip (module docstring)."""
@@ -219,7 +241,7 @@ class SceneBuilder:
         ``load_z`` (m): the load's height above the plane (the mujoco model's load can fall)."""
         geo = arm_points(self.bases, self.L, q)
         load = (float(load_pos[0]), float(load_pos[1]), float(load_z))
-        self.path.append(load)
+        path = self._add_to_path(load)
         state = friction_state(
             friction_margin, grasped, released, self.band_N, self.slip_tolerance_N
         )
@@ -288,7 +310,6 @@ class SceneBuilder:
                 color=REFERENCE_COLOR,
             )
         )
-        path = tuple(self.path) if len(self.path) > 1 else (load, load)
         out.append(
             Marker(
                 "load_path",

@@ -148,6 +148,29 @@ def test_the_path_so_far_grows_by_one_point_per_frame_and_resets():
     assert by_key(frame(b, load=(0.0, 0.0)))["load_path", 0].points == ((0.0, 0.0, 0.0),) * 2
 
 
+def test_a_long_runs_path_stays_bounded_keeps_its_shape_and_ends_at_the_load():
+    """Past MAX_PATH_POINTS frames the path is thinned (every other point, then every other
+    frame): a 10-minute run's markers stay the size of a 20 s one's (flat memory, issue 11)."""
+    from dualarm_model.scene import MAX_PATH_POINTS
+
+    b = SceneBuilder.for_robot(ROBOT, TASK)
+    n = 5 * MAX_PATH_POINTS + 7
+    xs = np.linspace(-0.3, 0.3, n)
+    for i, x in enumerate(xs):
+        path = by_key(frame(b, load=(float(x), 1.0 - x * x)))["load_path", 0].points
+        if i < MAX_PATH_POINTS:  # short runs: every frame, as before
+            assert len(path) == max(2, i + 1)
+    assert len(path) <= MAX_PATH_POINTS + 1
+    assert path[0] == (xs[0], 1.0 - xs[0] ** 2, 0.0)  # where it started
+    assert path[-1] == (xs[-1], 1.0 - xs[-1] ** 2, 0.0)  # the newest point is drawn
+    px = np.array([p[0] for p in path])
+    assert np.all(np.diff(px) > 0)  # in time order, no point twice
+    gaps = np.round(np.diff(px) / (xs[1] - xs[0]))  # frames between drawn points: one stride
+    assert gaps[:-1].max() == gaps[:-1].min() == 8 and gaps[-1] <= 8
+    for p in path:  # every drawn point is a frame's load centre
+        assert p[1] == pytest.approx(1.0 - p[0] ** 2, abs=1e-12)
+
+
 def test_the_reference_path_is_eqs_29_30_from_the_grasp_to_the_end():
     ref = by_key(frame(SceneBuilder.for_robot(ROBOT, TASK)))["load_reference", 0].points
     lr = LoadReference(TASK)
