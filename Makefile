@@ -31,11 +31,11 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 # The long fault-injection cases (every garbage mode, separate and composed), then the memory
-# benchmark: 10 min of sim time per mode, RSS growth of every process after the first minute
+# benchmark: 10 min of sim time per mode at dt = 1 ms, RSS growth of every process after the first minute
 # (not a test; writes results/soak/soak.json).
 soak: $(STAMP)
 	$(BIN)/python -m pytest -q -m soak
-	$(BIN)/python -m tools.soak --t-end 600 --out results/soak
+	$(BIN)/python -m tools.soak --t-end 600 --scenario paper_1khz --out results/soak
 
 surfaces: $(STAMP)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces

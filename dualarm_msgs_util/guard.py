@@ -92,10 +92,15 @@ class PublisherGuard:
         self._total: dict[str, int] = {}
         self._base_total: dict[str, int] = {}
         self._suspect: dict[str, float] = {}  # topic -> since when something foreign is unnamed
+        self._keys: dict[str, str] = {}
 
     def key(self, topic: str) -> str:
-        """``topic`` fully qualified in the node's namespace."""
-        return resolve(topic, self.node.get_namespace())
+        """``topic`` fully qualified in the node's namespace (memoized: :meth:`admit` asks once per
+        message, and resolving was 6 % of the composed lockstep loop in a py-spy profile)."""
+        k = self._keys.get(topic)
+        if k is None:
+            k = self._keys[topic] = resolve(topic, self.node.get_namespace())
+        return k
 
     def guards(self, topic: str) -> bool:
         return self.key(topic) in self.expected
