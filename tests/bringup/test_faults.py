@@ -24,6 +24,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dualarm_msgs_util import lifeline
@@ -307,6 +308,10 @@ def test_two_ctrl_c_shorten_the_stop_and_still_stop_everything_recorder_included
 
 
 def _inprocess_csv(tmp_path, controller: str, t_end: str) -> bytes:
+    return _inprocess_csv_path(tmp_path, controller, t_end).read_bytes()
+
+
+def _inprocess_csv_path(tmp_path, controller: str, t_end: str) -> Path:
     out = tmp_path / f"ref_{controller}"
     code = run_main(
         [
@@ -325,7 +330,7 @@ def _inprocess_csv(tmp_path, controller: str, t_end: str) -> bytes:
         ]
     )
     assert code == 0
-    return (out / f"timeseries_{controller}.csv").read_bytes()
+    return out / f"timeseries_{controller}.csv"
 
 
 @pytest.mark.ros
@@ -373,24 +378,30 @@ def test_a_domain_with_another_participant_is_refused(tmp_path, ros_env, ros_dom
 
 
 @pytest.mark.ros
-def test_two_graphs_that_meet_on_a_domain_both_fail_naming_the_foreign_node(
+def test_two_graphs_that_meet_on_a_domain_fail_naming_the_foreign_node_or_stay_exact(
     tmp_path, ros_env, ros_domain, procs
 ):
-    """No lock, no probe (run_ros_graph directly, as two independent tools would): the guards."""
+    """No lock, no probe (run_ros_graph directly, as two independent tools would): the guards.
+    Whichever graph sees the other first fails, naming a foreign node; the other may then find the
+    domain empty again before it seals (graph a, sealed and running, usually notices graph b's
+    nodes and stops within a second, while b's are still starting), and run alone. Each graph
+    therefore ends with a failure naming the foreign node, or exit 0 with results bit-identical to
+    the in-process engine; never a wrong exit 0. At least one of them fails: they met."""
     from dualarm_msgs_util.param_files import default_param_files
     from dualarm_bringup.engine import node_overrides
     from dualarm_bringup.orchestrator import GraphError, run_ros_graph
+    from dualarm_bringup.timeseries import read_csv
 
     a = Run(
         procs,
         ros_env,
-        # 4 s of sim time: graph a must still run when graph b's nodes come up (with 1 s, a
-        # loaded machine let a finish first, and neither run met the other)
+        # 4 s of sim time: graph a still runs when graph b's nodes come up
         *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "4.0", "--no-record"),
     )
     assert a.progressed.wait(60.0), "".join(a.err)[-2000:]
-    with pytest.raises(GraphError) as exc:
-        run_ros_graph(
+    b_failed, res_b = False, None
+    try:
+        res_b = run_ros_graph(
             default_param_files("paper"),
             "paper",
             "pd",
@@ -400,10 +411,21 @@ def test_two_graphs_that_meet_on_a_domain_both_fail_naming_the_foreign_node(
             record=False,
             progress=False,
         )
-    assert "foreign publisher node '/" in str(exc.value), exc.value
+    except GraphError as exc:
+        assert "foreign publisher node '/" in str(exc), exc
+        b_failed = True
     code_a, err_a = a.wait(120)
-    assert code_a == 1, err_a[-2000:]
-    assert "foreign publisher node '/" in err_a, err_a[-2000:]
+    if code_a == 0:
+        assert (tmp_path / "a" / "timeseries_pi_pd.csv").read_bytes() == _inprocess_csv(
+            tmp_path, "pi_pd", "4.0"
+        )
+    else:
+        assert code_a == 1, err_a[-2000:]
+        assert "foreign publisher node '/" in err_a, err_a[-2000:]
+    if not b_failed:
+        ref = read_csv(_inprocess_csv_path(tmp_path, "pd", "1.0"))
+        assert all(np.array_equal(res_b.series[c], ref[c], equal_nan=True) for c in ref)
+    assert b_failed or code_a == 1, "the two graphs never met"
 
 
 # ---- foreign publishers ---------------------------------------------------------------------
