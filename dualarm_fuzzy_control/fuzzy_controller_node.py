@@ -40,14 +40,14 @@ from dualarm_msgs_util.names import (
 )
 from dualarm_msgs_util.qos import DATA_QOS, LATEST_QOS
 from dualarm_msgs_util.robot import TaskParams
-from dualarm_msgs_util.runtime import GraphNode, main_for
+from dualarm_msgs_util.runtime import GraphNode, StateResponder, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
 
 from .controller import FuzzyJointController
 from .params import CONTROLLER_NODE_SCHEMA, ControllerParams
 
 
-class FuzzyControllerNode(GraphNode):
+class FuzzyControllerNode(StateResponder, GraphNode):
     SCHEMA = CONTROLLER_NODE_SCHEMA
     ROLE = "controller"
     DEFAULT_NAME = CONTROLLER_NODES[0]
@@ -89,8 +89,6 @@ class FuzzyControllerNode(GraphNode):
         )
         self.states: dict[int, tuple[float, float]] = {}
         self.refs: dict[int, tuple[float, float, float]] = {}
-        self.last_k = -1
-        self._last_out = None  # (k, u, terms values) of the last answer
         self.counts = {
             "answered": 0,
             "stale": 0,
@@ -112,12 +110,7 @@ class FuzzyControllerNode(GraphNode):
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return
-        if k <= self.last_k:
-            if self._last_out is not None and k == self._last_out[0]:
-                self.counts["reanswered"] += 1
-                self._publish(*self._last_out)
-            else:
-                self.counts["stale"] += 1
+        if self.answered_before(k):
             return
         if self.latest:
             if self._newest_k >= 0 and k > self._newest_k + 1:
@@ -164,10 +157,7 @@ class FuzzyControllerNode(GraphNode):
         e = q_ref - q
         de = dq_ref - dq
         out = self.ctrl.step(e, de, ff)
-        self.last_k = k
-        self.counts["answered"] += 1
-        self._last_out = (k, out.u, [step_time(k, self.dt), out.u_pd, out.u_pi, out.u_ff, e, de])
-        self._publish(*self._last_out)
+        self.answer(k, out.u, [step_time(k, self.dt), out.u_pd, out.u_pi, out.u_ff, e, de])
         if k == self.n:
             self.publish_diagnostics(stamp_ns(k, self.dt), message="run complete", final=True)
 

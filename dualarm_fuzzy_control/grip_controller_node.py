@@ -48,14 +48,14 @@ from dualarm_msgs_util.names import (
 )
 from dualarm_msgs_util.qos import DATA_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from dualarm_msgs_util.runtime import GraphNode, main_for
+from dualarm_msgs_util.runtime import GraphNode, StateResponder, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
 
 from .grip_control import GripController, sensor_to_world
 from .params import GRIP_NODE_SCHEMA, GripParams
 
 
-class GripControllerNode(GraphNode):
+class GripControllerNode(StateResponder, GraphNode):
     SCHEMA = GRIP_NODE_SCHEMA
     ROLE = "grip"
     DEFAULT_NAME = GRIP_NODE
@@ -83,8 +83,6 @@ class GripControllerNode(GraphNode):
             )
         self.states: dict[int, np.ndarray] = {}
         self.wrenches: tuple[dict[int, np.ndarray], dict[int, np.ndarray]] = ({}, {})
-        self.last_k = -1
-        self._last_out = None  # (k, tau, terms values) of the last answer
         self.counts = {"answered": 0, "stale": 0, "skipped": 0, "reanswered": 0}
         self.get_logger().info(
             f"grip-force controller, dt {self.dt:g} s, squeeze target "
@@ -104,12 +102,7 @@ class GripControllerNode(GraphNode):
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return
-        if k <= self.last_k:
-            if self._last_out is not None and k == self._last_out[0]:
-                self.counts["reanswered"] += 1
-                self._publish(*self._last_out)
-            else:
-                self.counts["stale"] += 1
+        if self.answered_before(k):
             return
         self.states[k] = np.array(q)
         self._try(k)
@@ -145,8 +138,6 @@ class GripControllerNode(GraphNode):
             for old in [kk for kk in pending if kk < k]:
                 del pending[old]
         g = self.ctrl.step(k, q, self.ctrl.load_acc(k), sensor_to_world(w, q))
-        self.last_k = k
-        self.counts["answered"] += 1
         terms = [
             step_time(k, self.dt),
             g.squeeze_req,
@@ -156,8 +147,7 @@ class GripControllerNode(GraphNode):
             g.squeeze_cmd,
             g.shear_cmd,
         ]
-        self._last_out = (k, g.tau, terms)
-        self._publish(*self._last_out)
+        self.answer(k, g.tau, terms)
         if k == self.n:
             self.publish_diagnostics(stamp_ns(k, self.dt), message="run complete", final=True)
 

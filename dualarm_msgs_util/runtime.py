@@ -103,6 +103,35 @@ def typed_parameters(schema: Sequence[ParamSpec], values: dict[str, Any]) -> lis
     ]
 
 
+class StateResponder:
+    """Mixin of the nodes that answer each state s_k exactly once (the controllers, the
+    disturbance, the grip controller): lockstep answers are idempotent by stamp. A state at or
+    before the last one answered is never stepped again: seen again (the plant resends it) it gets
+    the same answer (``reanswered``), an older one is counted as ``stale``. The node defines
+    ``counts`` (with ``answered``, ``stale``, ``reanswered``) and ``_publish(k, *out)``."""
+
+    last_k: int = -1  # the last state answered
+    _last_out: tuple | None = None  # (k, *out) of that answer
+
+    def answered_before(self, k: int) -> bool:
+        """True when state ``k`` was answered already (answered again, or counted as stale)."""
+        if k > self.last_k:
+            return False
+        if self._last_out is not None and k == self._last_out[0]:
+            self.counts["reanswered"] += 1
+            self._publish(*self._last_out)
+        else:
+            self.counts["stale"] += 1
+        return True
+
+    def answer(self, k: int, *out) -> None:
+        """Answer state ``k``: publish ``out`` and keep it for a resend."""
+        self.last_k = k
+        self.counts["answered"] += 1
+        self._last_out = (k, *out)
+        self._publish(*self._last_out)
+
+
 class GraphNode(Node):
     """Base of the graph's nodes. Subclasses set ``SCHEMA`` (their full parameter schema, defined
     in their own package's ``params``), ``ROLE`` and ``DEFAULT_NAME``.

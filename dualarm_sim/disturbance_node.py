@@ -31,13 +31,13 @@ from dualarm_msgs_util.names import (
 )
 from dualarm_msgs_util.qos import DATA_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from dualarm_msgs_util.runtime import GraphNode, main_for
+from dualarm_msgs_util.runtime import GraphNode, StateResponder, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
 
 from .disturbances import DISTURBANCE_NODE_SCHEMA, DisturbanceGenerator, DisturbanceParams
 
 
-class DisturbanceNode(GraphNode):
+class DisturbanceNode(StateResponder, GraphNode):
     SCHEMA = DISTURBANCE_NODE_SCHEMA
     ROLE = "disturbance"
     DEFAULT_NAME = DISTURBANCE_NODE
@@ -60,8 +60,6 @@ class DisturbanceNode(GraphNode):
         self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_state, DATA_QOS, raw=True
         )
-        self.last_k = -1
-        self._last = None
         self.counts = {"answered": 0, "stale": 0, "reanswered": 0}
 
     def _on_state(self, buf: bytes) -> None:
@@ -73,18 +71,10 @@ class DisturbanceNode(GraphNode):
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return
-        if k <= self.last_k:
-            if self._last is not None and k == self._last[0]:
-                self.counts["reanswered"] += 1
-                self._publish(*self._last)
-            else:
-                self.counts["stale"] += 1
+        if self.answered_before(k):
             return
         d = self.gen.step(k, np.array(q), np.array(dq))
-        self.last_k = k
-        self.counts["answered"] += 1
-        self._last = (k, d.total, [step_time(k, self.dt), *d.noise, *d.elastic])
-        self._publish(*self._last)
+        self.answer(k, d.total, [step_time(k, self.dt), *d.noise, *d.elastic])
         if k == self.n:
             self.publish_diagnostics(stamp_ns(k, self.dt), message="run complete", final=True)
 
