@@ -204,11 +204,10 @@ def fused_supported(comp: Components) -> bool:
     )
 
 
-def run_fused(
-    comp: Components, progress: Callable[[float], None] | None = None, chunk: int = 500
-) -> EngineResult:
-    """The closed loop in the compiled core (``fused.run_loop``); the plant object's own code
-    engages the grasp. Same rows and events as :func:`run_stepwise`, bit for bit."""
+def _build(comp: Components):
+    """The run's cores as the nodes build them: the trajectory (checked: a target out of reach
+    raises TrajectoryError before anything runs), the plant and the disturbance (reset), the four
+    joint controllers."""
     robot, task = comp.robot, comp.task
     trajectory = TrajectoryGenerator(robot, task, comp.trajectory_params)
     trajectory.check()
@@ -217,6 +216,16 @@ def run_fused(
     controllers = [FuzzyJointController(p) for p in comp.controller_params]
     plant.reset()
     disturbance.reset()
+    return trajectory, plant, disturbance, controllers
+
+
+def run_fused(
+    comp: Components, progress: Callable[[float], None] | None = None, chunk: int = 500
+) -> EngineResult:
+    """The closed loop in the compiled core (``fused.run_loop``); the plant object's own code
+    engages the grasp. Same rows and events as :func:`run_stepwise`, bit for bit."""
+    task = comp.task
+    trajectory, plant, disturbance, controllers = _build(comp)
     pp = comp.plant_params
     pc = np.array(
         [
@@ -335,13 +344,7 @@ def run_stepwise(
     """The closed loop one component call at a time: the classes the nodes wrap, in the order of
     docs/architecture.md, "One control step"."""
     robot, task = comp.robot, comp.task
-    trajectory = TrajectoryGenerator(robot, task, comp.trajectory_params)
-    trajectory.check()
-    plant = make_plant(robot, task, comp.plant_params)
-    disturbance = DisturbanceGenerator(robot, task, comp.disturbance_params)
-    controllers = [FuzzyJointController(p) for p in comp.controller_params]
-    plant.reset()
-    disturbance.reset()
+    trajectory, plant, disturbance, controllers = _build(comp)
     for c in controllers:
         c.reset()
     grip = None if comp.grip_params is None else GripController(robot, task, comp.grip_params)

@@ -38,7 +38,14 @@ from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params
 
 from . import supervisor
 from .engine import EngineResult
-from .orchestrator import GraphError, _executable, _Lines, default_domain_id, ros_args
+from .orchestrator import (
+    GraphError,
+    _executable,
+    _Lines,
+    default_domain_id,
+    poll_children,
+    ros_args,
+)
 from .schemas import graph_schemas
 
 RELAY_NODE = "stamp_relay"
@@ -244,19 +251,7 @@ def run_hardware_graph(
                 elif line.startswith("@@failed"):
                     who, _, msg = line[len("@@failed ") :].partition(": ")
                     raise GraphError(who, msg)
-            for c in children.values():
-                code = c.poll()
-                if code is not None:
-                    if c.name == protocol and code == 0 and result_path.exists():
-                        done_path = result_path
-                        break
-                    detail = c.error_line()
-                    raise GraphError(
-                        c.name,
-                        f"exited with code {code} before the end of the run"
-                        + (f": {detail}" if detail else "")
-                        + f" (log: {c.log_path})",
-                    )
+            done_path = poll_children(children, protocol, result_path)
             if t_started is not None and time.monotonic() - t_started > 10.0 * task.t_end + 60.0:
                 raise GraphError(
                     "orchestrator",

@@ -311,6 +311,28 @@ class _Lines(threading.Thread):
         self.q.put((self.child.name, "@@eof"))
 
 
+def poll_children(
+    children: Mapping[str, supervisor.Child], protocol: str, result_path: Path
+) -> Path | None:
+    """The result file once the ``protocol`` child (collector or composed process) has exited 0
+    having written it; None while every child runs. Any other exit: GraphError naming the child,
+    its last error line and its log."""
+    for c in children.values():
+        code = c.poll()
+        if code is None:
+            continue
+        if c.name == protocol and code == 0 and result_path.exists():
+            return result_path
+        detail = c.error_line()
+        raise GraphError(
+            c.name,
+            f"exited with code {code} before the end of the run"
+            + (f": {detail}" if detail else "")
+            + f" (log: {c.log_path})",
+        )
+    return None
+
+
 def _hurried(count: int) -> None:
     what = "killing what is left" if count > 1 else "stopping now, the recorder closes its bag"
     print(f"dualarm-run: interrupted again: {what}", file=sys.stderr, flush=True)
@@ -527,19 +549,7 @@ def run_ros_graph(
                 elif line.startswith("@@failed"):
                     who, _, msg = line[len("@@failed ") :].partition(": ")
                     raise GraphError(who, msg)
-            for c in children.values():
-                code = c.poll()
-                if code is not None:
-                    if c.name == protocol and code == 0 and result_path.exists():
-                        done_path = result_path
-                        break
-                    detail = c.error_line()
-                    raise GraphError(
-                        c.name,
-                        f"exited with code {code} before the end of the run"
-                        + (f": {detail}" if detail else "")
-                        + f" (log: {c.log_path})",
-                    )
+            done_path = poll_children(children, protocol, result_path)
             if t_started is None and time.monotonic() - t_launch > connect_timeout_s + 30.0:
                 raise GraphError(
                     "orchestrator",

@@ -193,6 +193,19 @@ def our_processes(session: str | None = SESSION_ID) -> dict[int, str]:
     return out
 
 
+def graph_processes(domain: int) -> dict[int, str]:
+    """Live processes of this session on ``domain`` ({pid: cmdline})."""
+    out = {}
+    for pid, cmd in our_processes().items():
+        try:
+            env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in env:
+            out[pid] = cmd
+    return out
+
+
 @pytest.fixture(scope="session", autouse=True)
 def no_process_left_behind():
     """After the session, no process this session started is alive (they are killed, and the

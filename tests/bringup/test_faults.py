@@ -38,17 +38,9 @@ _PROGRESS = re.compile(r"(\d+\.\d\d)/\d+\.\d\d s sim")
 
 
 def graph_processes(domain: int) -> dict[int, str]:
-    from conftest import our_processes
+    from conftest import graph_processes as live
 
-    out = {}
-    for pid, cmd in our_processes().items():
-        try:
-            env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if f"ROS_DOMAIN_ID={domain}".encode() in env:
-            out[pid] = cmd
-    return out
+    return live(domain)
 
 
 def kill_all(pids) -> None:

@@ -80,18 +80,9 @@ def _state(pid: int) -> str:
 
 
 def graph_processes(domain: int) -> dict[int, str]:
-    """Live processes of this session on ``domain`` ({pid: cmdline})."""
-    from conftest import our_processes
+    from conftest import graph_processes as live
 
-    out = {}
-    for pid, cmd in our_processes().items():
-        try:
-            env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if f"ROS_DOMAIN_ID={domain}".encode() in env:
-            out[pid] = cmd
-    return out
+    return live(domain)
 
 
 # ---- lockstep ROS == in-process
