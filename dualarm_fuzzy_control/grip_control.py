@@ -29,6 +29,14 @@ Targets, per sample, from the load's reference acceleration ``a`` (m/s^2):
   sample-to-sample force fluctuation (:meth:`GripController.targets`); z = 0 gives s F_req;
 * the shear target is 0.
 
+Before the grasp (t < t_grasp, the load still on its support) the torques are zero until both
+tips sense contact: each tip's measured normal force (F1, F2), averaged over the last
+``pregrasp_window_s``, above ``pregrasp_contact_N``. From then on the loop runs with the targets of
+t_grasp (the squeeze the cones need the instant the support goes), so the grasp is established
+before the load hangs on it, as a gripper closes before it lifts. Where the tips cannot touch
+before t_grasp (the closed-chain model: no contact before the chain closes) nothing changes: the
+readings are zero (plus sensor noise, which the window's mean keeps below the threshold).
+
 Law: feed-forward ``f = F_des`` plus, per channel, a fuzzy PI correction: the paper's PI part
 (Eqs. 15, 20-22) with its own scaling factors and terms on the force error e (N),
 ``c(k) = c(k-1) + SFdu F(SFe e, SFde de)``, ``de = (e(k) - e(k-1)) / dt``, the same Mamdani engine
@@ -169,6 +177,7 @@ class GripController:
         self._k_noise = self.k_grasp + 1
         self._a_min = dt / p.noise_time_constant
         self._load_ref = LoadReference(task)
+        self._n_window = max(1, int(round(p.pregrasp_window / dt)))
         self.reset()
 
     def load_acc(self, k: int) -> np.ndarray:
@@ -185,6 +194,9 @@ class GripController:
         self._n = 0
         self.var_n = 0.0
         self.var_t = 0.0
+        self._window: list[tuple[float, float]] = []
+        #: first sample at which the loop ran (before k_grasp: the pre-grasp squeeze), or None
+        self.k_engaged: int | None = None
 
     def _update_noise(self, F1, F2, Fs1y, Fs2y) -> None:
         # The face forces without this controller's own last command: joint loops + disturbances.
@@ -220,14 +232,33 @@ class GripController:
             F_des = max(F_des, F_noise)
         return F_req, F_des
 
+    def _contact_sensed(self, F1: float, F2: float) -> bool:
+        """Both tips' normal forces, averaged over the window, above the contact threshold."""
+        w = self._window
+        w.append((F1, F2))
+        n = self._n_window
+        if len(w) > n:
+            del w[0]
+        if len(w) < n:
+            return False
+        lim = self.params.pregrasp_contact
+        return sum(a for a, _ in w) / n > lim and sum(b for _, b in w) / n > lim
+
     def step(self, k: int, q, load_acc, phi) -> GripOutput:
         """Sample k: joint angles ``q`` (4,) rad at t_k, the load's reference acceleration
         ``load_acc`` (2,) m/s^2 at t_k, and ``phi`` (2, 2) N, the forces the load exerted on tip 1
-        and tip 2 (world frame) as measured over the last control period. Zero torque before the
-        grasp (k < k_grasp)."""
-        if k < self.k_grasp:
-            return GripOutput(np.zeros(4), 0.0, 0.0, math.nan, math.nan, 0.0, 0.0, 0.0, 0.0)
+        and tip 2 (world frame) as measured over the last control period. Before the grasp
+        (k < k_grasp): zero torque until both tips sense contact (``pregrasp_squeeze_enabled``),
+        then the loop with the targets of t_grasp."""
         F1, F2, Fs1y, Fs2y = face_forces(phi)
+        if k < self.k_grasp:
+            if self.k_engaged is None and not (
+                self.params.pregrasp and self._contact_sensed(F1, F2)
+            ):
+                return GripOutput(np.zeros(4), 0.0, 0.0, math.nan, math.nan, 0.0, 0.0, 0.0, 0.0)
+            load_acc = self.load_acc(self.k_grasp)
+        if self.k_engaged is None:
+            self.k_engaged = k
         sq, sh = internal_wrench(F1, F2, Fs1y, Fs2y)
         if k >= self._k_noise:
             self._update_noise(F1, F2, Fs1y, Fs2y)

@@ -370,6 +370,30 @@ GRIP_SCHEMA: tuple[ParamSpec, ...] = (
         exclusive_min=True,
     ),
     ParamSpec(
+        "pregrasp_squeeze_enabled",
+        "bool",
+        True,
+        "squeeze before the grasp (the load still on its support) once both tips sense contact: "
+        "F_des is then the squeeze needed at t_grasp; false: nothing before t_grasp",
+    ),
+    ParamSpec(
+        "pregrasp_contact_N",
+        "double",
+        2.0,
+        "contact is sensed when a tip's measured normal force, averaged over "
+        "pregrasp_window_s, exceeds this (N)",
+        min=0.0,
+        exclusive_min=True,
+    ),
+    ParamSpec(
+        "pregrasp_window_s",
+        "double",
+        0.005,
+        "averaging window of the contact test (s; at least one sample): its mean keeps sensor "
+        "noise from faking a contact",
+        min=0.0,
+    ),
+    ParamSpec(
         "input_term_centers",
         "double_array",
         list(GRIP_INPUT_TERM_CENTERS),
@@ -418,6 +442,9 @@ class GripParams:
     correction_limit: float = 200.0  # N
     noise_sigmas: float = 5.0
     noise_time_constant: float = 0.1  # s
+    pregrasp: bool = True
+    pregrasp_contact: float = 2.0  # N
+    pregrasp_window: float = 0.005  # s
     input_term_centers: tuple[float, ...] = GRIP_INPUT_TERM_CENTERS
     output_term_centers: tuple[float, ...] = GRIP_OUTPUT_TERM_CENTERS
 
@@ -436,6 +463,9 @@ class GripParams:
             correction_limit=float(v["correction_limit_N"]),
             noise_sigmas=float(v["noise_allowance_sigmas"]),
             noise_time_constant=float(v["noise_time_constant_s"]),
+            pregrasp=bool(v["pregrasp_squeeze_enabled"]),
+            pregrasp_contact=float(v["pregrasp_contact_N"]),
+            pregrasp_window=float(v["pregrasp_window_s"]),
             input_term_centers=tuple(float(x) for x in v["input_term_centers"]),
             output_term_centers=tuple(float(x) for x in v["output_term_centers"]),
         )

@@ -121,7 +121,7 @@ PLANT_SCHEMA = (
     ParamSpec(
         "mujoco_solimp",
         "double_array",
-        [0.99, 0.99, 0.001, 0.5, 2.0],
+        [0.9, 0.95, 0.001, 0.5, 2.0],
         "contact and weld solimp (dmin, dmax, width m, midpoint, power)",
         length=5,
         min=0.0,
@@ -335,7 +335,7 @@ class PlantParams:
     mujoco_solver_iterations: int = 100
     mujoco_solver_tolerance: float = 1e-10
     mujoco_solref: tuple = (0.00025, 1.0)
-    mujoco_solimp: tuple = (0.99, 0.99, 0.001, 0.5, 2.0)
+    mujoco_solimp: tuple = (0.9, 0.95, 0.001, 0.5, 2.0)
     mujoco_weld_solref: tuple = (0.00025, 1.0)
     mujoco_fingertip_radius_m: float = 0.005
     mujoco_load_depth_m: float = 0.1

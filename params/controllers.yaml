@@ -52,6 +52,11 @@ grip_controller:
     squeeze_safety_factor: 1.5        # s: F_des = s x the squeeze the friction cones need
     noise_allowance_sigmas: 5.0       # z: F_des also holds against z sigma of the sensed force noise
     noise_time_constant_s: 0.1        # running estimate of that noise (s)
+    # Squeeze before the support goes, once both tips feel the load (mean normal force over the
+    # window above the threshold); F_des then is the squeeze needed at t_grasp
+    pregrasp_squeeze_enabled: true
+    pregrasp_contact_N: 2.0
+    pregrasp_window_s: 0.005
     # Fuzzy PI per channel (the paper's PI part, Eq. 15): c(k) = c(k-1) + SFdu F(SFe e, SFde de)
     squeeze_sf_e_per_N: 0.05
     squeeze_sf_de_s_per_N: 0.0

@@ -33,10 +33,11 @@ plant:
     mujoco_noslip_iterations: 20
     mujoco_solver_iterations: 100
     mujoco_solver_tolerance: 1.0e-10
-    # Contact (and support weld) stiffness: time constant 2 timesteps, critically damped; constant
-    # impedance 0.99. The tips stay within micrometres of the faces.
+    # Contact (and support weld) stiffness: time constant 2 timesteps, critically damped; MuJoCo's
+    # default impedance 0.9-0.95 (0.99 made the contacts flicker: docs/plant.md). The tips stay
+    # within micrometres of the faces.
     mujoco_solref: [0.00025, 1.0]
-    mujoco_solimp: [0.99, 0.99, 0.001, 0.5, 2.0]
+    mujoco_solimp: [0.9, 0.95, 0.001, 0.5, 2.0]
     mujoco_weld_solref: [0.00025, 1.0]
     # Geometry: fingertip spheres centred on the tip points; the load box is load_width_m - 2 r wide.
     mujoco_fingertip_radius_m: 0.005

@@ -56,6 +56,7 @@ def main(argv=None) -> int:
         newest[0] = max(newest[0], k)
 
     node.create_subscription(JointState, JOINT_STATES_TOPIC, on_state, DATA_QOS)
+    print("ready", flush=True)  # its participant exists: a test may now expect discovery to see it
     if args.mode.startswith("cmd"):
         topic, names = command_topic(JOINT_NAMES[0]), [JOINT_NAMES[0]]
     else:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
@@ -359,7 +360,13 @@ def test_a_domain_with_another_participant_is_refused(tmp_path, ros_env, ros_dom
         text=True,
     )
     procs.append(other)
-    time.sleep(1.0)
+    # its participant must exist before the run probes the domain (a fixed sleep raced on a
+    # loaded machine: the probe found the domain empty and the run started)
+    ready, _, _ = select.select([other.stdout], [], [], 30.0)
+    assert ready and other.stdout.readline().strip() == "ready", (
+        "the other participant never came up"
+    )
+    time.sleep(1.0)  # discovery: its announcements reach the probe's participant
     run = Run(procs, ros_env, *cli(ros_domain, tmp_path / "run", "--controller", "pd"))
     code, err = run.wait(60)
     other.kill()

@@ -21,9 +21,18 @@ from dualarm_msgs_util.param_files import default_param_files
 T_GRASP = 1.0
 
 
-def _run(grip: bool, dt: float, t_end: float, model: str = "closed_chain", ff: bool = True):
+def _run(
+    grip: bool,
+    dt: float,
+    t_end: float,
+    model: str = "closed_chain",
+    ff: bool = True,
+    timestep_s: float | None = None,
+):
     # The paper's task with a 1 s approach (grasp at 1 s instead of 2 s), to keep the tests short.
     ov = node_overrides(model, "pi_pd", t_end, grip=grip)
+    if timestep_s is not None:
+        ov["plant"]["mujoco_timestep_s"] = timestep_s
     ov["/**"].update({"dt_s": dt, "t_grasp_s": T_GRASP})
     ov["disturbance"] = {"elastic_onset_s": T_GRASP + 0.2}  # the spring 0.2 s after the grasp
     if not ff:
@@ -121,10 +130,20 @@ def test_grip_figure_and_report(held, tmp_path):
     assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_mujoco_load_is_carried_with_grip_control():
+@pytest.mark.parametrize("timestep_s", [0.000125, 0.0000625])
+def test_mujoco_load_is_carried_with_grip_control(timestep_s):
     """MuJoCo, where friction alone holds the load after t_grasp: with grip control it sags less
-    than 2 mm (without it, at dt = 0.5 ms, it slides about 10 mm in the full run)."""
-    _, res, m = _run(True, 0.0005, T_GRASP + 0.35, model="mujoco")
+    than 2 mm (without it, at dt = 0.5 ms, it slides about 10 mm in the full run), no tip slides
+    or loses contact through the transport's acceleration peak, and the friction margin is
+    positive at every grasped sample; the same at half the physics timestep (with the contact
+    impedance 0.99 the slip events went from 6 to 36 when it was halved: docs/plant.md). The
+    squeeze starts before the support goes, once both tips feel the load."""
+    comp, res, m = _run(True, 0.0005, T_GRASP + 0.35, model="mujoco", timestep_s=timestep_s)
     assert m["load_drop_m"] < 2e-3
+    assert m["grasp_held"] and m["slip_events"] == 0, res.events
+    assert m["min_friction_margin_N"] > 0.0
     assert m["grip"]["squeeze_rel_rms_error"] < 0.1
     assert m["grip"]["shear_rms_N"] < 2.0
+    s = res.series
+    before = s["t_s"] < comp.task.t_grasp - 1e-9
+    assert any(np.abs(s[f"u_grip_{j}"][before]).max() > 1.0 for j in JOINT_NAMES)

@@ -131,6 +131,45 @@ def test_controller_zero_before_the_grasp(robot, task):
     assert np.all(o.tau == 0.0) and math.isnan(o.squeeze)
 
 
+def test_before_the_grasp_nothing_until_both_tips_sense_contact(robot, task):
+    """Zero torque on sensor noise alone (1 N per sample: the window's mean stays below 2 N) and
+    with one tip touching; the loop starts once both do, with the targets of t_grasp."""
+    gc = GripController(robot, task, GripParams())
+    q = np.array([0.3, 2.0, 2.8, -2.0])
+    rng = np.random.default_rng(5)
+    k0 = gc.k_grasp - 400
+    for k in range(k0, k0 + 200):  # noise only
+        phi = rng.normal(0.0, 1.0, (2, 2))
+        assert np.all(gc.step(k, q, (0.0, 0.0), phi).tau == 0.0)
+    for k in range(k0 + 200, k0 + 300):  # tip 1 touches (F1 = 10 N), tip 2 does not
+        phi = np.array([[10.0, 0.0], [0.0, 0.0]]) + rng.normal(0.0, 1.0, (2, 2))
+        assert np.all(gc.step(k, q, (0.0, 0.0), phi).tau == 0.0)
+    assert gc.k_engaged is None
+    n_window = round(GripParams().pregrasp_window / task.dt)
+    out = []
+    for k in range(k0 + 300, k0 + 300 + 2 * n_window):  # both: F1 = F2 = 10 N
+        out.append(gc.step(k, q, (0.0, 0.0), np.array([[10.0, 0.0], [-10.0, 0.0]])))
+    # the mean over the window passes 2 N after 1/5 of it (the window still holds zeros)
+    first = next(i for i, o in enumerate(out) if np.any(o.tau != 0.0))
+    assert 0 < first <= n_window
+    assert gc.k_engaged == k0 + 300 + first
+    o = out[-1]
+    F_grasp = required_squeeze(robot, gc.load_acc(gc.k_grasp))
+    assert o.squeeze_req == F_grasp and o.squeeze_des == pytest.approx(1.5 * F_grasp, rel=1e-15)
+    assert o.squeeze == 10.0 and o.squeeze_cmd > o.squeeze_des  # its PI raises the squeeze
+    assert np.any(o.tau != 0.0)
+
+
+def test_pregrasp_squeeze_off_waits_for_the_grasp(robot, task):
+    gc = GripController(robot, task, dataclasses.replace(GripParams(), pregrasp=False))
+    q = np.array([0.3, 2.0, 2.8, -2.0])
+    phi = np.array([[10.0, 0.0], [-10.0, 0.0]])
+    for k in range(gc.k_grasp - 100, gc.k_grasp):
+        assert np.all(gc.step(k, q, (0.0, 0.0), phi).tau == 0.0)
+    assert np.any(gc.step(gc.k_grasp, q, gc.load_acc(gc.k_grasp), phi).tau != 0.0)
+    assert gc.k_engaged == gc.k_grasp
+
+
 def test_controller_rejects_a_constant_internal_wrench(robot, task):
     """The joint loops' own internal wrench (measured: about -21 N squeeze, +-18 N shear) is
     removed."""
