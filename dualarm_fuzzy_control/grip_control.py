@@ -151,7 +151,7 @@ class GripOutput(NamedTuple):
     tau: np.ndarray
     squeeze_req: float  # F_req
     squeeze_des: float  # F_des
-    squeeze: float  # measured F_int (nan before the grasp)
+    squeeze: float  # measured F_int (nan before the loop engages)
     shear: float  # measured S_int
     squeeze_cmd: float  # f
     shear_cmd: float  # s
