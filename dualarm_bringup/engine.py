@@ -56,6 +56,22 @@ def node_overrides(
     return out
 
 
+def add_cli_overrides(overrides: dict[str, dict[str, Any]], items) -> dict[str, dict[str, Any]]:
+    """Add ``NODE.KEY:=VALUE`` items (the study tools' ``-p``; VALUE parsed as YAML, as rcl does)
+    to ``overrides``, in place; ValueError naming the item if one is malformed."""
+    import yaml
+
+    for item in items:
+        key, sep, val = item.partition(":=")
+        node, dot, name = key.partition(".")
+        if not sep or not dot or not node or not name:
+            raise ValueError(
+                f"-p {item!r}: expected NODE.KEY:=VALUE (e.g. plant.mujoco_timestep_s:=0.0000625)"
+            )
+        overrides.setdefault(node, {})[name] = yaml.safe_load(val)
+    return overrides
+
+
 def overrides_for(node: str, overrides: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """The overrides that apply to ``node``: the wildcard ones, then its own."""
     return {**overrides.get(WILDCARD, {}), **overrides.get(node, {})}

@@ -30,13 +30,13 @@ import numpy as np
 
 from dualarm_bringup.engine import (
     Components,
+    add_cli_overrides,
     _build,
     _TipSensor,
     node_overrides,
     run_stepwise,
 )
 from dualarm_fuzzy_control.grip_control import GripController
-import yaml
 
 from dualarm_msgs_util.param_files import default_param_files
 
@@ -172,14 +172,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     grip = a.grip == "on"
     ov = node_overrides("mujoco", "pi_pd", None, grip=grip)
-    for item in a.p:
-        key, sep, val = item.partition(":=")
-        node, dot, name = key.partition(".")
-        if not sep or not dot:
-            ap.error(
-                f"-p {item!r}: expected NODE.KEY:=VALUE (e.g. plant.mujoco_solref:=[0.0005,1.0])"
-            )
-        ov.setdefault(node, {})[name] = yaml.safe_load(val)
+    try:
+        add_cli_overrides(ov, a.p)
+    except ValueError as e:
+        ap.error(str(e))
     r = study(ov, grip, a.params)
     if not a.no_check:
         eng = run_stepwise(r["_comp"])

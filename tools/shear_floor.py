@@ -25,9 +25,14 @@ import argparse
 import sys
 
 import numpy as np
-import yaml
 
-from dualarm_bringup.engine import Components, _build, _TipSensor, node_overrides
+from dualarm_bringup.engine import (
+    Components,
+    _build,
+    _TipSensor,
+    add_cli_overrides,
+    node_overrides,
+)
 from dualarm_fuzzy_control.grip_control import GripController
 from dualarm_msgs_util.param_files import default_param_files
 
@@ -90,14 +95,10 @@ def main(argv=None) -> int:
     ap.add_argument("-p", action="append", default=[], metavar="NODE.KEY:=VALUE")
     a = ap.parse_args(argv)
     ov = node_overrides("closed_chain", "pi_pd", None, grip=True)
-    for item in a.p:
-        key, sep, val = item.partition(":=")
-        node, dot, name = key.partition(".")
-        if not sep or not dot:
-            ap.error(
-                f"-p {item!r}: expected NODE.KEY:=VALUE (e.g. grip_controller.shear_sf_du_N:=12)"
-            )
-        ov.setdefault(node, {})[name] = yaml.safe_load(val)
+    try:
+        add_cli_overrides(ov, a.p)
+    except ValueError as e:
+        ap.error(str(e))
     p = split(ov)
     total, noise, joint = p["total"], p["noise"], p["joint"]
     rest = total - noise

@@ -147,3 +147,22 @@ def test_mujoco_load_is_carried_with_grip_control(timestep_s):
     s = res.series
     before = s["t_s"] < comp.task.t_grasp - 1e-9
     assert any(np.abs(s[f"u_grip_{j}"][before]).max() > 1.0 for j in JOINT_NAMES)
+
+
+def test_study_tool_overrides_are_parsed_as_yaml_and_bad_ones_named():
+    from dualarm_bringup.engine import add_cli_overrides
+
+    ov = add_cli_overrides(
+        {"plant": {"model": "mujoco"}},
+        [
+            "plant.mujoco_solimp:=[0.9, 0.95, 0.001, 0.5, 2.0]",
+            "grip_controller.pregrasp_squeeze_enabled:=false",
+        ],
+    )
+    assert ov == {
+        "plant": {"model": "mujoco", "mujoco_solimp": [0.9, 0.95, 0.001, 0.5, 2.0]},
+        "grip_controller": {"pregrasp_squeeze_enabled": False},
+    }
+    for bad in ("plant.mujoco_solimp=1", "mujoco_solimp:=1", ".x:=1"):
+        with pytest.raises(ValueError, match="expected NODE.KEY:=VALUE"):
+            add_cli_overrides({}, [bad])
