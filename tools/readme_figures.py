@@ -7,14 +7,16 @@ RUN_DIR is a ``dualarm-run --plant all`` directory (``paper/figures``, ``closed_
 ``mujoco/figures``, ``<plant>/animation.gif``); each PNG lands in DEST_DIR as
 ``<plant>_<figure>.png``, each animation as ``<plant>_animation.gif``; and
 ``closed_chain_release_animation.gif``, a closed-chain PI+PD run with ``slip_policy: release``
-(the load let go at the slip), and ``<plant>_grip_animation.gif``, the closed-chain and MuJoCo
-PI+PD runs with grip-force control (``--grip on``), run in-process here.
+(the load let go at the slip), and ``<plant>_grip_animation.gif`` and
+``<plant>_fig_grip_control.png``, the closed-chain and MuJoCo PI+PD runs with grip-force control
+(``--grip on``), run in-process here (the figure against the run's PI+PD run without it).
 """
 
 from __future__ import annotations
 
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from dualarm_msgs_util.names import PLANT_MODELS
@@ -39,15 +41,22 @@ def copy_figures(run_dir: str | Path, dest: str | Path) -> list[Path]:
     return out
 
 
-def _inprocess_animation(dest: Path, name: str, ov: dict, grip: bool, title: str) -> Path:
-    """``dest/<name>``: the animation of an in-process PI+PD run of the default scenario with
-    node overrides ``ov``."""
-    from dualarm_bringup.animation import write_animation
+def _inprocess(ov: dict, grip: bool):
     from dualarm_bringup.engine import Components, run_inprocess
     from dualarm_msgs_util.param_files import default_param_files
 
     comp = Components.from_files(default_param_files("paper"), ov, grip=grip)
-    res = run_inprocess(comp)
+    return comp, run_inprocess(comp)
+
+
+def _inprocess_animation(
+    dest: Path, name: str, ov: dict, grip: bool, title: str, run=None
+) -> Path:
+    """``dest/<name>``: the animation of an in-process PI+PD run of the default scenario with
+    node overrides ``ov`` (or of ``run``, (components, result), already made)."""
+    from dualarm_bringup.animation import write_animation
+
+    comp, res = _inprocess(ov, grip) if run is None else run
     return write_animation(
         res.series,
         res.events,
@@ -71,14 +80,29 @@ def release_animation(dest: str | Path) -> Path:
     return _inprocess_animation(Path(dest), "closed_chain_release_animation.gif", ov, False, title)
 
 
-def grip_animation(dest: str | Path, plant: str) -> Path:
-    """``dest/<plant>_grip_animation.gif``: ``plant``, PI+PD, with grip-force control, in-process
-    (the default scenario, as the rest of the README's figures)."""
+def grip_figures(run_dir: str | Path, dest: str | Path, plant: str) -> list[Path]:
+    """``dest/<plant>_grip_animation.gif`` and ``dest/<plant>_fig_grip_control.png``: ``plant``,
+    PI+PD, with grip-force control, in-process (the default scenario, as the rest of the README's
+    figures), the figure against the run without it (``RUN_DIR/<plant>/timeseries_pi_pd.csv``)."""
     from dualarm_bringup.engine import node_overrides
+    from dualarm_bringup.grip_figures import save_grip_figure
+    from dualarm_bringup.timeseries import read_csv
 
     ov = node_overrides(plant, "pi_pd", None, grip=True)
+    comp, res = _inprocess(ov, True)
     title = f"{plant} plant model, PI+PD fuzzy with grip-force control (pi_pd_grip)"
-    return _inprocess_animation(Path(dest), f"{plant}_grip_animation.gif", ov, True, title)
+    gif = _inprocess_animation(
+        Path(dest), f"{plant}_grip_animation.gif", ov, True, title, (comp, res)
+    )
+    off = Path(run_dir) / plant / "timeseries_pi_pd.csv"
+    if not off.exists():
+        raise FileNotFoundError(f"{off}: no PI+PD run (run dualarm-run --plant all first)")
+    runs = {"pi_pd": read_csv(off), "pi_pd_grip": res.series}
+    with tempfile.TemporaryDirectory() as tmp:
+        png = save_grip_figure(runs, tmp, comp.robot, comp.task, comp.grip_params.safety_factor)
+        target = Path(dest) / f"{plant}_{next(iter(png.values())).name}"
+        shutil.copyfile(next(iter(png.values())), target)
+    return [gif, target]
 
 
 def main(argv=None) -> int:
@@ -88,7 +112,8 @@ def main(argv=None) -> int:
         return 2
     try:
         files = copy_figures(*argv) + [release_animation(argv[1])]
-        files += [grip_animation(argv[1], p) for p in ("closed_chain", "mujoco")]
+        for p in ("closed_chain", "mujoco"):
+            files += grip_figures(argv[0], argv[1], p)
     except FileNotFoundError as exc:
         print(f"readme_figures: error: {exc}", file=sys.stderr)
         return 1
