@@ -149,6 +149,24 @@ def test_mujoco_load_is_carried_with_grip_control(timestep_s):
     assert any(np.abs(s[f"u_grip_{j}"][before]).max() > 1.0 for j in JOINT_NAMES)
 
 
+def test_mujoco_grip_run_meets_every_criterion_of_the_grip_issue():
+    """`dualarm-run --plant mujoco --grip on` (the whole default scenario: noise, spring, dt =
+    0.5 ms, PI+PD): held with no slip event, margin > 0 at every grasped sample, sag < 2 mm,
+    squeeze within 10 % RMS of F_des and shear < 2 N RMS from t_grasp + 0.3 s, every joint's
+    final error < 1e-3 rad, no sample-rate chatter."""
+    ov = node_overrides("mujoco", "pi_pd", None, grip=True)
+    comp = Components.from_files(default_param_files(), ov, grip=True)
+    res = run_inprocess(comp)
+    m = run_metrics(res.series, res.events, comp.task)
+    assert m["grasp_held"] and m["slip_events"] == 0, res.events
+    assert m["min_friction_margin_N"] > 0.0
+    assert m["load_drop_m"] < 2e-3
+    assert m["grip"]["squeeze_rel_rms_error"] < 0.1
+    assert m["grip"]["shear_rms_N"] < 2.0
+    assert max(m["final_abs_error_rad"]) < 1e-3
+    assert not m["limit_cycle"]
+
+
 def test_study_tool_overrides_are_parsed_as_yaml_and_bad_ones_named():
     from dualarm_bringup.engine import add_cli_overrides
 
