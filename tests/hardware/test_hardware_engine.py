@@ -137,8 +137,13 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
     applied = np.array(rec["applied"])
     j = JOINT_NAMES.index("arm2_joint1")
     others = [i for i in range(4) if i != j]
-    zeroed = (applied[:, j] == 0.0) & (np.abs(applied[:, others]).min(axis=1) > 0.0)
-    assert zeroed.sum() > 0, "the hung joint never got 0 N m while the others ran"
+    # On a loaded machine the other controllers miss deadlines now and then too (the bridge zeroes
+    # them for those samples), so "the others ran" is: some other joint's command got through,
+    # and the hung joint was zeroed on more samples than any other.
+    # (the robot runs before and after the graph too: only the rows with some command count)
+    zero = (applied == 0.0)[np.abs(applied).max(axis=1) > 0.0]
+    assert zero[:, j].sum() > 0, "the hung joint never got 0 N m while the others ran"
+    assert zero[:, j].sum() > max(zero[:, i].sum() for i in others), zero.sum(axis=0)
 
 
 @pytest.mark.ros
