@@ -89,6 +89,7 @@ def graph_topics(namespace: str = "/") -> tuple[TopicSpec, ...]:
         TopicSpec(names.EFFORT_COMMANDS_TOPIC, fma),
         TopicSpec(names.HARDWARE_JOINT_STATES_TOPIC, js),
         TopicSpec(names.START_TOPIC, "std_msgs/msg/Empty", QOS_EVENTS),
+        TopicSpec(names.COLLECTOR_PROGRESS_TOPIC, "std_msgs/msg/UInt64"),
         TopicSpec(names.DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray"),
         TopicSpec(names.MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray"),
         TopicSpec(names.GRIP_TORQUES_TOPIC, js),

@@ -30,7 +30,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty, Float64MultiArray, String
+from std_msgs.msg import Empty, Float64MultiArray, String, UInt64
 
 from dualarm_msgs_util.conversions import (
     MessageError,
@@ -50,6 +50,7 @@ from dualarm_msgs_util.layouts import (
 )
 from dualarm_msgs_util.names import (
     COLLECTOR_NODE,
+    COLLECTOR_PROGRESS_TOPIC,
     DIAGNOSTICS_TOPIC,
     DISTURBANCE_COMPONENTS_TOPIC,
     EVENTS_TOPIC,
@@ -66,7 +67,7 @@ from dualarm_msgs_util.names import (
     terms_topic,
 )
 from dualarm_msgs_util.params import WILDCARD, resolve_node_params
-from dualarm_msgs_util.qos import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, START_QOS
+from dualarm_msgs_util.qos import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATEST_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
 from dualarm_msgs_util.timing import stamp_ns, step_index, step_time
@@ -199,6 +200,9 @@ class Collector:
             sub(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, DIAGNOSTICS_QOS),
         ]
         self.pub_start = node.create_publisher(Empty, START_TOPIC, START_QOS)
+        # How far the rows got: a lockstep plant with collector_window_steps waits for it.
+        self.pub_progress = node.create_publisher(UInt64, COLLECTOR_PROGRESS_TOPIC, LATEST_QOS)
+        self._rows_announced = 0
         self.t0 = time.monotonic()
         self.t_start: float | None = None
         self.t_rows_done: float | None = None
@@ -217,6 +221,9 @@ class Collector:
         if not self.callbacks:
             self._take_all()
         self._rows()
+        if self.next_row > self._rows_announced:
+            self._rows_announced = self.next_row
+            self.pub_progress.publish(UInt64(data=self.next_row))
         # Progress = how far sim time got: the rows assembled, or (realtime, where a row can wait
         # for the end-fill) the newest state. The orchestrator also takes it as the sign of life.
         k = min(max(self.next_row - 1, self.newest_state), self.n)

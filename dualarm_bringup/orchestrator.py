@@ -44,6 +44,8 @@ from dualarm_msgs_util.names import (
     ARM2_TIP_WRENCH_TOPIC,
     CLOCK_TOPIC,
     COLLECTOR_NODE,
+    COLLECTOR_PROGRESS_TOPIC,
+    COLLECTOR_WINDOW_STEPS,
     CONTROLLER_NODES,
     DIAGNOSTICS_TOPIC,
     DISTURBANCE_COMPONENTS_TOPIC,
@@ -228,6 +230,7 @@ def graph_publishers(
     exp = expected_graph(record, recorded_topics, namespace, grip)
     pubs = {t: list(spec["pub"]) for t, spec in exp.items()}
     pubs[resolve(START_TOPIC, namespace)] = [COLLECTOR_NODE]
+    pubs[resolve(COLLECTOR_PROGRESS_TOPIC, namespace)] = [COLLECTOR_NODE]
     pubs[DIAGNOSTICS_TOPIC] = list(graph_nodes(grip))
     pubs[CLOCK_TOPIC] = [PLANT_NODE]
     for t in recorded_topics:  # recorded, but published by nobody in a simulated run (hardware)
@@ -270,6 +273,8 @@ def run_overrides(
     ov.setdefault(PLANT_NODE, {}).update(
         {"model": plant_model, "timing_mode": timing_mode, "start_on_trigger": True}
     )
+    if timing_mode == "lockstep":  # the collector is in the run: never run away from it
+        ov[PLANT_NODE].setdefault("collector_window_steps", COLLECTOR_WINDOW_STEPS)
     for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
         ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
         if timing_mode == "realtime":  # the plant does not wait: answer the newest state only
@@ -621,6 +626,8 @@ def run_ros_graph(
         "total_wall_s": t_end_loop - t_launch,
         "rejected_messages": {n: r for n, r in info_in.get("rejected_messages", {}).items() if r},
         "lockstep_resends": report.get("resends", 0),
+        # times the plant held a state because the collector was collector_window_steps behind
+        "lockstep_held_for_collector": report.get("held", 0),
         "stopped": how,
         "cpu_s": {n: (round(v, 3) if v is not None else None) for n, v in cpu.items()},
     }

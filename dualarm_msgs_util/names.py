@@ -66,6 +66,14 @@ MARKERS_TOPIC = "visualization/markers"
 GRIP_TORQUES_TOPIC = "grip/torques"
 #: What the grip torques came from (labelled vector, layouts.GRIP_TERMS_FIELDS).
 GRIP_TERMS_TOPIC = "grip/terms"
+#: The collector's progress (std_msgs/UInt64: the next row it waits for, i.e. rows 0..n-1 are
+#: assembled); a lockstep plant with ``collector_window_steps`` stays within that many steps of it.
+COLLECTOR_PROGRESS_TOPIC = "collector/progress"
+#: Steps a lockstep plant may run ahead of the collector (its ``collector_window_steps``, which
+#: dualarm-run sets): half of ``qos.DATA_DEPTH``, so no sample the collector has yet to take is
+#: ever overwritten in a writer's history (a 10-minute soak on a loaded machine lost one step's
+#: commands when the collector fell more than DATA_DEPTH steps behind; the run failed at the end).
+COLLECTOR_WINDOW_STEPS = 500
 
 
 def command_topic(joint: str) -> str:

@@ -7,6 +7,9 @@ volatile,
   dropped even when a slow subscriber (the recorder) falls a whole second of sim time behind at
   dt = 1 ms: a reliable keep-last writer overwrites samples a reader has not acknowledged once its
   history is full.
+  A lockstep plant does not run more than :data:`COLLECTOR_WINDOW_STEPS` ahead of the collector
+  (``collector/progress``, reliable keep-last 1: the newest count is what matters), so the
+  collector cannot fall that far behind.
 * ``/clock``: best effort, keep-last 1, what rclpy's time source subscribes with.
 * Events and the start trigger: reliable, transient local (a late subscriber still gets them).
 """
@@ -15,8 +18,12 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from .names import COLLECTOR_WINDOW_STEPS
+
 #: History depth of every data topic (messages); 1000 = 1 s of sim time at dt = 1 ms.
 DATA_DEPTH = 1000
+if not COLLECTOR_WINDOW_STEPS <= DATA_DEPTH // 2:  # names.py: the plant's lead on the collector
+    raise ImportError("names.COLLECTOR_WINDOW_STEPS must leave half of DATA_DEPTH in reserve")
 
 DATA_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

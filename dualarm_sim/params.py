@@ -303,6 +303,17 @@ _NODE_ONLY = (
         "on); false: no grip-force loop",
     ),
     ParamSpec(
+        "collector_window_steps",
+        "int",
+        0,
+        "lockstep: publish the state of step k only once the collector reports (on "
+        "collector/progress) that it has assembled the rows up to k minus this, so a slow "
+        "collector slows the run instead of losing messages (dualarm-run sets it to half the "
+        "topics' history depth); 0: do not wait for a collector (e.g. the nodes started by "
+        "hand)",
+        min=0,
+    ),
+    ParamSpec(
         "match_timeout_s",
         "double",
         5.0,

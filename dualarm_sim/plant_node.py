@@ -40,7 +40,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty, Float64MultiArray, String
+from std_msgs.msg import Empty, Float64MultiArray, String, UInt64
 from visualization_msgs.msg import MarkerArray
 
 from dualarm_msgs_util.conversions import (
@@ -58,6 +58,8 @@ from dualarm_msgs_util.names import (
     ARM1_TIP_WRENCH_TOPIC,
     ARM2_TIP_WRENCH_TOPIC,
     CLOCK_TOPIC,
+    COLLECTOR_NODE,
+    COLLECTOR_PROGRESS_TOPIC,
     DISTURBANCE_TORQUES_TOPIC,
     EVENTS_TOPIC,
     GRIP_NODE,
@@ -71,7 +73,7 @@ from dualarm_msgs_util.names import (
     command_topic,
 )
 from dualarm_msgs_util.params import ParamError
-from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, EVENTS_QOS, START_QOS
+from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, EVENTS_QOS, LATEST_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_RUN_FAILED, GraphNode, main_for
 from dualarm_msgs_util.timing import stamp_ns, step_time
@@ -154,12 +156,23 @@ class PlantNode(GraphNode):
                 )
             )
         self.create_subscription(Empty, START_TOPIC, self._on_start, START_QOS)
+        # Lockstep: stay within collector_window_steps of the collector (0: none to wait for).
+        self.window = int(v["collector_window_steps"]) if self.mode == "lockstep" else 0
+        self._progress = 0  # the collector's next row to assemble
+        self._held = False  # the state of step k is held back until the collector catches up
+        self._held_t0 = 0.0
+        if self.window:
+            self.subs.append(
+                self.create_subscription(
+                    UInt64, COLLECTOR_PROGRESS_TOPIC, self._on_progress, LATEST_QOS
+                )
+            )
 
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.k: int | None = None  # step whose state is published and being answered
         self.finished = False
         self.applied = np.zeros(4)  # control torque over the period that ended at t_k
-        self.stats = {"resends": 0, "stale": 0, "duplicates": 0, "events": 0}
+        self.stats = {"resends": 0, "stale": 0, "duplicates": 0, "events": 0, "held": 0}
         self._match_timer = None
         self._match_t0 = 0.0
         # lockstep
@@ -419,9 +432,27 @@ class PlantNode(GraphNode):
             self._publish_step_events(self.plant.step(u, d))
             self.applied = u
             self.k = k + 1
-            self._publish_state()
+            self._publish_next()
         else:
             self._finish()
+
+    def _publish_next(self) -> None:
+        """Publish s_k unless the collector is more than ``collector_window_steps`` behind: then
+        hold it until its progress says it caught up (its data topics keep DATA_DEPTH samples, so
+        it never loses one)."""
+        if self.window and self.k - self._progress > self.window:
+            if not self._held:
+                self._held = True
+                self._held_t0 = time.monotonic()
+                self.stats["held"] += 1
+            return
+        self._held = False
+        self._publish_state()
+
+    def _on_progress(self, msg: UInt64) -> None:
+        self._progress = max(self._progress, int(msg.data))
+        if self._held and not self.finished and self.exit_request is None:
+            self._publish_next()
 
     def _missing(self) -> list[str]:
         out = [
@@ -437,6 +468,17 @@ class PlantNode(GraphNode):
 
     def _lockstep_watch(self) -> None:
         if self.k is None or self.finished or self.exit_request is not None:
+            return
+        if self._held:  # waiting for the collector, not for answers: no resend
+            waited = time.monotonic() - self._held_t0
+            if waited > self.timeout_s:
+                behind = self.k - self._progress
+                missing = [f"{COLLECTOR_PROGRESS_TOPIC} ({COLLECTOR_NODE}, {behind} steps behind)"]
+                self._time_out(
+                    missing,
+                    f"lockstep timeout: step {self.k} (t = {step_time(self.k, self.dt):.6g} s) "
+                    f"held {waited:.1f} s for the collector, still at row {self._progress}",
+                )
             return
         waited = time.monotonic() - self._step_t0
         if waited > self.timeout_s:

@@ -326,6 +326,71 @@ def _inprocess_csv_path(tmp_path, controller: str, t_end: str) -> Path:
     return out / f"timeseries_{controller}.csv"
 
 
+def _paused_collector_run(tmp_path, ros_domain, window: int | None):
+    """A lockstep run (separate processes, 2 s of the default scenario) whose collector is
+    SIGSTOPped for 3 s once sim time runs; ``window``: the plant's collector_window_steps (None:
+    what dualarm-run sets)."""
+    from dualarm_msgs_util.param_files import default_param_files
+    from dualarm_bringup.engine import node_overrides
+    from dualarm_bringup.orchestrator import run_ros_graph
+
+    paused = {}
+
+    def on_started(children):
+        def pause():
+            time.sleep(0.3)
+            pid = children["collector"].pid
+            os.kill(pid, signal.SIGSTOP)
+            paused["t"] = time.monotonic()
+            time.sleep(3.0)
+            os.kill(pid, signal.SIGCONT)
+
+        threading.Thread(target=pause, daemon=True).start()
+
+    ov = node_overrides("paper", "pd", 2.0)
+    if window is not None:
+        ov.setdefault("plant", {})["collector_window_steps"] = window
+    res = run_ros_graph(
+        default_param_files("paper"),
+        "paper",
+        "pd",
+        tmp_path / "run",
+        overrides=ov,
+        domain_id=ros_domain,
+        record=False,
+        progress=False,
+        on_started=on_started,
+    )
+    assert "t" in paused
+    return res
+
+
+@pytest.mark.ros
+def test_a_collector_that_falls_behind_holds_the_plant_and_nothing_is_lost(
+    tmp_path, ros_env, ros_domain, procs
+):
+    """The collector stopped for 3 s: the plant holds its state once it is 500 steps ahead
+    (collector_window_steps) instead of running on past the data topics' 1000-sample history,
+    and the run ends bit-identical to the in-process engine. (Without the window the collector
+    lost a step's messages and the run failed: the next test.)"""
+    from dualarm_bringup.timeseries import read_csv
+
+    res = _paused_collector_run(tmp_path, ros_domain, None)
+    ref = read_csv(_inprocess_csv_path(tmp_path, "pd", "2.0"))
+    assert all(np.array_equal(res.series[c], ref[c], equal_nan=True) for c in ref)
+    assert res.info["ros"]["lockstep_held_for_collector"] >= 1, res.info["ros"]
+
+
+@pytest.mark.ros
+def test_without_the_window_a_collector_that_falls_behind_loses_messages_and_says_so(
+    tmp_path, ros_env, ros_domain, procs
+):
+    from dualarm_bringup.orchestrator import GraphError
+
+    with pytest.raises(GraphError, match="never completed: missing"):
+        _paused_collector_run(tmp_path, ros_domain, 0)
+
+
 @pytest.mark.ros
 def test_a_second_run_on_a_busy_domain_is_refused_and_the_first_stays_bit_identical(
     tmp_path, ros_env, ros_domain, procs
