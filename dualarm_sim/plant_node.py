@@ -159,7 +159,7 @@ class PlantNode(GraphNode):
         # Lockstep: stay within collector_window_steps of the collector (0: none to wait for).
         self.window = int(v["collector_window_steps"]) if self.mode == "lockstep" else 0
         self._progress = 0  # the collector's next row to assemble
-        self._held = False  # the state of step k is held back until the collector catches up
+        self._state_held = False  # s_k held back until the collector catches up
         self._held_t0 = 0.0
         if self.window:
             self.subs.append(
@@ -441,17 +441,17 @@ class PlantNode(GraphNode):
         hold it until its progress says it caught up (its data topics keep DATA_DEPTH samples, so
         it never loses one)."""
         if self.window and self.k - self._progress > self.window:
-            if not self._held:
-                self._held = True
+            if not self._state_held:
+                self._state_held = True
                 self._held_t0 = time.monotonic()
                 self.stats["held"] += 1
             return
-        self._held = False
+        self._state_held = False
         self._publish_state()
 
     def _on_progress(self, msg: UInt64) -> None:
         self._progress = max(self._progress, int(msg.data))
-        if self._held and not self.finished and self.exit_request is None:
+        if self._state_held and not self.finished and self.exit_request is None:
             self._publish_next()
 
     def _missing(self) -> list[str]:
@@ -469,7 +469,7 @@ class PlantNode(GraphNode):
     def _lockstep_watch(self) -> None:
         if self.k is None or self.finished or self.exit_request is not None:
             return
-        if self._held:  # waiting for the collector, not for answers: no resend
+        if self._state_held:  # waiting for the collector, not for answers: no resend
             waited = time.monotonic() - self._held_t0
             if waited > self.timeout_s:
                 behind = self.k - self._progress
