@@ -65,10 +65,15 @@ class TopicSpec:
     qos: str = QOS_STATE
 
 
+#: Graph topics the recorder leaves out: plumbing, not data (``collector/progress``, a keep-last-1
+#: count the plant paces itself by; recorded, its overwritten samples would read as lost messages).
+NOT_RECORDED = (names.COLLECTOR_PROGRESS_TOPIC,)
+
+
 def graph_topics(namespace: str = "/") -> tuple[TopicSpec, ...]:
     """Every topic of the dualarm graph (docs/architecture.md "ROS graph", names from
-    :mod:`dualarm_msgs_util.names`), in table order, plus the plant's start trigger and
-    /diagnostics;
+    :mod:`dualarm_msgs_util.names`) but :data:`NOT_RECORDED`, in table order, plus the plant's
+    start trigger and /diagnostics;
     fully qualified in ``namespace`` (the bag's topic names)."""
     js, fma = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"
     topics = [
@@ -89,7 +94,6 @@ def graph_topics(namespace: str = "/") -> tuple[TopicSpec, ...]:
         TopicSpec(names.EFFORT_COMMANDS_TOPIC, fma),
         TopicSpec(names.HARDWARE_JOINT_STATES_TOPIC, js),
         TopicSpec(names.START_TOPIC, "std_msgs/msg/Empty", QOS_EVENTS),
-        TopicSpec(names.COLLECTOR_PROGRESS_TOPIC, "std_msgs/msg/UInt64"),
         TopicSpec(names.DIAGNOSTICS_TOPIC, "diagnostic_msgs/msg/DiagnosticArray"),
         TopicSpec(names.MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray"),
         TopicSpec(names.GRIP_TORQUES_TOPIC, js),

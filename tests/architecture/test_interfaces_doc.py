@@ -374,7 +374,10 @@ def test_recorder_topics_are_documented():
         assert kinds[t.qos] == doc[topic][1:3], (
             f"{topic}: recorder QoS kind {t.qos}, doc {doc[topic][1:3]}"
         )
-    assert recorded == set(rows)
+    skipped = set(record_node.NOT_RECORDED)
+    assert recorded == set(rows) - skipped
+    for topic in skipped:
+        assert "recorder" not in rows[topic][4], f"{topic}: not recorded, but the doc says so"
 
 
 LABELLED = {

@@ -66,7 +66,7 @@ def publisher_main(argv) -> int:
     from sensor_msgs.msg import JointState
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import WrenchStamped
-    from std_msgs.msg import Empty, Float64MultiArray, String, UInt64
+    from std_msgs.msg import Empty, Float64MultiArray, String
     from visualization_msgs.msg import Marker, MarkerArray
 
     from dualarm_bringup.bag import graph_topics
@@ -90,7 +90,6 @@ def publisher_main(argv) -> int:
         "std_msgs/msg/Float64MultiArray": Float64MultiArray,
         "std_msgs/msg/String": String,
         "std_msgs/msg/Empty": Empty,
-        "std_msgs/msg/UInt64": UInt64,
         "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
         "visualization_msgs/msg/MarkerArray": MarkerArray,
         "geometry_msgs/msg/WrenchStamped": WrenchStamped,
@@ -128,10 +127,6 @@ def publisher_main(argv) -> int:
                     msg.header.stamp = stamp
                     msg.header.frame_id = t.name.strip("/").split("/")[0] + "_tip"
                     msg.wrench.force.x, msg.wrench.torque.z = float(k), float(-k)
-                elif t.msgtype == "std_msgs/msg/UInt64":  # the collector's progress
-                    if k % 10:
-                        continue
-                    msg = UInt64(data=k)
                 elif t.msgtype == "std_msgs/msg/Empty":  # the start trigger, once
                     if k:
                         continue
@@ -274,9 +269,6 @@ def check_prefix(msgs: dict, topic_counts: dict | None = None) -> dict:
             assert ks == list(range(0, 100 * len(ks), 100)), (topic, ks[:5])
         elif topic == "/plant/start":
             assert len(items) == 1
-        elif topic == "/collector/progress":
-            ks = [int(m.data) for _t, m in items]
-            assert ks == list(range(0, 10 * len(ks), 10)), (topic, ks[:5])
         elif topic == "/visualization/markers":
             ks = [m.markers[0].id for _t, m in items]
             assert ks == list(range(0, 20 * len(ks), 20)), (topic, ks[:5])
@@ -585,7 +577,7 @@ def test_select_topics():
     from dualarm_bringup.bag import graph_topics, select_topics
 
     allt = graph_topics()
-    assert len(allt) == 25 and len({t.name for t in allt}) == 25
+    assert len(allt) == 24 and len({t.name for t in allt}) == 24
     assert select_topics(None) == allt
     assert [t.name for t in select_topics(["/clock", "/x:std_msgs/msg/String"])] == [
         "/clock",
