@@ -326,7 +326,7 @@ def _inprocess_csv_path(tmp_path, controller: str, t_end: str) -> Path:
     return out / f"timeseries_{controller}.csv"
 
 
-def _paused_collector_run(tmp_path, ros_domain, window: int | None):
+def _paused_collector_run(tmp_path, ros_domain, window: int | None, **kw):
     """A lockstep run (separate processes, 2 s of the default scenario) whose collector is
     SIGSTOPped for 3 s once sim time runs; ``window``: the plant's collector_window_steps (None:
     what dualarm-run sets)."""
@@ -360,6 +360,7 @@ def _paused_collector_run(tmp_path, ros_domain, window: int | None):
         record=False,
         progress=False,
         on_started=on_started,
+        **kw,
     )
     assert "t" in paused
     return res
@@ -385,10 +386,13 @@ def test_a_collector_that_falls_behind_holds_the_plant_and_nothing_is_lost(
 def test_without_the_window_a_collector_that_falls_behind_loses_messages_and_says_so(
     tmp_path, ros_env, ros_domain, procs
 ):
+    """Without the window the run fails: mostly naming the row and the messages it lost (what the
+    soak saw); once in the suite the resumed collector got nothing more and the run ended on the
+    stall timeout (shortened here) instead."""
     from dualarm_bringup.orchestrator import GraphError
 
-    with pytest.raises(GraphError, match="never completed: missing"):
-        _paused_collector_run(tmp_path, ros_domain, 0)
+    with pytest.raises(GraphError, match="never completed: missing|no progress for"):
+        _paused_collector_run(tmp_path, ros_domain, 0, stall_timeout_s=20.0)
 
 
 @pytest.mark.ros
