@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -354,21 +354,35 @@ def _fused_events(rows, dt: float, policy: str) -> list[dict]:
     return out
 
 
-def run_stepwise(
-    comp: Components, progress: Callable[[float], None] | None = None
-) -> EngineResult:
+class Step(NamedTuple):
+    """Step k of the step-wise loop, before the plant integrates it: what each component gave."""
+
+    k: int
+    t: float  # s
+    state: Any  # PlantState s_k
+    ref: Any  # the reference r_k
+    dist: Any  # the disturbance d_k (noise, elastic, total; N m)
+    outs: list  # the four joint controllers' outputs
+    u: np.ndarray  # (4,) N m, their torques
+    grip: Any  # GripOutput, or None without grip-force control
+    tau: np.ndarray  # (4,) N m, u (+ the grip torques): what the plant applies with dist.total
+    plant: Any
+    controllers: list  # the four FuzzyJointController (their counters)
+
+
+def stepwise(comp: Components, events: list | None = None):
     """The closed loop one component call at a time: the classes the nodes wrap, in the order of
-    docs/architecture.md, "One control step"."""
+    docs/architecture.md, "One control step". Yields each :class:`Step` k = 0..N before the plant
+    integrates it (the caller evaluates ``plant.interaction`` as it needs); then steps the plant
+    with ``tau`` and ``dist.total`` (k < N), adding its events (:func:`event_dict`) to
+    ``events``."""
     robot, task = comp.robot, comp.task
     trajectory, plant, disturbance, controllers = _build(comp)
     for c in controllers:
         c.reset()
     grip = None if comp.grip_params is None else GripController(robot, task, comp.grip_params)
     sensor = _TipSensor(plant, comp.plant_params) if grip is not None else None
-    builder = TimeSeriesBuilder(robot, task, grip=grip is not None)
-    events: list[dict] = []
     n = task.n_steps
-    wall0 = time.perf_counter()
     for k in range(n + 1):
         t = step_time(k, task.dt)
         s = plant.state
@@ -378,21 +392,40 @@ def run_stepwise(
             controllers[j].step(r.q[j] - s.q[j], r.dq[j] - s.dq[j], r.tau_ff[j]) for j in range(4)
         ]
         u = np.array([o.u for o in outs])
-        tau_c = u
-        grip_row = None
+        g = None
+        tau = u
         if grip is not None:
             # the node's inputs: s_k's angles, the tip wrenches published with s_k, t_k
             g = grip.step(k, s.q, grip.load_acc(k), sensor.read(k, s.q))
-            tau_c = u + g.tau
-            grip_row = [*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear]
-        inter = plant.interaction(tau_c, d.total)
+            tau = u + g.tau
+        yield Step(k, t, s, r, d, outs, u, g, tau, plant, controllers)
+        if k < n:
+            stepped = plant.step(tau, d.total)
+            if events is not None:
+                events.extend(event_dict(ev) for ev in stepped)
+
+
+def run_stepwise(
+    comp: Components, progress: Callable[[float], None] | None = None
+) -> EngineResult:
+    """The closed loop one component call at a time (:func:`stepwise`)."""
+    builder = TimeSeriesBuilder(comp.robot, comp.task, grip=comp.grip_params is not None)
+    events: list[dict] = []
+    wall0 = time.perf_counter()
+    st = None
+    for st in stepwise(comp, events):
+        k, s, r, d, outs, g = st.k, st.state, st.ref, st.dist, st.outs, st.grip
+        grip_row = (
+            None if g is None else [*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear]
+        )
+        inter = st.plant.interaction(st.tau, d.total)
         builder.add_row(
             k,
             q=s.q,
             dq=s.dq,
             q_ref=r.q,
             dq_ref=r.dq,
-            u=u,
+            u=st.u,
             u_pd=[o.u_pd for o in outs],
             u_pi=[o.u_pi for o in outs],
             u_ff=[o.u_ff for o in outs],
@@ -411,17 +444,15 @@ def run_stepwise(
             load_z=s.load_z,
             grip=grip_row,
         )
-        if k < n:
-            events.extend(event_dict(ev) for ev in plant.step(tau_c, d.total))
         if progress is not None and k % 100 == 0:
-            progress(t)
+            progress(st.t)
     wall = time.perf_counter() - wall0
     series = builder.finish()
     return EngineResult(
         series=series,
         events=events,
         wall_s=wall,
-        info={"saturation": saturation_info(controllers)},
+        info={"saturation": saturation_info(st.controllers)},
     )
 
 

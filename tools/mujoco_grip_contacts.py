@@ -4,10 +4,9 @@
 
 (NODE: plant, grip_controller, disturbance, ...; e.g. -p plant.mujoco_timestep_s:=0.0000625)
 
-Runs the paper scenario (noise and spring on, PI+PD) on the mujoco plant with grip-force control,
-one component call at a time as ``engine.run_stepwise`` does (and checks that its slip events are
-the engine's), and watches every physics step (``mujoco_timestep_s``) of the grasp as well as every
-control sample:
+Runs the paper scenario (noise and spring on, PI+PD) on the mujoco plant with grip-force control
+in the engine's step-wise loop (``engine.stepwise``), and watches every physics step
+(``mujoco_timestep_s``) of the grasp as well as every control sample:
 
 * per tip, the physics steps on which it has no contact with the load, and the control samples on
   which it has none (the plant's friction margin counts such a tip as 0, so the margin is 0 there);
@@ -28,15 +27,7 @@ import sys
 
 import numpy as np
 
-from dualarm_bringup.engine import (
-    Components,
-    add_cli_overrides,
-    _build,
-    _TipSensor,
-    node_overrides,
-    run_stepwise,
-)
-from dualarm_fuzzy_control.grip_control import GripController
+from dualarm_bringup.engine import Components, add_cli_overrides, node_overrides, stepwise
 
 from dualarm_msgs_util.param_files import default_param_files
 
@@ -72,58 +63,39 @@ def tip_contacts(plant) -> list[tuple[bool, float]]:
 def study(overrides: dict, grip: bool = True, params: list | None = None) -> dict:
     files = [*default_param_files("paper"), *(params or [])]
     comp = Components.from_files(files, overrides, grip=grip)
-    robot, task = comp.robot, comp.task
-    trajectory, plant, disturbance, controllers = _build(comp)
-    for c in controllers:
-        c.reset()
-    gc = GripController(robot, task, comp.grip_params) if grip else None
-    sensor = _TipSensor(plant, comp.plant_params) if grip else None
+    robot = comp.robot
     physics: list = []
-    n_phys = plant.n_physics
     samples, events = [], []
-    for k in range(task.n_steps + 1):
-        t = k * task.dt
-        s = plant.state
-        r = trajectory.sample(t)
-        dist = disturbance.step(k, s.q, s.dq)
-        u = np.array(
-            [
-                controllers[j].step(r.q[j] - s.q[j], r.dq[j] - s.dq[j], r.tau_ff[j]).u
-                for j in range(4)
-            ]
-        )
-        tau = u if gc is None else u + gc.step(k, s.q, gc.load_acc(k), sensor.read(k, s.q)).tau
-        inter = plant.interaction(tau, dist.total)
+    for st in stepwise(comp, events):
+        plant, s = st.plant, st.state
+        inter = plant.interaction(st.tau, st.dist.total)
         if s.grasped:
             cs = plant._contacts
             samples.append(
                 {
-                    "k": k,
-                    "t": t,
+                    "k": st.k,
+                    "t": st.t,
                     "margin": inter.friction_margin,
                     "touch": [cs[i][0] for i in (0, 1)],
                     "N": [cs[i][2] for i in (0, 1)],
                     "T": [cs[i][3] for i in (0, 1)],
                     "speed": [cs[i][4] for i in (0, 1)],
                     "pen": [p for _, p in tip_contacts(plant)],
-                    "phys_before": physics[-n_phys:],
+                    "phys_before": physics[-plant.n_physics :],
                 }
             )
-        if k < task.n_steps:
-            if s.grasped and plant._mj.__class__ is not _Watched:
+            if plant._mj.__class__ is not _Watched:  # from the grasp on: its physics steps
                 plant._mj = _Watched(plant._mj, plant, physics)
-            events += [e for e in plant.step(tau, dist.total)]
     mu = robot.mu
-    slip_t = [e.t for e in events if e.kind == "slip"]
+    slip_t = [e["t_s"] for e in events if e["kind"] == "slip"]
     out = {
         "grasped_samples": len(samples),
         "physics_steps": len(physics),
         "slip_events": len(slip_t),
-        "drop": any(e.kind == "drop" for e in events),
+        "drop": any(e["kind"] == "drop" for e in events),
         "margin_le_0_samples": sum(1 for x in samples if not x["margin"] > 0.0),
         "first_margin_le_0_t": next((x["t"] for x in samples if not x["margin"] > 0.0), None),
         "slips": [],
-        "_events": [(e.t, e.kind) for e in events],
     }
     for i in (0, 1):
         out[f"tip{i + 1}_physics_steps_without_contact"] = sum(1 for p in physics if not p[i][0])
@@ -159,7 +131,6 @@ def study(overrides: dict, grip: bool = True, params: list | None = None) -> dic
     out["cone_use_max_above_slip_speed"] = max(above) if above else None
     pens = [x["pen"][i] for x in samples for i in (0, 1) if x["touch"][i]]
     out["penetration_median_um"] = float(np.median(pens) * 1e6)
-    out["_comp"] = comp
     return out
 
 
@@ -168,7 +139,6 @@ def main(argv=None) -> int:
     ap.add_argument("-p", action="append", default=[], metavar="NODE.KEY:=VALUE")
     ap.add_argument("--grip", choices=("on", "off"), default="on")
     ap.add_argument("--params", action="append", default=[], help="params file after the defaults")
-    ap.add_argument("--no-check", action="store_true", help="skip the engine comparison")
     a = ap.parse_args(argv)
     grip = a.grip == "on"
     ov = node_overrides("mujoco", "pi_pd", None, grip=grip)
@@ -177,14 +147,6 @@ def main(argv=None) -> int:
     except ValueError as e:
         ap.error(str(e))
     r = study(ov, grip, a.params)
-    if not a.no_check:
-        eng = run_stepwise(r["_comp"])
-        mine = [(round(t, 9), k) for t, k in r["_events"]]
-        theirs = [(round(e["t_s"], 9), e["kind"]) for e in eng.events]
-        if mine != theirs:
-            print(f"error: events differ from engine.run_stepwise: {mine} vs {theirs}")
-            return 1
-        print("events: the same as engine.run_stepwise's")
     for key, val in r.items():
         if key.startswith("_") or key == "slips":
             continue

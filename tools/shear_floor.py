@@ -3,7 +3,7 @@
     python -m tools.shear_floor [-p NODE.KEY:=VALUE ...]
 
 Runs the paper scenario (noise and spring on, PI+PD, dt from the params) on the closed-chain plant
-with grip-force control, one component call at a time as ``engine.run_stepwise`` does, and splits
+with grip-force control, in the engine's step-wise loop (``engine.stepwise``), and splits
 the internal shear S = (Fs1y - Fs2y)/2 of every grasped row from t_grasp + 0.3 s (the rows of the
 ``shear_rms_N`` metric) with ``plant.interaction`` at that row's state:
 
@@ -26,14 +26,7 @@ import sys
 
 import numpy as np
 
-from dualarm_bringup.engine import (
-    Components,
-    _build,
-    _TipSensor,
-    add_cli_overrides,
-    node_overrides,
-)
-from dualarm_fuzzy_control.grip_control import GripController
+from dualarm_bringup.engine import Components, add_cli_overrides, node_overrides, stepwise
 from dualarm_msgs_util.param_files import default_param_files
 
 GRIP_SETTLE_S = 0.3
@@ -51,35 +44,18 @@ def _shear(inter) -> float:
 def split(overrides: dict) -> dict:
     """The shear's parts (N) per grasped row from t_grasp + 0.3 s, and the state features."""
     comp = Components.from_files(default_param_files("paper"), overrides, grip=True)
-    robot, task = comp.robot, comp.task
-    trajectory, plant, disturbance, controllers = _build(comp)
-    for c in controllers:
-        c.reset()
-    grip = GripController(robot, task, comp.grip_params)
-    sensor = _TipSensor(plant, comp.plant_params)
+    task = comp.task
     rows = []
-    for k in range(task.n_steps + 1):
-        t = k * task.dt
-        s = plant.state
-        r = trajectory.sample(t)
-        d = disturbance.step(k, s.q, s.dq)
-        u = np.array(
-            [
-                controllers[j].step(r.q[j] - s.q[j], r.dq[j] - s.dq[j], r.tau_ff[j]).u
-                for j in range(4)
-            ]
-        )
-        tau = u + grip.step(k, s.q, grip.load_acc(k), sensor.read(k, s.q)).tau
-        if s.grasped and t >= task.t_grasp + GRIP_SETTLE_S - 0.5 * task.dt:
+    for st in stepwise(comp):
+        plant, s, r, d, u, tau = st.plant, st.state, st.ref, st.dist, st.u, st.tau
+        if s.grasped and st.t >= task.t_grasp + GRIP_SETTLE_S - 0.5 * task.dt:
             total = _shear(plant.interaction(tau, d.total))
             no_noise = _shear(plant.interaction(tau, d.total - d.noise))
             joint = _shear(plant.interaction(u, d.total - d.noise))
             rows.append(
                 [total, total - no_noise, joint, *(r.q - s.q), *(r.dq - s.dq), *s.q, *s.dq]
             )
-        plant.interaction(tau, d.total)
-        if k < task.n_steps:
-            plant.step(tau, d.total)
+        plant.interaction(tau, d.total)  # the step integrates from the run's own interaction
     a = np.array(rows)
     return {"total": a[:, 0], "noise": a[:, 1], "joint": a[:, 2], "state": a[:, 3:], "dt": task.dt}
 
