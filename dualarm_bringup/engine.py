@@ -395,8 +395,8 @@ def stepwise(comp: Components, events: list | None = None):
         g = None
         tau = u
         if grip is not None:
-            # the node's inputs: s_k's angles, the tip wrenches published with s_k, t_k
-            g = grip.step(k, s.q, grip.load_acc(k), sensor.read(k, s.q))
+            # the node's inputs: s_k, the tip wrenches published with s_k, t_k, the commands u_k
+            g = grip.step(k, s.q, grip.load_acc(k), sensor.read(k, s.q), s.dq, u)
             tau = u + g.tau
         yield Step(k, t, s, r, d, outs, u, g, tau, plant, controllers)
         if k < n:

@@ -22,6 +22,7 @@ from dualarm_model.kernels import (
     R_MU,
     T_DT,
     arm_fk,
+    cc_solve,
     min_grip,
     ref_acceleration,
     ref_position,
@@ -29,7 +30,6 @@ from dualarm_model.kernels import (
 )
 from dualarm_sim.kernels import (
     cc_integrate,
-    cc_solve,
     dist_step,
     free_integrate,
     friction_margin,

@@ -52,6 +52,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from dualarm_model.closed_chain import ClosedChainModel
 from dualarm_model.kinematics import jacobian
 from dualarm_model.load_reference import LoadReference, min_grip_forces
 from dualarm_msgs_util.robot import RobotParams, TaskParams
@@ -157,6 +158,8 @@ class GripOutput(NamedTuple):
     shear_cmd: float  # s
     sigma_normal: float  # estimated per-sample std of a face's normal force
     sigma_tangential: float
+    squeeze_ff: float = 0.0  # -(the squeeze the joint commands cause), in f
+    shear_ff: float = 0.0  # -(the shear the joint commands cause), in s
 
 
 class GripController:
@@ -178,6 +181,7 @@ class GripController:
         self._a_min = dt / p.noise_time_constant
         self._load_ref = LoadReference(task)
         self._n_window = max(1, int(round(p.pregrasp_window / dt)))
+        self._model = ClosedChainModel(robot, task) if p.decoupling_gain > 0.0 else None
         self.reset()
 
     def load_acc(self, k: int) -> np.ndarray:
@@ -244,12 +248,19 @@ class GripController:
         lim = self.params.pregrasp_contact
         return sum(a for a, _ in w) / n > lim and sum(b for _, b in w) / n > lim
 
-    def step(self, k: int, q, load_acc, phi) -> GripOutput:
+    def step(self, k: int, q, load_acc, phi, dq=None, u=None) -> GripOutput:
         """Sample k: joint angles ``q`` (4,) rad at t_k, the load's reference acceleration
         ``load_acc`` (2,) m/s^2 at t_k, and ``phi`` (2, 2) N, the forces the load exerted on tip 1
         and tip 2 (world frame) as measured over the last control period. Before the grasp
         (k < k_grasp): zero torque until both tips sense contact (``pregrasp_squeeze_enabled``),
-        then the loop with the targets of t_grasp."""
+        then the loop with the targets of t_grasp.
+
+        With ``command_decoupling_gain`` kappa > 0, from k_grasp on also ``dq`` (4,) rad/s, the
+        joint rates of s_k, and ``u`` (4,) N m, the joint controllers' commands answering s_k:
+        kappa times the internal wrench (F_u, S_u) that the rigid closed-chain model predicts for
+        u at s_k is taken out of the command (f = F_des - kappa F_u + c_sq, s = -kappa S_u +
+        c_sh), so the PIs are left with what the model misses (disturbances, sensor noise, a
+        compliant contact)."""
         F1, F2, Fs1y, Fs2y = face_forces(phi)
         if k < self.k_grasp:
             if self.k_engaged is None and not (
@@ -263,8 +274,18 @@ class GripController:
         if k >= self._k_noise:
             self._update_noise(F1, F2, Fs1y, Fs2y)
         F_req, F_des = self.targets(load_acc)
-        f = F_des + self._pi_sq.step(F_des - sq)
-        s = self._pi_sh.step(-sh)
+        ff_f = ff_s = 0.0
+        if self._model is not None and k >= self.k_grasp:
+            if u is None or dq is None:
+                raise ValueError(
+                    "command decoupling needs the joint rates dq and the joint commands u of "
+                    f"state {k} (command_decoupling_gain 0 runs without them)"
+                )
+            F_u, S_u = self._model.internal_wrench(q, dq, u)
+            kappa = self.params.decoupling_gain
+            ff_f, ff_s = -kappa * F_u, -kappa * S_u
+        f = F_des + ff_f + self._pi_sq.step(F_des - sq)
+        s = ff_s + self._pi_sh.step(-sh)
         self._f_prev, self._s_prev = f, s
         return GripOutput(
             internal_torques(self.robot, q, f, s),
@@ -276,4 +297,6 @@ class GripController:
             s,
             math.sqrt(self.var_n),
             math.sqrt(self.var_t),
+            ff_f,
+            ff_s,
         )

@@ -16,7 +16,10 @@ squeeze and shear, commanded f and s, N). A state seen again (a resend) is answe
 cache, never stepped twice.
 
 The sensor delay is honest: the answer to s_k uses the wrenches published with s_k, i.e. forces up
-to t_k, never those that this answer will cause.
+to t_k, never those that this answer will cause. With ``command_decoupling_gain`` > 0 the node also
+subscribes to the four joint commands ``fuzzy/<joint>/command`` and answers s_k once the four that
+answer s_k are in: it takes out the internal wrench that the rigid closed-chain model predicts for
+them (a model's prediction, not a measurement).
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from dualarm_msgs_util.names import (
     JOINT_STATES_TOPIC,
     TIP_FRAMES,
     TIP_WRENCH_TOPICS,
+    command_topic,
 )
 from dualarm_msgs_util.qos import DATA_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
@@ -81,8 +85,21 @@ class GripControllerNode(StateResponder, GraphNode):
             self.create_subscription(
                 WrenchStamped, topic, lambda m, i=i: self._on_wrench(i, m), DATA_QOS
             )
-        self.states: dict[int, np.ndarray] = {}
+        #: with command decoupling, each answer also waits for the four joint commands of its state
+        self.decoupling = self.ctrl.params.decoupling_gain > 0.0
+        self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
+        if self.decoupling:
+            for j, joint in enumerate(JOINT_NAMES):
+                self.create_subscription(
+                    JointState,
+                    command_topic(joint),
+                    lambda m, j=j: self._on_command(j, m),
+                    DATA_QOS,
+                    raw=True,
+                )
+        self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.wrenches: tuple[dict[int, np.ndarray], dict[int, np.ndarray]] = ({}, {})
+        self.commands: dict[int, list] = {}
         self.counts = {"answered": 0, "stale": 0, "skipped": 0, "reanswered": 0}
         self.get_logger().info(
             f"grip-force controller, dt {self.dt:g} s, squeeze target "
@@ -97,14 +114,32 @@ class GripControllerNode(StateResponder, GraphNode):
 
     def _on_state(self, buf: bytes) -> None:
         try:
-            ns, q, _, _ = self._js.decode(buf, ("position",))
+            ns, q, dq, _ = self._js.decode(buf, ("position", "velocity"))
             k = self._step_of(ns)
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
             return
         if self.answered_before(k):
             return
-        self.states[k] = np.array(q)
+        self.states[k] = (np.array(q), np.array(dq))
+        self._try(k)
+
+    def _on_command(self, j: int, buf: bytes) -> None:
+        topic = command_topic(JOINT_NAMES[j])
+        try:
+            ns, _, _, effort = self._cmd_codecs[j].decode(buf, ("effort",))
+            k = self._step_of(ns)
+        except MessageError as exc:
+            self.reject(topic, exc)
+            return
+        if k <= self.last_k:
+            return  # already used, or sent again with a resent state
+        u = self.commands.setdefault(k, [None] * 4)
+        if u[j] is None:
+            u[j] = float(effort[0])
+        if len(self.commands) > self.max_pending:
+            del self.commands[min(self.commands)]
+            self.counts["skipped"] += 1
         self._try(k)
 
     def _on_wrench(self, i: int, msg: WrenchStamped) -> None:
@@ -122,8 +157,18 @@ class GripControllerNode(StateResponder, GraphNode):
             self.counts["skipped"] += 1
         self._try(k)
 
+    def _commands_in(self, k: int) -> bool:
+        if not self.decoupling:
+            return True
+        u = self.commands.get(k)
+        return u is not None and all(x is not None for x in u)
+
     def _try(self, k: int) -> None:
-        if k not in self.states or any(k not in w for w in self.wrenches):
+        if (
+            k not in self.states
+            or any(k not in w for w in self.wrenches)
+            or not self._commands_in(k)
+        ):
             if len(self.states) > self.max_pending:
                 del self.states[min(self.states)]
                 self.counts["skipped"] += 1
@@ -132,12 +177,13 @@ class GripControllerNode(StateResponder, GraphNode):
             # The controller's PIs and noise estimate take every sample in order: a gap means a
             # state or a wrench never came (lockstep publishes every one, so it never happens).
             self.counts["skipped"] += k - self.last_k - 1
-        q = self.states.pop(k)
+        q, dq = self.states.pop(k)
         w = np.stack([self.wrenches[0].pop(k), self.wrenches[1].pop(k)])
-        for pending in (self.states, *self.wrenches):
+        u = np.array(self.commands.pop(k), dtype=float) if self.decoupling else None
+        for pending in (self.states, *self.wrenches, self.commands):
             for old in [kk for kk in pending if kk < k]:
                 del pending[old]
-        g = self.ctrl.step(k, q, self.ctrl.load_acc(k), sensor_to_world(w, q))
+        g = self.ctrl.step(k, q, self.ctrl.load_acc(k), sensor_to_world(w, q), dq, u)
         terms = [
             step_time(k, self.dt),
             g.squeeze_req,

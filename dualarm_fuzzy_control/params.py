@@ -394,6 +394,18 @@ GRIP_SCHEMA: tuple[ParamSpec, ...] = (
         min=0.0,
     ),
     ParamSpec(
+        "command_decoupling_gain",
+        "double",
+        0.0,
+        "kappa: from the grasp on, take kappa x the internal wrench that the joint controllers' "
+        "commands u_k cause at s_k, as the rigid closed-chain model predicts it, out of the "
+        "command (> 0: the node also waits for the four fuzzy/<joint>/command of each state); "
+        "0: the fuzzy PIs alone reject it. Above about 0.8 a grasp whose load can turn "
+        "(mujoco) loses it (docs/results.md)",
+        min=0.0,
+        max=1.0,
+    ),
+    ParamSpec(
         "input_term_centers",
         "double_array",
         list(GRIP_INPUT_TERM_CENTERS),
@@ -445,6 +457,7 @@ class GripParams:
     pregrasp: bool = True
     pregrasp_contact: float = 2.0  # N
     pregrasp_window: float = 0.005  # s
+    decoupling_gain: float = 0.0  # kappa
     input_term_centers: tuple[float, ...] = GRIP_INPUT_TERM_CENTERS
     output_term_centers: tuple[float, ...] = GRIP_OUTPUT_TERM_CENTERS
 
@@ -466,6 +479,7 @@ class GripParams:
             pregrasp=bool(v["pregrasp_squeeze_enabled"]),
             pregrasp_contact=float(v["pregrasp_contact_N"]),
             pregrasp_window=float(v["pregrasp_window_s"]),
+            decoupling_gain=float(v["command_decoupling_gain"]),
             input_term_centers=tuple(float(x) for x in v["input_term_centers"]),
             output_term_centers=tuple(float(x) for x in v["output_term_centers"]),
         )

@@ -1,5 +1,7 @@
-"""The compiled core of the robot's model (numba): arm kinematics, the load reference and the
-minimum-grip law as scalar kernels. No rclpy.
+"""The compiled core of the robot's model (numba): arm kinematics, the load reference, the
+minimum-grip law and the rigid closed chain's reduced dynamics (``cc_solve``: what the
+closed-chain plant integrates and the grip controller predicts its internal wrench with) as scalar
+kernels. No rclpy.
 
 Every kernel repeats the operation order of its readable reference (``kinematics.py``,
 ``load_reference.py``, ``dualarm_sim.dynamics``) and uses the same C math library (sin, cos, exp,
@@ -163,3 +165,67 @@ def min_grip(tc, accx, accy):
     if dx >= 0.0:
         return f_min, f_min + dx, fs, fs
     return f_min - dx, f_min, fs, fs
+
+
+# ---------------------------------------------------------------- the rigid closed chain
+# The reduced dynamics of the two arms with their tips rigidly on a translating load (MODEL-NOTES
+# item 2): the closed-chain plant integrates it, the grip controller predicts from it the internal
+# wrench of the joint controllers' commands.
+@njit(**JIT)
+def arm_constrained_terms(c, q1, q2, vx, vy, t1, t2):
+    l1, l2, a2, a3 = c[L1], c[L2], c[A2], c[A3]
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
+    s2, c2 = math.sin(q2), math.cos(q2)
+    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+    det = j11 * j22 - j12 * j21
+    k11, k12, k21, k22 = j22 / det, -j12 / det, -j21 / det, j11 / det
+    w1 = k11 * vx + k12 * vy
+    w2 = k21 * vx + k22 * vy
+    w12 = w1 + w2
+    ax = -l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12
+    ay = -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12
+    m11 = c[A1] + a2 + 2.0 * a3 * c2
+    m12 = a2 + a3 * c2
+    mk11 = m11 * k11 + m12 * k21
+    mk12 = m11 * k12 + m12 * k22
+    mk21 = m12 * k11 + a2 * k21
+    mk22 = m12 * k12 + a2 * k22
+    l11 = k11 * mk11 + k21 * mk21
+    l12 = k11 * mk12 + k21 * mk22
+    l22 = k12 * mk12 + k22 * mk22
+    r1 = t1 + a3 * s2 * (w2 * w2 + 2.0 * w1 * w2) - c[B1] * w1
+    r2 = t2 - a3 * s2 * w1 * w1 - c[B2] * w2
+    h1 = l11 * ax + l12 * ay + k11 * r1 + k21 * r2
+    h2 = l12 * ax + l22 * ay + k12 * r1 + k22 * r2
+    return w1, w2, l11, l12, l22, h1, h2
+
+
+@njit(**JIT)
+def cc_solve(arms, tc, px, py, vx, vy, tau, qw, forces):
+    """Load accelerations (ax, ay, ok) m/s^2; q, dq into qw (8,); (F1, F2, Fs1y, Fs2y) N into
+    forces (4,). ok is False when a face is out of reach."""
+    half = 0.5 * tc[R_D1]
+    q1, q2, ok1 = arm_ik(arms[0], px + half, py)
+    q3, q4, ok2 = arm_ik(arms[1], px - half, py)
+    if not (ok1 and ok2):
+        return math.nan, math.nan, False
+    w1, w2, la11, la12, la22, ha1, ha2 = arm_constrained_terms(
+        arms[0], q1, q2, vx, vy, tau[0], tau[1]
+    )
+    w3, w4, lb11, lb12, lb22, hb1, hb2 = arm_constrained_terms(
+        arms[1], q3, q4, vx, vy, tau[2], tau[3]
+    )
+    M = tc[R_M]
+    m11, m12, m22 = M + la11 + lb11, la12 + lb12, M + la22 + lb22
+    r1, r2 = ha1 + hb1, ha2 + hb2
+    det = m11 * m22 - m12 * m12
+    ax = (m22 * r1 - m12 * r2) / det
+    ay = (m11 * r2 - m12 * r1) / det
+    p1x, p1y = la11 * ax + la12 * ay - ha1, la12 * ax + la22 * ay - ha2
+    p2x, p2y = lb11 * ax + lb12 * ay - hb1, lb12 * ax + lb22 * ay - hb2
+    qw[0], qw[1], qw[2], qw[3] = q1, q2, q3, q4
+    qw[4], qw[5], qw[6], qw[7] = w1, w2, w3, w4
+    forces[0], forces[1], forces[2], forces[3] = p1x, -p2x, -p1y, -p2y
+    return ax, ay, True

@@ -134,4 +134,4 @@ class ArmModel:
         - C - B dq) (N), so that the arm's tip force on the load obeys  Lambda p'' - h = phi (phi:
         load on tip).
         """
-        return kernels.arm_constrained_terms(self._c, q1, q2, vx, vy, t1, t2)
+        return model_kernels.arm_constrained_terms(self._c, q1, q2, vx, vy, t1, t2)

@@ -1,6 +1,7 @@
 """The compiled core of the simulator (numba): the arm dynamics, the plant's RK4 integration for
-every interaction model, the closed-chain reduced dynamics, the friction margin, and the
-disturbance (torque noise and the elastic element). No rclpy.
+every interaction model (the closed chain's reduced dynamics themselves are the robot model's,
+``dualarm_model.kernels.cc_solve``), the friction margin, and the disturbance (torque noise and
+the elastic element). No rclpy.
 
 Kernels repeat the operation order of the readable code they replace (``dynamics.ArmModel``, the
 plant's former pure-Python RK4, ``disturbances``); :class:`~dualarm_sim.plant.Plant` and
@@ -38,10 +39,9 @@ from dualarm_model.kernels import (
     JIT,
     L1,
     L2,
-    R_D1,
     R_G,
     R_M,
-    arm_ik,
+    cc_solve,
     min_grip,
     ref_acceleration,
 )
@@ -61,37 +61,6 @@ def arm_accel(c, q1, q2, w1, w2, t1, t2, fx, fy):
     m12 = a2 + a3 * c2
     det = m11 * a2 - m12 * m12
     return (a2 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-
-
-@njit(**JIT)
-def arm_constrained_terms(c, q1, q2, vx, vy, t1, t2):
-    l1, l2, a2, a3 = c[L1], c[L2], c[A2], c[A3]
-    s1, c1 = math.sin(q1), math.cos(q1)
-    s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
-    s2, c2 = math.sin(q2), math.cos(q2)
-    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
-    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
-    det = j11 * j22 - j12 * j21
-    k11, k12, k21, k22 = j22 / det, -j12 / det, -j21 / det, j11 / det
-    w1 = k11 * vx + k12 * vy
-    w2 = k21 * vx + k22 * vy
-    w12 = w1 + w2
-    ax = -l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12
-    ay = -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12
-    m11 = c[A1] + a2 + 2.0 * a3 * c2
-    m12 = a2 + a3 * c2
-    mk11 = m11 * k11 + m12 * k21
-    mk12 = m11 * k12 + m12 * k22
-    mk21 = m12 * k11 + a2 * k21
-    mk22 = m12 * k12 + a2 * k22
-    l11 = k11 * mk11 + k21 * mk21
-    l12 = k11 * mk12 + k21 * mk22
-    l22 = k12 * mk12 + k22 * mk22
-    r1 = t1 + a3 * s2 * (w2 * w2 + 2.0 * w1 * w2) - c[B1] * w1
-    r2 = t2 - a3 * s2 * w1 * w1 - c[B2] * w2
-    h1 = l11 * ax + l12 * ay + k11 * r1 + k21 * r2
-    h2 = l12 * ax + l22 * ay + k12 * r1 + k22 * r2
-    return w1, w2, l11, l12, l22, h1, h2
 
 
 # ---------------------------------------------------------------- free arms
@@ -249,35 +218,6 @@ def paper_integrate(arms, tc, x, tau, t0, h, substeps, wr, dt):
 
 
 # ---------------------------------------------------------------- closed chain
-@njit(**JIT)
-def cc_solve(arms, tc, px, py, vx, vy, tau, qw, forces):
-    """Load accelerations (ax, ay, ok) m/s^2; q, dq into qw (8,); (F1, F2, Fs1y, Fs2y) N into
-    forces (4,). ok is False when a face is out of reach."""
-    half = 0.5 * tc[R_D1]
-    q1, q2, ok1 = arm_ik(arms[0], px + half, py)
-    q3, q4, ok2 = arm_ik(arms[1], px - half, py)
-    if not (ok1 and ok2):
-        return math.nan, math.nan, False
-    w1, w2, la11, la12, la22, ha1, ha2 = arm_constrained_terms(
-        arms[0], q1, q2, vx, vy, tau[0], tau[1]
-    )
-    w3, w4, lb11, lb12, lb22, hb1, hb2 = arm_constrained_terms(
-        arms[1], q3, q4, vx, vy, tau[2], tau[3]
-    )
-    M = tc[R_M]
-    m11, m12, m22 = M + la11 + lb11, la12 + lb12, M + la22 + lb22
-    r1, r2 = ha1 + hb1, ha2 + hb2
-    det = m11 * m22 - m12 * m12
-    ax = (m22 * r1 - m12 * r2) / det
-    ay = (m11 * r2 - m12 * r1) / det
-    p1x, p1y = la11 * ax + la12 * ay - ha1, la12 * ax + la22 * ay - ha2
-    p2x, p2y = lb11 * ax + lb12 * ay - hb1, lb12 * ax + lb22 * ay - hb2
-    qw[0], qw[1], qw[2], qw[3] = q1, q2, q3, q4
-    qw[4], qw[5], qw[6], qw[7] = w1, w2, w3, w4
-    forces[0], forces[1], forces[2], forces[3] = p1x, -p2x, -p1y, -p2y
-    return ax, ay, True
-
-
 @njit(**JIT)
 def _cc_stage(st, i, fo, qw):
     st[i, 0], st[i, 1], st[i, 2], st[i, 3] = fo[0], fo[1], fo[2], fo[3]

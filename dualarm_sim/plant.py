@@ -139,7 +139,7 @@ class Plant:
         model_kernels.ref_acceleration(self._tc, 0.0)
         li = self.task.load_initial
         if self.model == "closed_chain":
-            kernels.cc_solve(self._c, self._tc, li[0], li[1], 0.0, 0.0, tau, np.empty(8), z)
+            model_kernels.cc_solve(self._c, self._tc, li[0], li[1], 0.0, 0.0, tau, np.empty(8), z)
             kernels.cc_integrate(
                 self._c, self._tc, z.copy(), tau, self.h, 0, x, self._wrench.copy(), self.dt
             )
@@ -433,7 +433,7 @@ class ClosedChainPlant(Plant):
         """
         qw, forces = np.empty(8), np.empty(4)
         tau = np.array(tau, dtype=float)
-        ax, ay, ok = kernels.cc_solve(self._c, self._tc, px, py, vx, vy, tau, qw, forces)
+        ax, ay, ok = model_kernels.cc_solve(self._c, self._tc, px, py, vx, vy, tau, qw, forces)
         if not ok:
             self._workspace_error(px, py)
         return ax, ay, tuple(qw[:4]), tuple(qw[4:]), tuple(forces)

@@ -57,6 +57,10 @@ grip_controller:
     pregrasp_squeeze_enabled: true
     pregrasp_contact_N: 2.0
     pregrasp_window_s: 0.005
+    # kappa: take kappa x the internal wrench of the joint controllers' commands u_k (rigid
+    # closed-chain model) out of the command. 0: off. It assumes a load that cannot turn between
+    # the tips; where it can (mujoco), kappa >= 0.9 loses it (docs/results.md)
+    command_decoupling_gain: 0.0
     # Fuzzy PI per channel (the paper's PI part, Eq. 15): c(k) = c(k-1) + SFdu F(SFe e, SFde de)
     squeeze_sf_e_per_N: 0.05
     squeeze_sf_de_s_per_N: 0.0

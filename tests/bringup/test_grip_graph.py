@@ -18,25 +18,32 @@ FILES = default_param_files("paper_1khz")
 T_GRASP = 0.3
 
 
-def _overrides(model: str) -> dict:
+def _overrides(model: str, decoupling_gain: float = 0.0) -> dict:
     # The paper's task with a 0.3 s approach, noise and the spring from 0.1 s after the grasp,
     # and noisy wrench sensors: short, and every input of the grip loop is exercised.
     ov = node_overrides(model, "pi_pd", T_GRASP + 0.25, grip=True)
     ov["/**"]["t_grasp_s"] = T_GRASP
     ov["disturbance"] = {"elastic_onset_s": T_GRASP + 0.1}
     ov["plant"].update({"tip_wrench_noise_std_N": 0.5, "tip_wrench_noise_seed": 7})
+    ov.setdefault("grip_controller", {})["command_decoupling_gain"] = decoupling_gain
     return ov
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("model, composed", [("closed_chain", False), ("mujoco", True)])
-def test_lockstep_grip_run_equals_the_inprocess_engine(tmp_path, ros_domain, model, composed):
+@pytest.mark.parametrize(
+    "model, composed, kappa", [("closed_chain", False, 1.0), ("mujoco", True, 0.0)]
+)
+def test_lockstep_grip_run_equals_the_inprocess_engine(
+    tmp_path, ros_domain, model, composed, kappa
+):
+    """With command decoupling (closed chain, kappa = 1) the node also waits for the four joint
+    commands of each state; without it (mujoco) it does not subscribe to them."""
     from mcap.reader import make_reader
     from rosbags.typesys import Stores, get_typestore
 
     from dualarm_bringup.orchestrator import run_ros_graph
 
-    ov = _overrides(model)
+    ov = _overrides(model, kappa)
     ref = run_inprocess(Components.from_files(FILES, ov, grip=True)).series
     res = run_ros_graph(
         FILES,

@@ -236,3 +236,55 @@ def test_sensor_frame_is_the_plant_sensors():
         for i in (0, 1):
             theirs = plant_sensor_to_world(w[i], q[2 * i : 2 * i + 2])
             assert np.allclose(ours[i], theirs[0:2], rtol=0, atol=1e-12)
+
+
+def _held_q(robot, task):
+    plant = make_plant(
+        robot, task, dataclasses.replace(PlantParams.default(), model="closed_chain")
+    )
+    plant.set_state(
+        PlantState(
+            t=2.5,
+            k=5000,
+            q=np.zeros(4),
+            dq=np.zeros(4),
+            load_pos=np.array((0.3, 0.8)),
+            load_vel=np.zeros(2),
+            grasped=True,
+            released=False,
+        )
+    )
+    return plant.state.q
+
+
+@pytest.mark.parametrize("kappa", [1.0, 0.5])
+def test_command_decoupling_takes_out_kappa_times_the_commands_internal_wrench(
+    robot, task, kappa
+):
+    """Joint commands that are themselves an internal pair (F0, S0) at rest: the command takes
+    kappa (F0, S0) out, before any PI correction (first sample: the PIs start from zero)."""
+    q = _held_q(robot, task)
+    F0, S0 = 12.0, -7.5
+    u = internal_torques(robot, q, F0, S0)
+    gc = GripController(robot, task, GripParams(noise_sigmas=0.0, decoupling_gain=kappa))
+    k = gc.k_grasp
+    F_des = 1.5 * robot.load_mass * robot.g / (2 * robot.mu)
+    phi = np.array([[F_des, 0.0], [-F_des, 0.0]])  # sensed: squeeze at its target, no shear
+    o = gc.step(k, q, (0.0, 0.0), phi, np.zeros(4), u)
+    assert o.squeeze_ff == pytest.approx(-kappa * F0, abs=1e-9)
+    assert o.shear_ff == pytest.approx(-kappa * S0, abs=1e-9)
+    assert o.squeeze_cmd == pytest.approx(F_des - kappa * F0, abs=1e-9)
+    assert o.shear_cmd == pytest.approx(-kappa * S0, abs=1e-9)
+    with pytest.raises(ValueError, match="command decoupling needs"):
+        gc.step(k + 1, q, (0.0, 0.0), phi)
+
+
+def test_without_command_decoupling_the_commands_are_not_read(robot, task):
+    q = _held_q(robot, task)
+    gc = GripController(robot, task, GripParams(noise_sigmas=0.0))
+    phi = np.array([[20.0, 1.0], [-20.0, -1.0]])
+    a = gc.step(gc.k_grasp, q, (0.0, 0.0), phi)
+    gc.reset()
+    b = gc.step(gc.k_grasp, q, (0.0, 0.0), phi, np.ones(4), np.full(4, 50.0))
+    assert np.array_equal(a.tau, b.tau) and a[1:] == b[1:]
+    assert a.squeeze_ff == 0.0 and a.shear_ff == 0.0
