@@ -1,9 +1,10 @@
-"""dualarm_model: The arms' kinematics, the load's reference motion and the scene's markers (no
-rclpy).
+"""dualarm_model: The arms' kinematics, the load's reference motion, the rigid closed chain's
+dynamics and the scene's markers (no rclpy).
 
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
+from .closed_chain import ClosedChainModel
 from .kinematics import WorkspaceError, fk, ik, jacobian, jacobian_dot
 from .load_reference import LoadReference, min_grip_forces
 from .scene import FRAME_ID, NAMESPACES, Marker, SceneBuilder, friction_state, marker_steps
@@ -22,4 +23,5 @@ __all__ = [
     "SceneBuilder",
     "friction_state",
     "marker_steps",
+    "ClosedChainModel",
 ]

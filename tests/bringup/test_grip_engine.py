@@ -184,3 +184,26 @@ def test_study_tool_overrides_are_parsed_as_yaml_and_bad_ones_named():
     for bad in ("plant.mujoco_solimp=1", "mujoco_solimp:=1", ".x:=1"):
         with pytest.raises(ValueError, match="expected NODE.KEY:=VALUE"):
             add_cli_overrides({}, [bad])
+
+
+def _full_run(model: str, kappa: float) -> dict:
+    ov = node_overrides(model, "pi_pd", None, grip=True)
+    ov["grip_controller"] = {"command_decoupling_gain": kappa}
+    comp = Components.from_files(default_param_files(), ov, grip=True)
+    res = run_inprocess(comp)
+    return run_metrics(res.series, res.events, comp.task)
+
+
+def test_command_decoupling_meets_the_closed_chain_shear_target_and_loses_mujocos_load():
+    """The whole default scenario with kappa = 1 (docs/results.md, "Command decoupling"): in the
+    rigid closed chain, whose load cannot turn, the shear goes below 2 N RMS (2.06 N without) and
+    every other criterion still holds; in MuJoCo, where the load can turn between the point
+    contacts, cancelling the joint loops' shear removes what holds the turn back and the load is
+    lost."""
+    m = _full_run("closed_chain", 1.0)
+    assert m["grip"]["shear_rms_N"] < 2.0
+    assert m["grasp_held"] and m["slip_events"] == 0 and m["min_friction_margin_N"] > 0.0
+    assert m["grip"]["squeeze_rel_rms_error"] < 0.1
+    assert max(m["final_abs_error_rad"]) < 1e-3 and not m["limit_cycle"]
+    m = _full_run("mujoco", 1.0)
+    assert not m["grasp_held"] and m["slip_events"] > 0

@@ -258,9 +258,7 @@ def _held_q(robot, task):
 
 
 @pytest.mark.parametrize("kappa", [1.0, 0.5])
-def test_command_decoupling_takes_out_kappa_times_the_commands_internal_wrench(
-    robot, task, kappa
-):
+def test_command_decoupling_takes_out_kappa_times_the_commands_internal_wrench(robot, task, kappa):
     """Joint commands that are themselves an internal pair (F0, S0) at rest: the command takes
     kappa (F0, S0) out, before any PI correction (first sample: the PIs start from zero)."""
     q = _held_q(robot, task)

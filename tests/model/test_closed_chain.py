@@ -79,7 +79,5 @@ def test_forces_are_affine_in_the_torques_and_move_the_load_by_newton():
     net = lambda F: np.array([F[1] - F[0], F[2] + F[3]])  # noqa: E731
     a0 = np.array(plant._solve(*plant._p, (0.0,) * 4)[0:2])
     a1 = np.array(plant._solve(*plant._p, tuple(ta))[0:2])
-    assert net(f(ta)) - net(f(np.zeros(4))) == pytest.approx(
-        robot.load_mass * (a1 - a0), abs=1e-9
-    )
+    assert net(f(ta)) - net(f(np.zeros(4))) == pytest.approx(robot.load_mass * (a1 - a0), abs=1e-9)
     assert np.linalg.norm(a1 - a0) > 1.0
