@@ -33,7 +33,8 @@ Before the grasp (t < t_grasp, the load still on its support) the torques are ze
 tips sense contact: each tip's measured normal force (F1, F2), averaged over the last
 ``pregrasp_window_s``, above ``pregrasp_contact_N``. From then on the loop runs with the targets of
 t_grasp (the squeeze the cones need the instant the support goes), so the grasp is established
-before the load hangs on it, as a gripper closes before it lifts. Where the tips cannot touch
+before the load hangs on it, as a gripper closes before it lifts. The target rises from 0 to F_des
+over ``pregrasp_ramp_s`` rather than stepping (a 77 N m torque step in one sample otherwise). Where the tips cannot touch
 before t_grasp (the closed-chain model: no contact before the chain closes) nothing changes: the
 readings are zero (plus sensor noise, which the window's mean keeps below the threshold).
 
@@ -181,6 +182,7 @@ class GripController:
         self._a_min = dt / p.noise_time_constant
         self._load_ref = LoadReference(task)
         self._n_window = max(1, int(round(p.pregrasp_window / dt)))
+        self._n_ramp = int(round(p.pregrasp_ramp / dt))
         self._model = ClosedChainModel(robot, task) if p.decoupling_gain > 0.0 else None
         self.reset()
 
@@ -274,6 +276,9 @@ class GripController:
         if k >= self._k_noise:
             self._update_noise(F1, F2, Fs1y, Fs2y)
         F_req, F_des = self.targets(load_acc)
+        n = k - self.k_engaged + 1
+        if self.k_engaged < self.k_grasp and n < self._n_ramp:
+            F_des *= n / self._n_ramp  # the pre-grasp squeeze's ramp
         ff_f = ff_s = 0.0
         if self._model is not None and k >= self.k_grasp:
             if u is None or dq is None:

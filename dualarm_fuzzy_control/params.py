@@ -394,6 +394,14 @@ GRIP_SCHEMA: tuple[ParamSpec, ...] = (
         min=0.0,
     ),
     ParamSpec(
+        "pregrasp_ramp_s",
+        "double",
+        0.005,
+        "when the pre-grasp squeeze starts, its target F_des rises linearly from 0 over this time "
+        "(s) instead of jumping (the torque step an actuator would see); 0: it jumps",
+        min=0.0,
+    ),
+    ParamSpec(
         "command_decoupling_gain",
         "double",
         0.0,
@@ -457,6 +465,7 @@ class GripParams:
     pregrasp: bool = True
     pregrasp_contact: float = 2.0  # N
     pregrasp_window: float = 0.005  # s
+    pregrasp_ramp: float = 0.005  # s
     decoupling_gain: float = 0.0  # kappa
     input_term_centers: tuple[float, ...] = GRIP_INPUT_TERM_CENTERS
     output_term_centers: tuple[float, ...] = GRIP_OUTPUT_TERM_CENTERS
@@ -479,6 +488,7 @@ class GripParams:
             pregrasp=bool(v["pregrasp_squeeze_enabled"]),
             pregrasp_contact=float(v["pregrasp_contact_N"]),
             pregrasp_window=float(v["pregrasp_window_s"]),
+            pregrasp_ramp=float(v["pregrasp_ramp_s"]),
             decoupling_gain=float(v["command_decoupling_gain"]),
             input_term_centers=tuple(float(x) for x in v["input_term_centers"]),
             output_term_centers=tuple(float(x) for x in v["output_term_centers"]),

@@ -57,6 +57,7 @@ grip_controller:
     pregrasp_squeeze_enabled: true
     pregrasp_contact_N: 2.0
     pregrasp_window_s: 0.005
+    pregrasp_ramp_s: 0.005            # F_des rises from 0 over this time (s), not in one step
     # kappa: take kappa x the internal wrench of the joint controllers' commands u_k (rigid
     # closed-chain model) out of the command. 0: off. It assumes a load that cannot turn between
     # the tips; where it can (mujoco), kappa >= 0.9 loses it (docs/results.md)

@@ -286,3 +286,24 @@ def test_without_command_decoupling_the_commands_are_not_read(robot, task):
     b = gc.step(gc.k_grasp, q, (0.0, 0.0), phi, np.ones(4), np.full(4, 50.0))
     assert np.array_equal(a.tau, b.tau) and a[1:] == b[1:]
     assert a.squeeze_ff == 0.0 and a.shear_ff == 0.0
+
+
+@pytest.mark.parametrize("ramp_s", [0.005, 0.0])
+def test_pregrasp_squeeze_target_ramps_up_from_zero(robot, task, ramp_s):
+    """From the pre-grasp engagement on, F_des rises by F_des / n per sample over n =
+    pregrasp_ramp_s / dt samples (a single 77 N m torque step on MuJoCo without it); 0: it
+    jumps."""
+    gc = GripController(robot, task, GripParams(noise_sigmas=0.0, pregrasp_ramp=ramp_s))
+    q = np.array([0.3, 2.0, 2.8, -2.0])
+    touching = np.array([[10.0, 0.0], [-10.0, 0.0]])
+    k = gc.k_grasp - 100
+    while gc.k_engaged is None:
+        o = gc.step(k, q, (0.0, 0.0), touching)
+        k += 1
+    des = [o.squeeze_des] + [
+        gc.step(kk, q, (0.0, 0.0), touching).squeeze_des for kk in range(k, k + 15)
+    ]
+    full = 1.5 * required_squeeze(robot, gc.load_acc(gc.k_grasp))
+    n = round(ramp_s / task.dt)
+    expect = [full * min(1.0, (i + 1) / n) if n else full for i in range(len(des))]
+    assert des == pytest.approx(expect, rel=1e-12)
