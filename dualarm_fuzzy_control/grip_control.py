@@ -34,9 +34,10 @@ tips sense contact: each tip's measured normal force (F1, F2), averaged over the
 ``pregrasp_window_s``, above ``pregrasp_contact_N``. From then on the loop runs with the targets of
 t_grasp (the squeeze the cones need the instant the support goes), so the grasp is established
 before the load hangs on it, as a gripper closes before it lifts. The target rises from 0 to F_des
-over ``pregrasp_ramp_s`` rather than stepping (a 77 N m torque step in one sample otherwise). Where the tips cannot touch
-before t_grasp (the closed-chain model: no contact before the chain closes) nothing changes: the
-readings are zero (plus sensor noise, which the window's mean keeps below the threshold).
+over ``pregrasp_ramp_s`` rather than stepping (a 77 N m torque step in one sample otherwise).
+Where the tips cannot touch before t_grasp (the closed-chain model: no contact before the chain
+closes) nothing changes: the readings are zero (plus sensor noise, which the window's mean keeps
+below the threshold).
 
 Law: feed-forward ``f = F_des`` plus, per channel, a fuzzy PI correction: the paper's PI part
 (Eqs. 15, 20-22) with its own scaling factors and terms on the force error e (N),
