@@ -1,6 +1,6 @@
-# The same 200 runs with the command decoupling on (kappa = 1; docs/results.md): 200 random
-# runs of the 4 s paper scenario on the closed_chain plant, PI+PD, over payload, friction, torque noise,
-# the elastic element and the tip wrench sensors' noise.
+# The 200 runs of grip_closed_chain_on.yaml with the command decoupling on (kappa = 1;
+# docs/results.md): random runs of the 4 s paper scenario on the closed_chain plant, PI+PD, over
+# payload, friction, torque noise, the elastic element and the tip wrench sensors' noise.
 #   dualarm-sweep docs/sweeps/grip_closed_chain_decoupled.yaml --out results/sweeps/grip_closed_chain_decoupled
 base:
   scenario: paper

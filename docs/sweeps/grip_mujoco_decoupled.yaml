@@ -1,4 +1,5 @@
-# Robustness of the grasp with grip-force control on (the grip-force issue's sweep): 50 random
+# The 50 runs of grip_mujoco_on.yaml with the command decoupling at kappa = 0.8 (docs/results.md,
+# "Command decoupling": 48 of 50 hold; change the gain to 0.6 for the other row there): random
 # runs of the 4 s paper scenario on the mujoco plant, PI+PD, over payload, friction, torque noise,
 # the elastic element and the tip wrench sensors' noise.
 #   dualarm-sweep docs/sweeps/grip_mujoco_decoupled.yaml --out results/sweeps/grip_mujoco_decoupled
