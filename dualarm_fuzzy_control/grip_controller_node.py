@@ -87,6 +87,7 @@ class GripControllerNode(StateResponder, GraphNode):
             )
         #: with command decoupling, each answer also waits for the four joint commands of its state
         self.decoupling = self.ctrl.params.decoupling_gain > 0.0
+        self._state_fields = ("position", "velocity") if self.decoupling else ("position",)
         self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
         if self.decoupling:
             for j, joint in enumerate(JOINT_NAMES):
@@ -114,7 +115,8 @@ class GripControllerNode(StateResponder, GraphNode):
 
     def _on_state(self, buf: bytes) -> None:
         try:
-            ns, q, dq, _ = self._js.decode(buf, ("position", "velocity"))
+            # the rates only for the decoupling's model (a state without them is fine otherwise)
+            ns, q, dq, _ = self._js.decode(buf, self._state_fields)
             k = self._step_of(ns)
         except MessageError as exc:
             self.reject(JOINT_STATES_TOPIC, exc)
