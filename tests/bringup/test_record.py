@@ -103,7 +103,10 @@ def publisher_main(argv) -> int:
         any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < deadline
     ):
         time.sleep(0.02)
-    time.sleep(0.2)  # let the matching settle on both sides
+    # Our writers see the recorder's readers; its readers may see our writers later, and a volatile
+    # reader drops what came before (under load the recorder once began ~0.75 s after this point:
+    # 26 of 300 /joint_states). Give the other side time to match too.
+    time.sleep(1.0)
     sent = {t.name: 0 for t in topics}
     t0 = time.monotonic()
     try:
