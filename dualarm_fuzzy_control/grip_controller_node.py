@@ -88,8 +88,8 @@ class GripControllerNode(StateResponder, GraphNode):
         #: with command decoupling, each answer also waits for the four joint commands of its state
         self.decoupling = self.ctrl.params.decoupling_gain > 0.0
         self._state_fields = ("position", "velocity") if self.decoupling else ("position",)
-        self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
         if self.decoupling:
+            self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
             for j, joint in enumerate(JOINT_NAMES):
                 self.create_subscription(
                     JointState,

@@ -21,8 +21,7 @@ from dualarm_fuzzy_control.grip_control import (
 )
 from dualarm_fuzzy_control.params import GRIP_SCHEMA, GripParams
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from dualarm_sim.params import PlantParams
-from dualarm_sim.plant import PlantState, make_plant
+from held_plant import held_plant
 
 
 @pytest.fixture(scope="module")
@@ -64,21 +63,7 @@ def test_face_forces_and_internal_wrench_signs():
 def test_internal_torques_change_only_the_internal_wrench(robot, task, load_pos, load_vel):
     """In the closed chain, J1^T h1 + J2^T h2 with h1 = -h2 moves F1, F2 by f and the shear by s,
     and leaves the load's acceleration (hence every joint's motion) alone (MODEL-NOTES item 2)."""
-    plant = make_plant(
-        robot, task, dataclasses.replace(PlantParams.default(), model="closed_chain")
-    )
-    plant.set_state(
-        PlantState(
-            t=2.5,
-            k=5000,
-            q=np.zeros(4),
-            dq=np.zeros(4),
-            load_pos=np.array(load_pos),
-            load_vel=np.array(load_vel),
-            grasped=True,
-            released=False,
-        )
-    )
+    plant = held_plant(robot, task, load_pos, load_vel)
     tau = np.array([40.0, -15.0, 25.0, 8.0])
     d = np.array([1.0, -2.0, 0.5, 0.0])
     f, s = 17.5, -4.25
@@ -239,22 +224,7 @@ def test_sensor_frame_is_the_plant_sensors():
 
 
 def _held_q(robot, task):
-    plant = make_plant(
-        robot, task, dataclasses.replace(PlantParams.default(), model="closed_chain")
-    )
-    plant.set_state(
-        PlantState(
-            t=2.5,
-            k=5000,
-            q=np.zeros(4),
-            dq=np.zeros(4),
-            load_pos=np.array((0.3, 0.8)),
-            load_vel=np.zeros(2),
-            grasped=True,
-            released=False,
-        )
-    )
-    return plant.state.q
+    return held_plant(robot, task).state.q
 
 
 @pytest.mark.parametrize("kappa", [1.0, 0.5])

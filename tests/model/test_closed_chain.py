@@ -3,35 +3,13 @@ command decoupling predicts with."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from dualarm_fuzzy_control.grip_control import internal_torques
 from dualarm_model.closed_chain import ClosedChainModel
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from dualarm_sim.params import PlantParams
-from dualarm_sim.plant import PlantState, make_plant
-
-
-def _held(robot, task, load_pos, load_vel):
-    plant = make_plant(
-        robot, task, dataclasses.replace(PlantParams.default(), model="closed_chain")
-    )
-    plant.set_state(
-        PlantState(
-            t=2.5,
-            k=5000,
-            q=np.zeros(4),
-            dq=np.zeros(4),
-            load_pos=np.array(load_pos),
-            load_vel=np.array(load_vel),
-            grasped=True,
-            released=False,
-        )
-    )
-    return plant
+from held_plant import held_plant
 
 
 @pytest.mark.parametrize(
@@ -41,7 +19,7 @@ def test_model_from_joint_states_gives_the_closed_chain_plants_forces(load_pos, 
     """From the joint state alone (the load's state recovered by forward kinematics), the model
     gives the forces the closed-chain plant reports for the same torques."""
     robot, task = RobotParams.default(), TaskParams.default()
-    plant = _held(robot, task, load_pos, load_vel)
+    plant = held_plant(robot, task, load_pos, load_vel)
     model = ClosedChainModel(robot, task)
     s = plant.state
     px, py, vx, vy = model.load_state(s.q, s.dq)
@@ -57,7 +35,7 @@ def test_at_rest_internal_torques_give_exactly_their_internal_wrench():
     """Independent of the dynamics: at rest (no Coriolis, no damping) the torques J^T h of an
     internal pair (f, s) hold the load still and cause the squeeze f and the shear s."""
     robot, task = RobotParams.default(), TaskParams.default()
-    plant = _held(robot, task, (0.3, 0.8), (0.0, 0.0))
+    plant = held_plant(robot, task, (0.3, 0.8), (0.0, 0.0))
     model = ClosedChainModel(robot, task)
     q = plant.state.q
     for f, s in ((17.5, -4.25), (0.0, 3.0), (40.0, 0.0)):
@@ -70,7 +48,7 @@ def test_forces_are_affine_in_the_torques_and_move_the_load_by_newton():
     (F2 - F1, Fs1y + Fs2y), changes by M times the change of its acceleration, which for a
     torque of the motion's direction is nonzero."""
     robot, task = RobotParams.default(), TaskParams.default()
-    plant = _held(robot, task, (0.0, 1.0), (-1.2, 0.9))
+    plant = held_plant(robot, task, (0.0, 1.0), (-1.2, 0.9))
     model = ClosedChainModel(robot, task)
     s = plant.state
     ta, tb = np.array([40.0, -15.0, 25.0, 8.0]), np.array([-3.0, 7.0, 1.0, -9.0])
