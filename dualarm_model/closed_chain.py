@@ -15,14 +15,13 @@ in-plane friction forces on the load (N).
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
 from . import kernels
-from .kinematics import WorkspaceError
+from .kinematics import WorkspaceError, jacobian
 
 __all__ = ["ClosedChainModel"]
 
@@ -46,13 +45,8 @@ class ClosedChainModel:
         c = self._c
         x1, y1 = kernels.arm_fk(c[0], float(q[0]), float(q[1]))
         x2, y2 = kernels.arm_fk(c[1], float(q[2]), float(q[3]))
-        v = np.zeros(2)
-        for arm in (0, 1):
-            l1, l2 = c[arm, kernels.L1], c[arm, kernels.L2]
-            q1, q12 = float(q[2 * arm]), float(q[2 * arm]) + float(q[2 * arm + 1])
-            w1, w12 = float(dq[2 * arm]), float(dq[2 * arm]) + float(dq[2 * arm + 1])
-            v[0] += -l1 * math.sin(q1) * w1 - l2 * math.sin(q12) * w12
-            v[1] += l1 * math.cos(q1) * w1 + l2 * math.cos(q12) * w12
+        v = jacobian(self.robot, 0, q[0:2]) @ np.asarray(dq[0:2], dtype=float)
+        v += jacobian(self.robot, 1, q[2:4]) @ np.asarray(dq[2:4], dtype=float)
         return 0.5 * (x1 + x2), 0.5 * (y1 + y2), 0.5 * float(v[0]), 0.5 * float(v[1])
 
     def face_forces(self, q, dq, tau) -> tuple[float, float, float, float]:
