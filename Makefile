@@ -8,7 +8,7 @@ OUT    ?= results/latest
 .PHONY: run test soak bench surfaces figures clean venv
 
 # Editable installs copy the ament layout and params/ into the venv (setup.py), so a change there reinstalls.
-$(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* ament/resource_index/packages/* params/*.yaml params/scenarios/*.yaml)
+$(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* ament/resource_index/packages/* params/*.yaml params/scenarios/*.yaml params/grasps/*.yaml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'

@@ -99,7 +99,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         type=Path,
         action="append",
         default=[],
-        help="extra ROS 2 params file applied after the defaults (repeatable)",
+        help="extra ROS 2 params file applied after the defaults, the plant model's grasp file "
+        "(params/grasps/) and the scenario (repeatable)",
     )
     p.add_argument("--t-end", type=float, default=None, help="override the scenario's t_end_s (s)")
     p.add_argument(
@@ -330,6 +331,14 @@ def main(argv=None) -> int:
         # Build the components once per plant model up front: every bad value is reported before
         # anything runs.
         plants = list(PLANT_GROUPS.get(args.plant, (args.plant,)))
+        # Each plant model's runs also read its grasp file (params/grasps/), before the
+        # scenario and the --params files.
+        plant_files = {
+            p: default_param_files(args.scenario, p) + list(args.params) for p in plants
+        }
+        for p in plants:
+            if plant_files[p] != files:
+                check_files(plant_files[p], graph_schemas())
         controllers = list(CONTROLLER_TYPES) if args.controller == "both" else [args.controller]
         comps = {}
         if args.grip != "off" and (args.engine == "hardware" or args.timing != "lockstep"):
@@ -343,11 +352,12 @@ def main(argv=None) -> int:
             for c in controllers:
                 for grip in grip_variants(args.grip, plant):
                     ov = node_overrides(plant, c, args.t_end, grip=grip)
-                    comp = comps[plant, c, grip] = Components.from_files(files, ov, grip=grip)
+                    pf = plant_files[plant]
+                    comp = comps[plant, c, grip] = Components.from_files(pf, ov, grip=grip)
                     try:
                         TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
                     except TrajectoryError as exc:
-                        raise ParamError(_reach_error(exc, files, ov)) from None
+                        raise ParamError(_reach_error(exc, pf, ov)) from None
         task = next(iter(comps.values())).task
         out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
         need = run_bytes(task.n_steps, len(comps))
@@ -373,13 +383,13 @@ def main(argv=None) -> int:
         )
     try:
         prepare_out_dir(out, overwrite=args.overwrite, argv=["dualarm-run", *argv])
-        return _run(args, files, plants, controllers, comps, out)
+        return _run(args, files, plant_files, plants, controllers, comps, out)
     finally:
         if claim is not None:
             claim.release()
 
 
-def _run(args, files, plants, controllers, comps, out: Path) -> int:
+def _run(args, files, plant_files, plants, controllers, comps, out: Path) -> int:
     if args.engine == "hardware":
         return hardware_main(args, files, controllers, next(iter(comps.values())).task, out)
     scenario = Path(args.scenario).stem
@@ -390,7 +400,7 @@ def _run(args, files, plants, controllers, comps, out: Path) -> int:
         for c, grip in [(c, g) for c in controllers for g in grip_variants(args.grip, plant)]:
             name = c + (GRIP_SUFFIX if grip else "")
             try:
-                res = run_one(args.engine, files, plant, c, pdir, args, grip=grip)
+                res = run_one(args.engine, plant_files[plant], plant, c, pdir, args, grip=grip)
             except KeyboardInterrupt:
                 print("dualarm-run: interrupted; every process was stopped", file=sys.stderr)
                 return 130

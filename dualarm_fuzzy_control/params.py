@@ -408,8 +408,9 @@ GRIP_SCHEMA: tuple[ParamSpec, ...] = (
         "kappa: from the grasp on, take kappa x the internal wrench that the joint controllers' "
         "commands u_k cause at s_k, as the rigid closed-chain model predicts it, out of the "
         "command (> 0: the node also waits for the four fuzzy/<joint>/command of each state); "
-        "0: the fuzzy PIs alone reject it. Above about 0.8 a grasp whose load can turn "
-        "(mujoco) loses it (docs/results.md)",
+        "0: the fuzzy PIs alone reject it. A property of the grasp: 1 for a load that cannot "
+        "turn between the tips (params/grasps/closed_chain.yaml); above about 0.8 a grasp whose "
+        "load can turn (mujoco) loses it (docs/results.md)",
         min=0.0,
         max=1.0,
     ),

@@ -14,7 +14,7 @@ from .names import (
 )
 from .params import ParamError, ParamSpec, check_files, resolve_node_params
 from .robot import ROBOT_SCHEMA, TASK_SCHEMA, RobotParams, TaskParams
-from .param_files import default_param_files, params_dir
+from .param_files import default_param_files, grasp_param_file, params_dir
 from .timing import stamp_ns, step_time
 
 __all__ = [
@@ -33,6 +33,7 @@ __all__ = [
     "RobotParams",
     "TaskParams",
     "default_param_files",
+    "grasp_param_file",
     "params_dir",
     "stamp_ns",
     "step_time",

@@ -37,12 +37,27 @@ PARAM_FILE_ORDER = (
 )
 
 
-def default_param_files(scenario: str | Path = "paper") -> list[Path]:
-    """The params files of a run: the robot and every node's file, then
-    ``scenarios/<scenario>.yaml``
-    (or ``scenario`` itself when it is a path to a file)."""
+#: Per plant model: the grasp that model simulates, and the grip controller's settings for it
+#: (``grasps/<model>.yaml``, when there is one), applied after the node files and before the
+#: scenario. A plant model without a file runs with the node files' defaults.
+GRASP_DIR = "grasps"
+
+
+def grasp_param_file(plant: str | None) -> Path | None:
+    """``params/grasps/<plant>.yaml`` when ``plant`` has one, else None."""
+    if plant is None:
+        return None
+    f = params_dir() / GRASP_DIR / f"{plant}.yaml"
+    return f if f.is_file() else None
+
+
+def default_param_files(scenario: str | Path = "paper", plant: str | None = None) -> list[Path]:
+    """The params files of a run: the robot and every node's file, then the grasp file of
+    ``plant`` (:func:`grasp_param_file`; none without ``plant``), then
+    ``scenarios/<scenario>.yaml`` (or ``scenario`` itself when it is a path to a file)."""
     d = params_dir()
     sc = Path(scenario)
     if sc.suffix not in (".yaml", ".yml"):
         sc = d / "scenarios" / f"{scenario}.yaml"
-    return [d / f for f in PARAM_FILE_ORDER] + [sc]
+    grasp = grasp_param_file(plant)
+    return [d / f for f in PARAM_FILE_ORDER] + ([grasp] if grasp else []) + [sc]

@@ -8,7 +8,8 @@ plant, in-process, and prints the grip issue's criteria: held, slip events, the 
 margin, the squeeze's RMS error against F_des and the internal shear RMS from t_grasp + 0.3 s, the
 largest final joint error, the chatter flag; for MuJoCo also the load's largest yaw (the turn
 about the vertical that the rigid model rules out) over the grasp, read from the physics state.
-Not a test.
+Both plants run with the node files' defaults (not the closed chain's grasp file), so kappa is
+the only thing that changes. Not a test.
 """
 
 from __future__ import annotations

@@ -61,7 +61,7 @@ def tip_contacts(plant) -> list[tuple[bool, float]]:
 
 
 def study(overrides: dict, grip: bool = True, params: list | None = None) -> dict:
-    files = [*default_param_files("paper"), *(params or [])]
+    files = [*default_param_files("paper", "mujoco"), *(params or [])]
     comp = Components.from_files(files, overrides, grip=grip)
     robot = comp.robot
     physics: list = []

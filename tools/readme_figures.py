@@ -45,7 +45,8 @@ def _inprocess(ov: dict, grip: bool):
     from dualarm_bringup.engine import Components, run_inprocess
     from dualarm_msgs_util.param_files import default_param_files
 
-    comp = Components.from_files(default_param_files("paper"), ov, grip=grip)
+    plant = ov.get("plant", {}).get("model")  # its grasp file too, as dualarm-run reads it
+    comp = Components.from_files(default_param_files("paper", plant), ov, grip=grip)
     return comp, run_inprocess(comp)
 
 

@@ -3,9 +3,10 @@
     python -m tools.shear_floor [-p NODE.KEY:=VALUE ...]
 
 Runs the paper scenario (noise and spring on, PI+PD, dt from the params) on the closed-chain plant
-with grip-force control, in the engine's step-wise loop (``engine.stepwise``), and splits
-the internal shear S = (Fs1y - Fs2y)/2 of every grasped row from t_grasp + 0.3 s (the rows of the
-``shear_rms_N`` metric) with ``plant.interaction`` at that row's state:
+with grip-force control (with its grasp file ``params/grasps/closed_chain.yaml``, as dualarm-run),
+in the engine's step-wise loop (``engine.stepwise``), and splits the internal shear
+S = (Fs1y - Fs2y)/2 of every grasped row from t_grasp + 0.3 s (the rows of the ``shear_rms_N``
+metric) with ``plant.interaction`` at that row's state:
 
 * ``noise``: what the row's own torque noise d_k puts in (with and without d_k); white, and a
   causal controller answers state k before d_k acts, so no controller removes it;
@@ -43,7 +44,9 @@ def _shear(inter) -> float:
 
 def split(overrides: dict) -> dict:
     """The shear's parts (N) per grasped row from t_grasp + 0.3 s, and the state features."""
-    comp = Components.from_files(default_param_files("paper"), overrides, grip=True)
+    comp = Components.from_files(
+        default_param_files("paper", "closed_chain"), overrides, grip=True
+    )
     task = comp.task
     rows = []
     for st in stepwise(comp):

@@ -1,6 +1,7 @@
 # Robustness of the grasp with grip-force control on (the grip-force issue's sweep): 200 random
 # runs of the 4 s paper scenario on the closed_chain plant, PI+PD, over payload, friction, torque noise,
-# the elastic element and the tip wrench sensors' noise.
+# the elastic element and the tip wrench sensors' noise; the closed chain's grasp file applies
+# (params/grasps/closed_chain.yaml), as in dualarm-run.
 #   dualarm-sweep docs/sweeps/grip_closed_chain_on.yaml --out results/sweeps/grip_closed_chain_on
 base:
   scenario: paper

@@ -117,7 +117,7 @@ def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
                 extra.append(f)
             own = tmp / f"{payload['run_id']}.yaml"
             own.write_text(payload["params_text"])
-            files = default_param_files(scenario) + extra + [own]
+            files = default_param_files(scenario, payload["plant"]) + extra + [own]
             check_files(files, graph_schemas())
             grip = bool(payload.get("grip", False))
             comp = Components.from_files(

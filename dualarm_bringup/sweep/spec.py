@@ -19,11 +19,11 @@ A spec::
       disturbance.elastic_stiffness_N_per_m: {values: [0.0, 1000.0]}
       /**.friction_coefficient: {loguniform: [0.2, 0.8]}
 
-A run's parameters are the files dualarm-run would read (``default_param_files(scenario)``, then
-``base.params``) plus one generated params file holding ``base.overrides`` and the run's axis
-values (:func:`run_params_doc`), with ``--plant`` / ``--controller`` as node overrides: exactly
-what ``dualarm-run --engine inprocess --scenario S --plant P --controller C --params ...
---params RUN.yaml`` gives it.
+A run's parameters are the files dualarm-run would read (``default_param_files(scenario,
+plant)``, then ``base.params``) plus one generated params file holding ``base.overrides`` and the
+run's axis values (:func:`run_params_doc`), with ``--plant`` / ``--controller`` as node
+overrides: exactly what ``dualarm-run --engine inprocess --scenario S --plant P --controller C
+--params ... --params RUN.yaml`` gives it.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ class Spec:
         """The params files of every run before the run's own file (dualarm-run's order)."""
         from dualarm_msgs_util.param_files import default_param_files
 
-        return default_param_files(self.scenario) + list(self.params)
+        return default_param_files(self.scenario, self.plant) + list(self.params)
 
 
 def _split_key(key: str) -> tuple[str, str]:

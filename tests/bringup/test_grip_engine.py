@@ -15,7 +15,7 @@ from dualarm_bringup.metrics import run_metrics
 from dualarm_bringup.run import grip_variants
 from dualarm_bringup.timeseries import GRIP_COLUMNS, read_csv, write_csv
 from dualarm_msgs_util.names import JOINT_NAMES
-from dualarm_msgs_util.param_files import default_param_files
+from dualarm_msgs_util.param_files import default_param_files, grasp_param_file
 
 
 T_GRASP = 1.0
@@ -37,7 +37,7 @@ def _run(
     ov["disturbance"] = {"elastic_onset_s": T_GRASP + 0.2}  # the spring 0.2 s after the grasp
     if not ff:
         ov.setdefault("trajectory", {})["grip_feedforward_enabled"] = False
-    comp = Components.from_files(default_param_files(), ov, grip=grip)
+    comp = Components.from_files(default_param_files("paper", model), ov, grip=grip)
     res = run_inprocess(comp)
     return comp, res, run_metrics(res.series, res.events, comp.task)
 
@@ -155,7 +155,7 @@ def test_mujoco_grip_run_meets_every_criterion_of_the_grip_issue():
     squeeze within 10 % RMS of F_des and shear < 2 N RMS from t_grasp + 0.3 s, every joint's
     final error < 1e-3 rad, no sample-rate chatter."""
     ov = node_overrides("mujoco", "pi_pd", None, grip=True)
-    comp = Components.from_files(default_param_files(), ov, grip=True)
+    comp = Components.from_files(default_param_files("paper", "mujoco"), ov, grip=True)
     res = run_inprocess(comp)
     m = run_metrics(res.series, res.events, comp.task)
     assert m["grasp_held"] and m["slip_events"] == 0, res.events
@@ -186,24 +186,32 @@ def test_study_tool_overrides_are_parsed_as_yaml_and_bad_ones_named():
             add_cli_overrides({}, [bad])
 
 
-def _full_run(model: str, kappa: float) -> dict:
-    ov = node_overrides(model, "pi_pd", None, grip=True)
-    ov["grip_controller"] = {"command_decoupling_gain": kappa}
-    comp = Components.from_files(default_param_files(), ov, grip=True)
+def _full_run(model: str, files) -> dict:
+    comp = Components.from_files(files, node_overrides(model, "pi_pd", None, grip=True), grip=True)
     res = run_inprocess(comp)
     return run_metrics(res.series, res.events, comp.task)
 
 
-def test_command_decoupling_meets_the_closed_chain_shear_target_and_loses_mujocos_load():
-    """The whole default scenario with kappa = 1 (docs/results.md, "Command decoupling"): in the
-    rigid closed chain, whose load cannot turn, the shear goes below 2 N RMS (2.06 N without) and
-    every other criterion still holds; in MuJoCo, where the load can turn between the point
-    contacts, cancelling the joint loops' shear removes what holds the turn back and the load is
-    lost."""
-    m = _full_run("closed_chain", 1.0)
-    assert m["grip"]["shear_rms_N"] < 2.0
+def test_closed_chain_grip_run_meets_every_criterion_of_the_grip_issue():
+    """`dualarm-run --plant closed_chain --grip on`: the whole default scenario with the files
+    dualarm-run reads for the closed chain, its grasp file (params/grasps/closed_chain.yaml: the
+    rigid grasp's command decoupling, kappa = 1) among them. Held with no slip event, margin > 0
+    at every grasped sample, squeeze within 10 % RMS of F_des and the shear < 2 N RMS from
+    t_grasp + 0.3 s (2.06 N with the node files' defaults, kappa = 0), every joint's final error
+    < 1e-3 rad, no sample-rate chatter."""
+    files = default_param_files("paper", "closed_chain")
+    assert grasp_param_file("closed_chain") in files
+    m = _full_run("closed_chain", files)
     assert m["grasp_held"] and m["slip_events"] == 0 and m["min_friction_margin_N"] > 0.0
     assert m["grip"]["squeeze_rel_rms_error"] < 0.1
+    assert m["grip"]["shear_rms_N"] < 2.0
     assert max(m["final_abs_error_rad"]) < 1e-3 and not m["limit_cycle"]
-    m = _full_run("mujoco", 1.0)
+
+
+def test_the_rigid_grasps_settings_lose_mujocos_load():
+    """The closed chain's grasp file on the MuJoCo plant (docs/results.md, "Command
+    decoupling"): where the load can turn between the point contacts, cancelling the joint loops'
+    shear removes what holds the turn back, and the load is lost. Why mujoco has no such file."""
+    assert grasp_param_file("mujoco") is None
+    m = _full_run("mujoco", default_param_files("paper") + [grasp_param_file("closed_chain")])
     assert not m["grasp_held"] and m["slip_events"] > 0

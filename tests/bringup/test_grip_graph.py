@@ -14,18 +14,22 @@ from dualarm_bringup.timeseries import GRIP_COLUMNS
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
 
-FILES = default_param_files("paper_1khz")
 T_GRASP = 0.3
 
 
-def _overrides(model: str, decoupling_gain: float = 0.0) -> dict:
+def _files(model: str):
+    """What dualarm-run reads for ``model``: the closed chain's grasp file turns the command
+    decoupling on (kappa = 1)."""
+    return default_param_files("paper_1khz", model)
+
+
+def _overrides(model: str) -> dict:
     # The paper's task with a 0.3 s approach, noise and the spring from 0.1 s after the grasp,
     # and noisy wrench sensors: short, and every input of the grip loop is exercised.
     ov = node_overrides(model, "pi_pd", T_GRASP + 0.25, grip=True)
     ov["/**"]["t_grasp_s"] = T_GRASP
     ov["disturbance"] = {"elastic_onset_s": T_GRASP + 0.1}
     ov["plant"].update({"tip_wrench_noise_std_N": 0.5, "tip_wrench_noise_seed": 7})
-    ov.setdefault("grip_controller", {})["command_decoupling_gain"] = decoupling_gain
     return ov
 
 
@@ -43,10 +47,13 @@ def test_lockstep_grip_run_equals_the_inprocess_engine(
 
     from dualarm_bringup.orchestrator import run_ros_graph
 
-    ov = _overrides(model, kappa)
-    ref = run_inprocess(Components.from_files(FILES, ov, grip=True)).series
+    ov = _overrides(model)
+    files = _files(model)
+    ref_comp = Components.from_files(files, ov, grip=True)
+    assert ref_comp.grip_params.decoupling_gain == kappa
+    ref = run_inprocess(ref_comp).series
     res = run_ros_graph(
-        FILES,
+        files,
         model,
         "pi_pd",
         tmp_path,

@@ -202,7 +202,7 @@ def test_a_grip_run_is_exactly_dualarm_run_with_grip_on(tmp_path):
     from dualarm_bringup.sweep.cli import make_payload, rerun_command
     from dualarm_bringup.sweep.runner import METRIC_COLUMNS, flat_metrics, run_payload
     from dualarm_bringup.timeseries import read_csv
-    from dualarm_msgs_util.param_files import default_param_files
+    from dualarm_msgs_util.param_files import default_param_files, grasp_param_file
     from dualarm_msgs_util.robot import TaskParams
 
     spec_file = write(
@@ -215,6 +215,8 @@ def test_a_grip_run_is_exactly_dualarm_run_with_grip_on(tmp_path):
     )
     spec = load_spec(spec_file)
     assert spec.grip
+    # both read the closed chain's grasp file, as every closed-chain run does
+    assert grasp_param_file("closed_chain") in spec.base_files()
     (values,) = design(spec)
     row = run_payload(make_payload(spec, "r0000", values))
     assert row["status"] == "ok", row.get("traceback")
