@@ -434,7 +434,10 @@ def test_plant_node_alone_without_trigger_resends_t0_then_times_out_naming_what_
         procs,
         ros_env,
         "plant",
-        params={"start_on_trigger": "false", "resend_after_s": 0.5, "lockstep_timeout_s": 3.0},
+        # 8 s, not 3: /joint_states is volatile, so the probe sees only the resends after its
+        # reader matched, and on a loaded machine matching has taken over 3 s (the probe then got
+        # the transient-local timeout event and no state, twice in one suite)
+        params={"start_on_trigger": "false", "resend_after_s": 0.5, "lockstep_timeout_s": 8.0},
     )
     states = probe.wait_for("/joint_states", 1, timeout=30.0)
     assert all(stamp_k(m) == 0.0 for m in states)
