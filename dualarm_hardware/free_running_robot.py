@@ -159,7 +159,8 @@ def main(argv=None) -> int:
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
-            if st.name.endswith("stamp_relay"):
+            # the relay's (per-joint controller side) or the manager's: which state was step 0
+            if st.name.endswith(("stamp_relay", "controller_manager")):
                 v = parse_diagnostic(st)
                 if v.get("first_in_stamp_ns") is not None:
                     relay["first_in_stamp_ns"] = int(v["first_in_stamp_ns"])

@@ -1,0 +1,672 @@
+"""``controller_manager_node``: the whole controller side in one managed node and one update loop.
+
+    controller_manager_node --ros-args --params-file params/robot.yaml ... \
+        --params-file params/scenarios/paper_1khz.yaml --params-file params/hardware.yaml \
+        -p autostart:=true [--fifo-priority 50] [--mlockall]
+
+Node ``fuzzy_controller_manager`` (a ros2_control robot runs its own ``controller_manager``). It
+hosts the core of :mod:`.controller_manager`: the four PI+PD fuzzy controllers (each from its
+``<joint>_controller`` section of the same params files), the reference of the ``trajectory``
+section sampled at every t_k, and the stamp relay's rules. Per period the update loop does
+exactly this, as a ros2_control ``controller_manager`` does (read, update, write):
+
+1. one wait on a raw wait set holding the robot's state subscription, then a take of every state
+   that is there (the newest is answered; older ones still count as steps, ``not_answered``);
+2. the four controllers inline;
+3. one publish of ``std_msgs/Float64MultiArray`` on ``effort_controller/commands`` (data in
+   ``command_joints`` order, dim[0].label the same names; with ``state_stamps: grid`` the
+   simulator's inputs, the four ``fuzzy/<joint>/command``, go out first);
+4. after the command is out, while someone subscribes, the recorders' topics under their usual
+   names and layouts: ``joint_states`` (on the grid), ``reference/joint_states``,
+   ``fuzzy/<joint>/command`` and ``fuzzy/<joint>/terms``, and ``/clock`` every
+   ``clock_period_s`` of step time (robot stamps only).
+
+Nothing else runs in the loop: no executor, no callbacks. The lifecycle services, parameter
+services and ``/diagnostics`` are served between periods every 50 ms (wall time) by an executor
+that holds only the managed node; the hot-path endpoints live on a lean node of their own
+(``<name>_io``: no parameter services, no rosout) that no executor ever spins.
+
+Lifecycle (``rclpy.lifecycle``, the ros2_control and nav2 convention):
+
+* ``configure`` reads and checks every parameter (a bad one fails the transition, its message
+  naming the file, the key and the value, on the log and on ``/diagnostics``) and samples the
+  reference;
+* ``activate`` refuses a second publisher on the commands topic, measures the robot's rate
+  (``rate_check_periods`` states; refused when it is not 1 / dt_s, naming both rates) and starts
+  commanding: the first state after it is k = 0;
+* ``deactivate`` (and shutdown, t_end, a fault) sends the safe command.
+
+Faults while active (each: the safe command, the node deactivates, ``fault`` on
+``/diagnostics``, the process exits with code 3 naming it): no robot state for
+``state_timeout_periods`` periods; ``max_rejected_states`` rejected states in a row; a second
+publisher on the commands topic. Overruns (an update that took longer than dt) are counted as
+ros2_control counts them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import sys
+import time
+from typing import Sequence
+
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from dualarm_msgs_util.conversions import (
+    JointStateCodec,
+    LabelledCodec,
+    MessageError,
+    clock_msg,
+    diagnostic_msg,
+    parse_joint_state_raw,
+)
+from dualarm_msgs_util.layouts import TERMS_FIELDS
+from dualarm_msgs_util.names import (
+    CLOCK_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    EFFORT_COMMANDS_TOPIC,
+    JOINT_NAMES,
+    JOINT_STATES_TOPIC,
+    REFERENCE_TOPIC,
+    command_topic,
+    terms_topic,
+)
+from dualarm_msgs_util.params import (
+    ParamError,
+    overrides_from_args,
+    params_files_from_args,
+)
+from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS, DIAGNOSTICS_QOS, LATEST_QOS
+from dualarm_msgs_util.ros_params import EXIT_BAD_PARAMS, fail, ros_args_of
+from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED, StopFlag, node_name_from_args
+from dualarm_msgs_util.timing import stamp_ns, step_time
+
+from .controller_manager import (
+    CONTROLLER_MANAGER_NODE_SCHEMA,
+    MANAGER_NODE,
+    Command,
+    ControllerManager,
+    ManagerSetup,
+    check_robot_rate,
+)
+from .stamp_relay import Dropped
+
+#: Wall time between two visits of the management executor (lifecycle, parameters, diagnostics).
+HOUSEKEEPING_S = 0.05
+#: Depth of the robot state reader: states that queued while the process was descheduled are
+#: all counted as steps, only the newest is answered.
+STATE_DEPTH = 100
+
+
+class ControllerManagerNode(LifecycleNode):
+    """The managed node (services, diagnostics); the hot path is :meth:`spin_period`."""
+
+    def __init__(self, ros_args: Sequence[str] = (), *, context=None):
+        ros_args = list(ros_args)
+        if ros_args and ros_args[0] != "--ros-args":
+            ros_args = ["--ros-args"] + ros_args
+        name = node_name_from_args(ros_args, MANAGER_NODE)
+        super().__init__(
+            name, context=context, cli_args=ros_args or None, use_global_arguments=False
+        )
+        self.ros_args = ros_args
+        self.files = params_files_from_args(ros_args)
+        known = {s.name for s in CONTROLLER_MANAGER_NODE_SCHEMA}
+        self.own_overrides = {k: v for k, v in overrides_from_args(ros_args).items() if k in known}
+        self.io = rclpy.create_node(
+            f"{name}_io",
+            namespace=self.get_namespace(),
+            context=context,
+            start_parameter_services=False,
+            enable_rosout=False,
+            cli_args=_without_node_remap(ros_args) or None,
+            use_global_arguments=False,
+        )
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
+        self.mgr: ControllerManager | None = None
+        self.active = False
+        self.error = ""  # why the last transition failed (also on /diagnostics)
+        self.fault = ""  # why commanding stopped while active
+        self.exit_request: tuple[int, str] | None = None
+        self.final_sent = False
+        self.safe_sent = 0
+        self.counts = {
+            "states_taken": 0,
+            "not_answered": 0,
+            "overruns": 0,
+            "late_periods": 0,
+            "vectors_sent": 0,
+            "record_skipped": 0,
+            "foreign_publishers": 0,
+        }
+        self.t_last_state: float | None = None
+        self.update_s_max = 0.0
+        self.update_s_sum = 0.0
+        self._win = [0, 0]  # states, answered within the period (per diagnostics window)
+        self._t_diag = 0.0
+        self._t_house = 0.0
+        self.rate_message = ""
+        self._sub = None
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            setup = ManagerSetup.from_files(
+                self.files, node=self.get_name(), overrides={self.get_name(): self.own_overrides}
+            )
+            self.mgr = ControllerManager(setup)
+        except (ParamError, ValueError, RuntimeError) as exc:
+            self.error = " ".join(str(exc).split())
+            self.get_logger().error(f"configure failed: {self.error}")
+            self.publish_diagnostics(message=f"configure failed: {self.error}")
+            return TransitionCallbackReturn.FAILURE
+        self._make_endpoints()
+        self.error = ""
+        c = self.mgr.config
+        self.get_logger().info(
+            f"configured: {', '.join(p.controller_type for p in setup.controllers)} on "
+            f"{', '.join(JOINT_NAMES)}, dt {self.mgr.dt:g} s, {self.mgr.n} steps, states "
+            f"{self._sub.topic_name} ({c.state_stamps} stamps), commands "
+            f"{self.pub_cmd.topic_name} [{', '.join(c.command_joints)}]"
+        )
+        self.publish_diagnostics(message="configured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _make_endpoints(self) -> None:
+        io, mgr = self.io, self.mgr
+        c = mgr.config
+        if self._sub is not None:
+            return
+        from rclpy.qos import QoSProfile
+
+        depth = 1 if c.state_stamps == "grid" else STATE_DEPTH
+        qos = QoSProfile(
+            history=LATEST_QOS.history,
+            depth=depth,
+            reliability=LATEST_QOS.reliability,
+            durability=LATEST_QOS.durability,
+        )
+        self._sub = io.create_subscription(
+            JointState, c.state_topic, lambda _m: None, qos, raw=True
+        )
+        self._vec = LabelledCodec(c.command_joints)
+        self.pub_cmd = io.create_publisher(Float64MultiArray, EFFORT_COMMANDS_TOPIC, DATA_QOS)
+        self.pub_js = io.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
+        self.pub_ref = io.create_publisher(JointState, REFERENCE_TOPIC, DATA_QOS)
+        self.pub_joint = [
+            io.create_publisher(JointState, command_topic(j), DATA_QOS) for j in JOINT_NAMES
+        ]
+        self.pub_terms = [
+            io.create_publisher(Float64MultiArray, terms_topic(j), DATA_QOS) for j in JOINT_NAMES
+        ]
+        self.pub_clock = (
+            io.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
+            if c.state_stamps == "robot"
+            else None
+        )
+        self._js = JointStateCodec(JOINT_NAMES)
+        self._jc = [JointStateCodec([j]) for j in JOINT_NAMES]
+        self._terms = LabelledCodec(TERMS_FIELDS)
+        dt = mgr.dt
+        self._ref_bytes = [
+            self._js.encode(stamp_ns(k, dt), *mgr.reference(k)) for k in range(mgr.n + 1)
+        ]
+        self.clock_every = max(1, int(round(c.clock_period_s / dt)))
+        self.record_every = max(1, int(round(c.record_period_s / dt)))
+        self.cmd_topic = self.pub_cmd.topic_name
+        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        foreign = self.foreign_publishers()
+        if foreign:
+            return self._refuse(
+                f"another publisher on {self.cmd_topic}: {', '.join(foreign)} (a second "
+                "controller side on this robot?); refusing to activate"
+            )
+        c = self.mgr.config
+        self._drain()
+        if c.state_stamps == "robot" and c.rate_check_periods > 0:
+            stamps = self._measure_rate(c.rate_check_periods)
+            if stamps is None:
+                return self._refuse(
+                    f"no robot state on {self._sub.topic_name} within {ACTIVATE_WAIT_S:g} s: is "
+                    "the robot's joint_state_broadcaster running, remapped there, on this "
+                    "ROS_DOMAIN_ID?"
+                )
+            why = check_robot_rate(stamps, self.mgr.dt, c.rate_tolerance)
+            if why is not None:
+                return self._refuse(f"{why}; refusing to activate")
+            self.rate_message = f"robot rate checked over {len(stamps) - 1} periods"
+        self.error = ""
+        gc.collect()
+        gc.freeze()  # no collector pauses of the start-up garbage in the loop
+        self.publish_diagnostics(message="activating")
+        # k = 0 is the first state that arrives from now on: what queued before is not the task's
+        self.mgr.reset()
+        self._drain()
+        self.active = True
+        self.t_last_state = None
+        self.get_logger().info(
+            f"active: commanding {self.cmd_topic}; the next robot state is k = 0"
+            + (f" ({self.rate_message})" if self.rate_message else "")
+        )
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_commanding("deactivated")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_commanding("shutdown")
+        return TransitionCallbackReturn.SUCCESS
+
+    def _refuse(self, why: str) -> TransitionCallbackReturn:
+        self.error = why
+        self.get_logger().error(why)
+        self.publish_diagnostics(message=why)
+        return TransitionCallbackReturn.FAILURE
+
+    def _stop_commanding(self, why: str) -> None:
+        was = self.active
+        self.active = False
+        if was or why == "shutdown":
+            self.send_safe(why)
+
+    def send_safe(self, why: str) -> None:
+        mgr = self.mgr
+        if mgr is None or mgr.safe is None or self._sub is None:
+            return
+        self.pub_cmd.publish(self._vec.encode(mgr.safe))
+        self.safe_sent += 1
+        self.get_logger().info(f"safe command sent ({why}): 0 N m on every joint")
+
+    # -- the update loop ------------------------------------------------------------------------
+    def _drain(self) -> list:
+        """Every state waiting in the reader, raw, oldest first."""
+        out = []
+        h = self._sub.handle
+        with h:
+            while True:
+                r = h.take_message(JointState, True)
+                if r is None:
+                    return out
+                out.append(r[0])
+
+    def _wait(self, timeout_s: float) -> bool:
+        ws = self._ws
+        ws.clear_entities()
+        with self._sub.handle:
+            ws.add_subscription(self._sub.handle)
+        ws.wait(max(0, int(timeout_s * 1e9)))
+        return bool(ws.get_ready_entities("subscription"))
+
+    def _measure_rate(self, periods: int) -> list[int] | None:
+        """Robot stamps (ns) of ``periods`` + 1 states that arrived live: the first batch (states
+        a reliable writer still held when the reader matched) is dropped."""
+        t0 = time.monotonic()
+        first = False
+        while time.monotonic() - t0 < ACTIVATE_WAIT_S:
+            if self._wait(0.05) and self._drain():
+                first = True
+                break
+        if not first:
+            return None
+        time.sleep(0.05)
+        self._drain()
+        stamps: list[int] = []
+        t1 = time.monotonic()
+        while len(stamps) <= periods and time.monotonic() - t1 < 1.0 + 3.0 * periods * self.mgr.dt:
+            self._wait(0.05)
+            for b in self._drain():
+                try:
+                    stamps.append(parse_joint_state_raw(b)[0])
+                except MessageError:
+                    continue
+        return stamps if len(stamps) > 1 else None
+
+    def spin_period(self, timeout_s: float) -> None:
+        """One period of the loop: wait for the robot's state, answer the newest, write."""
+        if not self._wait(timeout_s):
+            return
+        t0 = time.perf_counter()
+        bufs = self._drain()
+        if not bufs:
+            return
+        self.t_last_state = time.monotonic()
+        self.counts["states_taken"] += len(bufs)
+        mgr = self.mgr
+        newest = None
+        for b in bufs:
+            try:
+                ns, names, pos, vel, eff = parse_joint_state_raw(b)
+            except MessageError as exc:
+                r = mgr._reject(exc.reason, str(exc))
+            else:
+                r = mgr.accept(ns, names, pos, vel, eff)
+            if isinstance(r, Dropped):
+                if r.reason not in ("after_end", "stale"):
+                    self._log_reject(r)
+                continue
+            if newest is not None:
+                self.counts["not_answered"] += 1  # overtaken: a step, not answered
+            newest = r
+        if newest is None:
+            if mgr.stats.rejected_in_a_row >= mgr.config.max_rejected_states:
+                self.fail_run(
+                    f"{mgr.stats.rejected_in_a_row} rejected robot states in a row on "
+                    f"{self._sub.topic_name} ({mgr.stats.rejected}): stopped commanding"
+                )
+            return
+        cmd = newest if isinstance(newest, Command) else mgr.answer(newest)
+        if not cmd.repeat or mgr.grid:
+            self.write(cmd)
+        dt_update = time.perf_counter() - t0
+        self.update_s_sum += dt_update
+        self.update_s_max = max(self.update_s_max, dt_update)
+        if dt_update > mgr.dt:
+            self.counts["overruns"] += 1
+        self._win[0] += len(bufs)
+        self._win[1] += 1
+        if not cmd.repeat:
+            self.record(cmd)
+        if mgr.done and not self.final_sent:
+            self.finish()
+
+    def write(self, cmd: Command) -> None:
+        if self.mgr.grid:
+            # the simulator's inputs: one command per joint, stamped with the state it answers
+            for j, pub in enumerate(self.pub_joint):
+                pub.publish(self._jc[j].encode(cmd.stamp_ns, effort=(cmd.u[j],)))
+            if self.pub_cmd.get_subscription_count() > 0:
+                self.pub_cmd.publish(self._vec.encode(cmd.data))
+        else:
+            self.pub_cmd.publish(self._vec.encode(cmd.data))
+        self.counts["vectors_sent"] += 1
+
+    def record(self, cmd: Command) -> None:
+        """The recorders' topics, after the command is out."""
+        k = cmd.k
+        if k % self.record_every and k != self.mgr.n:
+            self.counts["record_skipped"] += 1
+            return
+        if self.pub_clock is not None and (k % self.clock_every == 0 or k == self.mgr.n):
+            self.pub_clock.publish(clock_msg(cmd.stamp_ns))
+        if self.pub_js.get_subscription_count():
+            self.pub_js.publish(
+                self._js.encode(
+                    cmd.stamp_ns, cmd.q, cmd.dq, cmd.effort if cmd.effort.size else None
+                )
+            )
+        if self.pub_ref.get_subscription_count():
+            self.pub_ref.publish(self._ref_bytes[k])
+        grid = self.mgr.grid
+        t = step_time(k, self.mgr.dt)
+        for j in range(len(JOINT_NAMES)):
+            if not grid and self.pub_joint[j].get_subscription_count():
+                self.pub_joint[j].publish(self._jc[j].encode(cmd.stamp_ns, effort=(cmd.u[j],)))
+            if self.pub_terms[j].get_subscription_count():
+                self.pub_terms[j].publish(self._terms.encode((t, *cmd.terms[j])))
+
+    def finish(self) -> None:
+        """t_end answered: the safe command one period later, the final diagnostics."""
+        self.final_sent = True
+        time.sleep(self.mgr.dt)
+        self.active = False
+        self.send_safe("t_end")
+        self.get_logger().info(f"t_end reached: {self.summary()}")
+        self.publish_diagnostics(message="t_end reached", final=True)
+
+    def fail_run(self, why: str) -> None:
+        """A fault while active: safe command, inactive, final diagnostics, exit code 3."""
+        if self.fault:
+            return
+        self.fault = why
+        self.active = False
+        self.send_safe("fault")
+        self.get_logger().error(why)
+        try:
+            self.trigger_deactivate()
+        except Exception:  # noqa: BLE001 - already inactive
+            pass
+        self.publish_diagnostics(message=why, final=True)
+        self.exit_request = (EXIT_RUN_FAILED, why)
+
+    def _log_reject(self, r: Dropped) -> None:
+        n = self.mgr.stats.rejected.get(r.reason, 0)
+        if n == 1 or n % 1000 == 0:
+            self.get_logger().warning(
+                f"rejected a state on {self._sub.topic_name} ({r.reason}, {n} so far): {r.detail}"
+            )
+
+    # -- between periods ------------------------------------------------------------------------
+    def check_gap(self) -> None:
+        if not self.active or self.t_last_state is None or self.mgr.done:
+            return
+        gap = time.monotonic() - self.t_last_state
+        lim = self.mgr.config.state_timeout_periods * self.mgr.dt
+        if gap > lim:
+            last = self.mgr.last.k if self.mgr.last is not None else None
+            self.fail_run(
+                f"no robot state on {self._sub.topic_name} for {gap * 1e3:.1f} ms "
+                f"(state_timeout_periods {self.mgr.config.state_timeout_periods} = "
+                f"{lim * 1e3:g} ms) after step {last}: the robot stopped publishing or stalled; "
+                "not resuming with a reference that has moved on"
+            )
+
+    def foreign_publishers(self) -> list[str]:
+        if self._sub is None:
+            return []
+        out = []
+        own = (self.io.get_name(), self.io.get_namespace())
+        for info in self.io.get_publishers_info_by_topic(self.cmd_topic):
+            if (info.node_name, info.node_namespace) != own:
+                ns = info.node_namespace.rstrip("/")
+                out.append(f"{ns}/{info.node_name}")
+        return out
+
+    def housekeeping(self, executor) -> None:
+        now = time.monotonic()
+        if now - self._t_house < HOUSEKEEPING_S:
+            return
+        self._t_house = now
+        executor.spin_once(timeout_sec=0)
+        if self.active:
+            foreign = self.foreign_publishers()
+            if foreign:
+                self.counts["foreign_publishers"] = len(foreign)
+                self.fail_run(
+                    f"another publisher on {self.cmd_topic} during the run: "
+                    f"{', '.join(foreign)}; stopped with the safe command"
+                )
+        if self.mgr is not None and now - self._t_diag >= self.mgr.config.diagnostics_period_s:
+            self._t_diag = now
+            self._check_fresh()
+            self.publish_diagnostics()
+
+    def _check_fresh(self) -> None:
+        states, answered = self._win
+        self._win = [0, 0]
+        frac = self.mgr.config.fresh_warn_fraction
+        if self.active and states >= 10 and answered < frac * states:
+            self.get_logger().warning(
+                f"commands are not fresh: {answered} answered of {states} robot states in the "
+                f"last {self.mgr.config.diagnostics_period_s:g} s",
+                throttle_duration_sec=5.0,
+            )
+
+    def summary(self) -> str:
+        c = self.counts
+        n = max(self.mgr.stats.updates, 1)
+        return (
+            f"{self.mgr.stats.updates} updates, {c['states_taken']} states taken "
+            f"({c['not_answered']} overtaken), {c['vectors_sent']} vectors, {c['overruns']} "
+            f"overruns, update mean {self.update_s_sum / n * 1e6:.1f} us max "
+            f"{self.update_s_max * 1e6:.1f} us, rejected {self.mgr.stats.rejected}"
+        )
+
+    def diagnostics(self) -> dict:
+        d = {
+            "state": self._state_machine.current_state[1] if self._state_machine else "",
+            "active": self.active,
+            "ready": self.active,
+            "error": self.error,
+            "fault": self.fault,
+            "safe_sent": self.safe_sent,
+            **self.counts,
+            "update_mean_s": (
+                self.update_s_sum / self.mgr.stats.updates
+                if self.mgr is not None and self.mgr.stats.updates
+                else None
+            ),
+            "update_max_s": self.update_s_max,
+        }
+        if self.mgr is not None:
+            d.update(self.mgr.diagnostics())
+            d["answered"] = self.mgr.stats.updates
+            d["fresh_fraction"] = (
+                self.mgr.stats.updates / self.counts["states_taken"]
+                if self.counts["states_taken"]
+                else None
+            )
+        return d
+
+    def publish_diagnostics(self, ns: int = 0, message: str = "", final: bool = False) -> None:
+        values = self.diagnostics()
+        values["final"] = bool(final)
+        if not ns and self.mgr is not None and self.mgr.last is not None:
+            ns = self.mgr.last.stamp_ns
+        level = 2 if (self.fault or self.error) else 0
+        self._diag_pub.publish(
+            diagnostic_msg(self.get_name(), values, ns=ns, level=level, message=message)
+        )
+
+    def destroy(self) -> None:
+        self.io.destroy_node()
+        self.destroy_node()
+
+
+def _without_node_remap(ros_args: Sequence[str]) -> list[str]:
+    """``ros_args`` less ``-r __node:=...`` (the io node keeps its own name)."""
+    out: list[str] = []
+    skip = False
+    args = list(ros_args)
+    for i, a in enumerate(args):
+        if skip:
+            skip = False
+            continue
+        if a in ("-r", "--remap") and i + 1 < len(args) and args[i + 1].startswith("__node:="):
+            skip = True
+            continue
+        out.append(a)
+    return out
+
+
+#: Longest wait for the robot's first states at activation (s).
+ACTIVATE_WAIT_S = 5.0
+
+
+def realtime_setup(fifo_priority: int, lock_memory: bool) -> list[str]:
+    """SCHED_FIFO for the process (before rclpy starts its threads, which inherit it) and
+    mlockall; what was done or why not, as log lines."""
+    out = []
+    if fifo_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo_priority))
+            out.append(f"SCHED_FIFO priority {fifo_priority}")
+        except (OSError, AttributeError) as exc:
+            out.append(f"warning: SCHED_FIFO {fifo_priority} not permitted ({exc})")
+    if lock_memory:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
+            out.append(f"warning: mlockall failed (errno {ctypes.get_errno()})")
+        else:
+            out.append("memory locked (mlockall)")
+    return out
+
+
+def run(node: ControllerManagerNode, executor, stop: StopFlag) -> int:
+    """The loop: active, one period at a time; otherwise the executor serves the transitions."""
+    c = None
+    while rclpy.ok() and stop.signal is None and node.exit_request is None:
+        if node.active:
+            if c is None:
+                c = node.mgr.config
+            node.spin_period(min(HOUSEKEEPING_S, c.state_timeout_periods * node.mgr.dt))
+            node.check_gap()
+            node.housekeeping(executor)
+        else:
+            executor.spin_once(timeout_sec=HOUSEKEEPING_S)
+            node._t_house = 0.0
+            node.housekeeping(executor)
+    return node.exit_request[0] if node.exit_request else EXIT_OK
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    ap = argparse.ArgumentParser(
+        prog="controller_manager_node", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument("--fifo-priority", type=int, default=0, help="SCHED_FIFO priority (1-99)")
+    ap.add_argument("--mlockall", action="store_true", help="lock the process's memory")
+    ros_args = ros_args_of(argv[1:])
+    own = [a for a in argv[1 : len(argv) - len(ros_args)] if a != "--ros-args"]
+    args = ap.parse_args(own)
+    name = node_name_from_args(ros_args, MANAGER_NODE)
+    try:  # the manager's own section, before rclpy starts (the rest is checked in configure)
+        from dualarm_msgs_util.runtime import precheck
+
+        values = precheck(ros_args, name, CONTROLLER_MANAGER_NODE_SCHEMA)
+    except ParamError as exc:
+        return fail(name, exc)
+    for line in realtime_setup(args.fifo_priority, args.mlockall):
+        print(f"{name}: {line}", file=sys.stderr, flush=True)
+    stop = StopFlag()
+    stop.install()
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = ControllerManagerNode(ros_args)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    code = EXIT_OK
+    try:
+        if values["autostart"]:
+            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                return EXIT_BAD_PARAMS
+            if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+                return EXIT_RUN_FAILED
+        code = run(node, executor, stop)
+    except KeyboardInterrupt:
+        code = EXIT_OK
+    finally:
+        node._stop_commanding("shutdown")
+        if node.exit_request and node.exit_request[0] != EXIT_OK:
+            print(f"{name}: error: {node.exit_request[1]}", file=sys.stderr, flush=True)
+        if node.mgr is not None:
+            node.get_logger().info(f"stopped: {node.summary()}")
+        try:
+            node.pub_cmd.wait_for_all_acked(rclpy.duration.Duration(seconds=0.5))
+        except Exception:  # noqa: BLE001 - best effort at shutdown
+            pass
+        executor.remove_node(node)
+        node.destroy()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
