@@ -34,7 +34,8 @@ import numpy as np
 
 from dualarm_msgs_util.dds import graph_env
 from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES, TRAJECTORY_NODE
-from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params
+from dualarm_hardware.controller_manager import MANAGER_NODE
+from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params, yaml_text
 
 from . import supervisor
 from .engine import EngineResult
@@ -80,6 +81,11 @@ def _node_params(
     return out
 
 
+#: ``controllers``: the controller manager (one node, one update loop; the default) or the
+#: per-joint nodes (relay, trajectory, four controllers, bridge).
+CONTROLLER_SIDES = ("manager", "per_joint")
+
+
 def run_hardware_graph(
     files: Sequence[str | Path],
     controller: str,
@@ -87,6 +93,7 @@ def run_hardware_graph(
     *,
     overrides: Mapping[str, Mapping[str, Any]] | None = None,
     domain_id: int | None = None,
+    controllers: str = "manager",
     composed: bool = True,
     record: bool = True,
     progress: bool = True,
@@ -99,97 +106,43 @@ def run_hardware_graph(
 
     files: the run's params files (``params/hardware.yaml`` is appended). overrides: ``{node or
     '/**': {param: value}}``. domain_id: the robot's ROS_DOMAIN_ID (default: one per run, which
-    only
-    a robot started on it can reach -- tests and the bench pass theirs). robot_timeout_s: wall time
-    from the relay being ready to the first robot state. fifo_priority > 0: the composed process
-    asks
-    for SCHED_FIFO at that priority (as a controller manager's update thread does; falls back with
-    a
-    warning when not permitted).
+    only a robot started on it can reach -- tests and the bench pass theirs). controllers:
+    ``manager`` (``controller_manager_node``, driven through its lifecycle by the monitor) or
+    ``per_joint`` (the six nodes, ``composed`` in one process or not). robot_timeout_s: wall time
+    to the first robot state. fifo_priority > 0: the manager's (or the composed) process asks for
+    SCHED_FIFO at that priority (falls back with a warning when not permitted).
 
     Raises ParamError (before anything starts), GraphError (a node failed, or no robot), and
     KeyboardInterrupt (after stopping everything).
     """
+    if controllers not in CONTROLLER_SIDES:
+        raise ValueError(f"controllers = {controllers!r}: expected one of {CONTROLLER_SIDES}")
     files = [Path(f).resolve() for f in files]
     hw = hardware_params_file().resolve()
     if hw not in files:
         files = files + [hw]
     ov: dict[str, dict[str, Any]] = {k: dict(v) for k, v in (overrides or {}).items()}
-    # k = 0 once the relay's state reaches the controllers, the trajectory, the bridge and (when
-    # recording) the recorder: discovery of another process can take a second or more.
-    ov.setdefault(RELAY_NODE, {}).setdefault("min_subscribers", 6 + (1 if record else 0))
     for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
         ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
     schemas = graph_schemas()
     check_files(files, schemas)
-    values = {}
-    for node in HARDWARE_NODES:
-        values[node] = resolve_node_params(
-            files, node, schemas[node], _node_params(node, ov, schemas)
-        ).values
-    from dualarm_msgs_util.robot import TaskParams
-
-    task = TaskParams.from_values(values[RELAY_NODE])
-
     out_dir = Path(out_dir)
     log_dir = out_dir / "logs" / controller
     log_dir.mkdir(parents=True, exist_ok=True)
     result_path = log_dir / "hardware.json"
     if result_path.exists():
         result_path.unlink()
-    domain = default_domain_id() if domain_id is None else int(domain_id)
-    env = graph_env(domain)
-    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
     bag_dir = out_dir / "bag" / controller
     if record:
         if bag_dir.exists():
             shutil.rmtree(bag_dir)
         bag_dir.parent.mkdir(parents=True, exist_ok=True)
-    monitor_cfg = {
-        "result": str(result_path),
-        "dt_s": task.dt,
-        "robot_timeout_s": robot_timeout_s,
-        "final_wait_s": final_wait_s,
-        "relay": RELAY_NODE,
-    }
-    node_args = {n: ros_args(n, files, _node_params(n, ov, schemas)) for n in HARDWARE_NODES}
-    children: dict[str, supervisor.Child] = {}
-    if composed:
-        cfg_path = log_dir / "composed.json"
-        cfg_path.write_text(
-            json.dumps(
-                {
-                    "nodes": [
-                        {"name": n, "role": HARDWARE_NODES[n][0], "ros_args": node_args[n]}
-                        for n in HARDWARE_NODES
-                    ],
-                    "monitor": monitor_cfg,
-                    "fifo_priority": int(fifo_priority),
-                },
-                indent=1,
-            )
-        )
-        children["composed"] = supervisor.Child(
-            "composed",
-            [sys.executable, "-m", "dualarm_bringup.composed", str(cfg_path)],
-            log_dir / "composed.log",
-            stdout_pipe=True,
-        )
-        protocol = "composed"
+    side = HardwareSide(files, ov, log_dir, result_path, robot_timeout_s, final_wait_s)
+    if controllers == "manager":
+        side.manager(fifo_priority, record)
     else:
-        cfg_path = log_dir / "monitor.json"
-        cfg_path.write_text(json.dumps(monitor_cfg, indent=1))
-        children[MONITOR] = supervisor.Child(
-            MONITOR,
-            [sys.executable, "-m", "dualarm_bringup.hardware_monitor", str(cfg_path)],
-            log_dir / f"{MONITOR}.log",
-            stdout_pipe=True,
-        )
-        for n, (_role, script, module) in HARDWARE_NODES.items():
-            children[n] = supervisor.Child(
-                n, _executable(script, module) + node_args[n], log_dir / f"{n}.log"
-            )
-        protocol = MONITOR
+        side.per_joint(schemas, composed, fifo_priority, record)
+    children = side.children
     if record:
         children[RECORDER_NODE] = supervisor.Child(
             RECORDER_NODE,
@@ -207,14 +160,162 @@ def run_hardware_graph(
             ],
             log_dir / f"{RECORDER_NODE}.log",
         )
+    domain = default_domain_id() if domain_id is None else int(domain_id)
+    env = graph_env(domain)
+    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
+    task = side.task
+    desc = f"hardware/{controller}" + (
+        " (manager)" if controllers == "manager" else (" (composed)" if composed else "")
+    )
+    t_launch = time.monotonic()
+    t_started, done_path, cpu, how, t_end_loop = _launch(
+        children, side.protocol, env, result_path, task, desc, progress, on_started
+    )
+    diags = json.loads(done_path.read_text())["diagnostics"]
+    extra = dict(
+        composed=composed if controllers == "per_joint" else None,
+        controllers=controllers,
+        domain=domain,
+        cpu_s={n: (round(v, 3) if v is not None else None) for n, v in cpu.items()},
+        how=how,
+        startup_wall_s=(t_started - t_launch) if t_started else None,
+        total_wall_s=t_end_loop - t_launch,
+    )
+    if controllers == "manager":
+        info = manager_info(diags.get(MANAGER_NODE, {}), **extra)
+    else:
+        info = hardware_info(diags, **extra)
+    series = None
+    if record:
+        info["bag"] = str(bag_dir)
+        from dualarm_msgs_util.robot import RobotParams
 
+        robot = RobotParams.from_files(files, node=TRAJECTORY_NODE)
+        series = hardware_series(bag_dir, robot, task)
+    return EngineResult(
+        series=series,
+        events=[],
+        wall_s=float(info.get("loop_wall_s") or 0.0),
+        info={"hardware": info},
+    )
+
+
+class HardwareSide:
+    """The processes of one controller side, their monitor, and the run's task."""
+
+    def __init__(self, files, overrides, log_dir, result_path, robot_timeout_s, final_wait_s):
+        self.files, self.ov, self.log_dir = files, overrides, log_dir
+        self.children: dict[str, supervisor.Child] = {}
+        self.monitor_cfg = {
+            "result": str(result_path),
+            "robot_timeout_s": robot_timeout_s,
+            "final_wait_s": final_wait_s,
+        }
+        self.protocol = MONITOR
+        self.task = None
+
+    def _monitor(self, **cfg) -> None:
+        self.monitor_cfg.update(cfg, dt_s=self.task.dt)
+        cfg_path = self.log_dir / "monitor.json"
+        cfg_path.write_text(json.dumps(self.monitor_cfg, indent=1))
+        self.children[MONITOR] = supervisor.Child(
+            MONITOR,
+            [sys.executable, "-m", "dualarm_bringup.hardware_monitor", str(cfg_path)],
+            self.log_dir / f"{MONITOR}.log",
+            stdout_pipe=True,
+        )
+
+    def manager(self, fifo_priority: int, record: bool) -> None:
+        """``controller_manager_node`` (the lifecycle transitions from the monitor)."""
+        from dualarm_hardware.controller_manager import ManagerSetup
+
+        ov = self.ov
+        # k = 0 once the recorder reads the grid states: the bag holds the run from step 0 on
+        ov.setdefault(MANAGER_NODE, {}).setdefault("min_subscribers", 1 if record else 0)
+        ov_file = self.log_dir / "overrides.yaml"
+        ov_file.write_text(overrides_yaml(ov))
+        files = self.files + [ov_file]
+        setup = ManagerSetup.from_files(files)  # every value checked before anything starts
+        self.task = setup.task
+        cmd = _executable("controller_manager_node", "dualarm_hardware.controller_manager_node")
+        if fifo_priority > 0:
+            cmd += ["--fifo-priority", str(int(fifo_priority))]
+        self.children[MANAGER_NODE] = supervisor.Child(
+            MANAGER_NODE,
+            cmd + ros_args(MANAGER_NODE, files, {}),
+            self.log_dir / f"{MANAGER_NODE}.log",
+        )
+        self._monitor(relay=MANAGER_NODE, bridge=MANAGER_NODE, manage=[MANAGER_NODE])
+
+    def per_joint(self, schemas, composed: bool, fifo_priority: int, record: bool) -> None:
+        """The relay, the trajectory, the four controllers and the bridge."""
+        ov, files = self.ov, self.files
+        # k = 0 once the relay's state reaches the controllers, the trajectory, the bridge and
+        # (when recording) the recorder: discovery of another process can take a second or more.
+        ov.setdefault(RELAY_NODE, {}).setdefault("min_subscribers", 6 + (1 if record else 0))
+        values = {
+            node: resolve_node_params(
+                files, node, schemas[node], _node_params(node, ov, schemas)
+            ).values
+            for node in HARDWARE_NODES
+        }
+        from dualarm_msgs_util.robot import TaskParams
+
+        self.task = TaskParams.from_values(values[RELAY_NODE])
+        node_args = {n: ros_args(n, files, _node_params(n, ov, schemas)) for n in HARDWARE_NODES}
+        if not composed:
+            self._monitor(relay=RELAY_NODE)
+            for n, (_role, script, module) in HARDWARE_NODES.items():
+                self.children[n] = supervisor.Child(
+                    n, _executable(script, module) + node_args[n], self.log_dir / f"{n}.log"
+                )
+            return
+        self.monitor_cfg.update(relay=RELAY_NODE, dt_s=self.task.dt)
+        cfg_path = self.log_dir / "composed.json"
+        cfg_path.write_text(
+            json.dumps(
+                {
+                    "nodes": [
+                        {"name": n, "role": HARDWARE_NODES[n][0], "ros_args": node_args[n]}
+                        for n in HARDWARE_NODES
+                    ],
+                    "monitor": self.monitor_cfg,
+                    "fifo_priority": int(fifo_priority),
+                },
+                indent=1,
+            )
+        )
+        self.children["composed"] = supervisor.Child(
+            "composed",
+            [sys.executable, "-m", "dualarm_bringup.composed", str(cfg_path)],
+            self.log_dir / "composed.log",
+            stdout_pipe=True,
+        )
+        self.protocol = "composed"
+
+
+def overrides_yaml(overrides: Mapping[str, Mapping[str, Any]]) -> str:
+    """``{node or '/**': {param: value}}`` as a ROS 2 params file (the manager reads the four
+    controllers' and the trajectory's sections from its files, so their overrides go in one)."""
+    lines = ["# dualarm-run's overrides of this run (written by dualarm_bringup.hardware)"]
+    for node, values in overrides.items():
+        if not values:
+            continue
+        lines += [f"{node}:" if node != WILDCARD else '"/**":', "  ros__parameters:"]
+        lines += [f"    {k}: {yaml_text(v)}" for k, v in values.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _launch(children, protocol, env, result_path, task, desc, progress, on_started):
+    """Start ``children`` (the recorder first), follow the protocol child's ``@@`` lines until
+    ``@@done``, then stop and reap every child; GraphError on a failure, after the stop."""
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(
             total=round(task.t_end, 6),
-            desc=f"hardware/{controller}{' (composed)' if composed else ''}",
+            desc=desc,
             unit="s",
             leave=False,
             mininterval=0.5,
@@ -222,13 +323,10 @@ def run_hardware_graph(
             "[{elapsed}]",
         )
     lines: queue.Queue = queue.Queue()
-    t_launch = time.monotonic()
     t_started = None
     done_path = None
     failure: GraphError | None = None
-    how: dict[str, str] = {}
     try:
-        # The recorder first, so that it holds the run from step 0 on.
         order = sorted(children, key=lambda n: n != RECORDER_NODE)
         for n in order:
             supervisor.start(children[n], env)
@@ -272,29 +370,73 @@ def run_hardware_graph(
             bar.close()
     if failure is not None:
         raise failure
-    diags = json.loads(done_path.read_text())["diagnostics"]
-    info = hardware_info(
-        diags,
-        composed=composed,
-        domain=domain,
-        cpu_s={n: (round(v, 3) if v is not None else None) for n, v in cpu.items()},
-        how=how,
-        startup_wall_s=(t_started - t_launch) if t_started else None,
-        total_wall_s=t_end_loop - t_launch,
-    )
-    series = None
-    if record:
-        info["bag"] = str(bag_dir)
-        from dualarm_msgs_util.robot import RobotParams
+    return t_started, done_path, cpu, how, t_end_loop
 
-        robot = RobotParams.from_values(values[TRAJECTORY_NODE])
-        series = hardware_series(bag_dir, robot, task)
-    return EngineResult(
-        series=series,
-        events=[],
-        wall_s=float(info.get("loop_wall_s") or 0.0),
-        info={"hardware": info},
-    )
+
+def manager_info(d: Mapping[str, Any], **extra) -> dict:
+    """The manager's last diagnostics in the report's terms (its relay part as ``relay``, its
+    writes and latency as ``bridge``, per joint as ``controllers``) and whole as ``manager``."""
+    loop = None
+    if d.get("first_in_stamp_ns") is not None and d.get("last_in_stamp_ns") is not None:
+        loop = (d["last_in_stamp_ns"] - d["first_in_stamp_ns"]) * 1e-9
+    relay = {
+        "accepted": d.get("accepted"),
+        "published": d.get("answered"),
+        "not_forwarded": d.get("not_answered"),
+        "rejected_total": d.get("rejected_total"),
+        "after_end": d.get("after_end"),
+        **{
+            k: d.get(k)
+            for k in (
+                "periods",
+                "period_mean_s",
+                "period_jitter_s",
+                "period_min_s",
+                "period_max_s",
+                "max_period_error_s",
+                "periods_outside_tolerance",
+                "rate_mismatch",
+                "drift_s",
+            )
+        },
+        "vectors_per_state": (d["vectors_sent"] / d["accepted"] if d.get("accepted") else None),
+    }
+    bridge = {
+        "sent": d.get("vectors_sent"),
+        "complete": d.get("vectors_sent"),
+        "filled": 0,
+        "expired_dropped": 0,
+        "superseded": d.get("not_answered"),
+        "non_finite": d.get("non_finite_commands"),
+        "safe_sent": d.get("safe_sent"),
+        "states_seen": d.get("states_taken"),
+        "overruns": d.get("overruns"),
+        **{
+            k: d.get(k)
+            for k in ("latency_p50_s", "latency_p99_s", "latency_max_s", "latency_histogram")
+        },
+    }
+    ctrl = {
+        n: {
+            "answered": d.get("answered"),
+            "dropped_states": d.get("not_answered"),
+            "saturated_samples": (d.get("saturated_samples") or [None] * 4)[i],
+            "windup_held_samples": (d.get("windup_held_samples") or [None] * 4)[i],
+            "effort_limit_N_m": (d.get("effort_limit_N_m") or [None] * 4)[i],
+        }
+        for i, n in enumerate(CONTROLLER_NODES)
+    }
+    return {
+        "engine": "hardware",
+        **extra,
+        "dt_s": d.get("dt_s"),
+        "loop_wall_s": loop,
+        "relay": relay,
+        "bridge": bridge,
+        "controllers": ctrl,
+        "manager": dict(d),
+        "rejected_messages": {MANAGER_NODE: d.get("rejected")} if d.get("rejected") else {},
+    }
 
 
 def hardware_info(diags: Mapping[str, dict], **extra) -> dict:

@@ -9,8 +9,14 @@ graph nothing: the time series of a hardware run comes from the bag, not from th
   command one period after the last vector), with the last diagnostics of every node written to
   ``path`` (JSON);
 * ``@@failed <node>: <message>`` when no robot state arrived within ``robot_timeout_s`` of the
-relay
-  being ready.
+  relay being ready, or when a managed node's lifecycle transition failed.
+
+With ``manage`` (the controller manager's node names) it is also the run's lifecycle manager, as
+nav2's ``lifecycle_manager`` is: it waits for each node's ``change_state`` service, configures
+it (a failure, e.g. a bad parameter, is reported with the node's own message from its
+``/diagnostics``), then activates it; an activation refused because no robot state came yet is
+tried again until ``robot_timeout_s``, any other refusal (a second publisher on the commands
+topic, the robot's rate) ends the run.
 
     python -m dualarm_bringup.hardware_monitor CONFIG.json
 """
@@ -56,6 +62,8 @@ class HardwareMonitor:
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, DIAGNOSTICS_QOS
         )
         self.node.create_timer(0.05, self.poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.lifecycle = [_Lifecycle(self.node, n) for n in cfg.get("manage", ())]
+        self.t_start = time.monotonic()
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -80,6 +88,12 @@ class HardwareMonitor:
         if self.done or self.exit_request is not None:
             return
         now = time.monotonic()
+        for lc in self.lifecycle:
+            failure = lc.poll(self.diagnostics, now - self.t_start, self.cfg["robot_timeout_s"])
+            if failure is not None:
+                emit(f"@@failed {lc.name}: {failure}")
+                self.exit_request = (EXIT_RUN_FAILED, failure)
+                return
         if (
             not self.started
             and self.t_ready is not None
@@ -112,6 +126,60 @@ class HardwareMonitor:
 
     def destroy(self) -> None:
         self.node.destroy_node()
+
+
+class _Lifecycle:
+    """Drives one managed node through configure and activate (lifecycle_msgs services)."""
+
+    CONFIGURE, ACTIVATE = 1, 3
+
+    def __init__(self, node, name: str):
+        from lifecycle_msgs.srv import ChangeState
+
+        self.name = name
+        self.client = node.create_client(ChangeState, f"{name}/change_state")
+        self.step = "wait"  # wait -> configuring -> configured -> activating -> active
+        self.future = None
+        self.t_retry = 0.0
+
+    def _call(self, transition: int):
+        from lifecycle_msgs.srv import ChangeState
+
+        req = ChangeState.Request()
+        req.transition.id = transition
+        return self.client.call_async(req)
+
+    def poll(self, diagnostics: Mapping[str, dict], elapsed_s: float, timeout_s: float):
+        """None, or why the run cannot go on."""
+        if self.step == "wait":
+            if self.client.service_is_ready():
+                self.future, self.step = self._call(self.CONFIGURE), "configuring"
+            elif elapsed_s > timeout_s:
+                return f"its lifecycle services did not appear within {timeout_s:g} s"
+            return None
+        if self.step in ("configuring", "activating"):
+            if not self.future.done():
+                return None
+            ok = self.future.result() is not None and self.future.result().success
+            what = self.step[:-3] + "e"  # configure | activate
+            if ok:
+                self.step = "configured" if what == "configure" else "active"
+                if what == "configure":
+                    self.future, self.step = self._call(self.ACTIVATE), "activating"
+                return None
+            why = diagnostics.get(self.name, {}).get("error")
+            if not why:  # its /diagnostics say why; they may come after the service's answer
+                if self.t_retry == 0.0:
+                    self.t_retry = time.monotonic()
+                if time.monotonic() - self.t_retry < 2.0:
+                    return None
+                why = "(no reason on /diagnostics)"
+            self.t_retry = 0.0
+            if what == "activate" and why.startswith("no robot state") and elapsed_s < timeout_s:
+                self.future = self._call(self.ACTIVATE)  # the robot may start later
+                return None
+            return f"{what} failed: {why}"
+        return None
 
 
 def main(argv=None) -> int:

@@ -138,17 +138,27 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--no-record", action="store_true", help="ros and hardware engines: do not record a bag"
     )
     p.add_argument(
+        "--controllers",
+        choices=("manager", "per_joint"),
+        default=None,
+        help="the controller side: manager (controller_manager_node: the four controllers and "
+        "the reference in one node and one update loop, as a ros2_control controller_manager; "
+        "the hardware engine's default) or per_joint (one fuzzy_controller_node per joint and a "
+        "trajectory_node; the ros engine's default, as the design card asks)",
+    )
+    p.add_argument(
         "--separate",
         action="store_true",
-        help="hardware engine: every node its own process (default: composed in one process, "
-        "each its own rclpy node)",
+        help="hardware engine, --controllers per_joint: every node its own process (default: "
+        "composed in one process, each its own rclpy node)",
     )
     p.add_argument(
         "--fifo-priority",
         type=int,
         default=0,
-        help="hardware engine, composed: SCHED_FIFO priority of the process, as a controller "
-        "manager's update thread (default 0: the normal policy)",
+        help="hardware engine: SCHED_FIFO priority of the controller manager's process (or of "
+        "the composed per-joint process), as a ros2_control controller_manager's update thread "
+        "(default 0: the normal policy)",
     )
     p.add_argument(
         "--robot-timeout",
@@ -214,6 +224,13 @@ def check_options(args) -> None:
         ):
             if given:
                 raise UsageError(f"{opt}: applies to --engine ros only")
+    if args.engine == "inprocess" and args.controllers is not None:
+        raise UsageError("--controllers: applies to --engine ros and --engine hardware only")
+    if args.separate and args.engine == "hardware" and args.controllers != "per_joint":
+        raise UsageError(
+            "--separate: applies to --controllers per_joint (the controller manager is one "
+            "process)"
+        )
     if args.domain_id is not None:
         check_domain_id(args.domain_id)
 
@@ -460,6 +477,7 @@ def hardware_main(args, files, controllers, task, out: Path) -> int:
 
     runs = {}
     ov = {"/**": {"t_end_s": float(args.t_end)}} if args.t_end is not None else {}
+    side = args.controllers or "manager"
     for c in controllers:
         try:
             res = run_hardware_graph(
@@ -468,6 +486,7 @@ def hardware_main(args, files, controllers, task, out: Path) -> int:
                 out,
                 overrides=ov,
                 domain_id=args.domain_id,
+                controllers=side,
                 composed=not args.separate,
                 record=not args.no_record,
                 progress=not args.no_progress,
@@ -495,8 +514,9 @@ def hardware_main(args, files, controllers, task, out: Path) -> int:
         r, b = m["relay"], m["bridge"]
         err = (m.get("max_abs_error_rad") or {}).get("approach")
         lat = [b.get(k) for k in ("latency_p50_s", "latency_p99_s")]
+        how = "manager" if side == "manager" else ("separate" if args.separate else "composed")
         print(
-            f"hardware ({'separate' if args.separate else 'composed'}), {c}: "
+            f"hardware ({how}), {c}: "
             f"{r.get('published')} states forwarded ({r.get('not_forwarded')} not), "
             f"{b.get('sent')} vectors; command latency p50/p99 "
             + "/".join("-" if x is None else f"{x * 1e3:.2f}" for x in lat)

@@ -38,6 +38,11 @@ def graph_schemas() -> dict:
     # The hardware swap's bridge and stamp relay (docs/hardware.md).
     out[BRIDGE_NODE] = EFFORT_BRIDGE_NODE_SCHEMA
     out[RELAY_NODE] = STAMP_RELAY_NODE_SCHEMA
+    # The controller manager: the four controllers and the reference in one node (it reads their
+    # sections too; its own holds how it runs).
+    from dualarm_hardware.controller_manager import CONTROLLER_MANAGER_NODE_SCHEMA, MANAGER_NODE
+
+    out[MANAGER_NODE] = CONTROLLER_MANAGER_NODE_SCHEMA
     return out
 
 

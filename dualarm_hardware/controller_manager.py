@@ -181,6 +181,14 @@ CONTROLLER_MANAGER_SCHEMA = (
         max=1.0,
     ),
     ParamSpec(
+        "min_subscribers",
+        "int",
+        0,
+        "activation waits (up to 10 s) until the grid joint_states publisher has this many "
+        "matched subscribers (a recorder: its bag then holds the run from step 0 on)",
+        min=0,
+    ),
+    ParamSpec(
         "autostart",
         "bool",
         False,
@@ -214,6 +222,7 @@ class ManagerConfig:
     clock_period_s: float = 0.01
     diagnostics_period_s: float = 1.0
     fresh_warn_fraction: float = 0.9
+    min_subscribers: int = 0
     autostart: bool = False
 
     @classmethod
@@ -280,21 +289,21 @@ class Command:
     data: tuple[float, ...]
     u: tuple[float, ...]
     terms: tuple[tuple[float, ...], ...]
-    q: np.ndarray
-    dq: np.ndarray
-    effort: np.ndarray
+    q: Sequence[float]
+    dq: Sequence[float]
+    effort: Sequence[float]
     in_stamp_ns: int
     repeat: bool = False
 
 
 class Accepted(NamedTuple):
     """A state read and put on the grid: step k, q (rad), dq (rad/s), effort (N m, may be empty)
-    in JOINT_NAMES order, and the robot's stamp (ns)."""
+    as lists of float in JOINT_NAMES order, and the robot's stamp (ns)."""
 
     k: int
-    q: np.ndarray
-    dq: np.ndarray
-    effort: np.ndarray
+    q: list
+    dq: list
+    effort: list
     in_stamp_ns: int
 
 
@@ -392,15 +401,16 @@ class ControllerManager:
             ("velocity", velocity, False),
             ("effort", effort, True),
         ):
-            a = np.asarray(values, dtype=np.float64)
-            if optional and a.size == 0:
-                out.append(np.empty(0))
+            if optional and len(values) == 0:
+                out.append([])
                 continue
-            if a.shape != (n,):
-                return self._reject("length", f"{what} has {a.size} values for {n} joint names")
-            a = a[r]
-            if not np.isfinite(a).all():
-                return self._reject("non_finite", f"{what} holds a non-finite value: {a.tolist()}")
+            if len(values) != n:
+                return self._reject(
+                    "length", f"{what} has {len(values)} values for {n} joint names"
+                )
+            a = [float(values[i]) for i in r]
+            if not all(map(math.isfinite, a)):
+                return self._reject("non_finite", f"{what} holds a non-finite value: {a}")
             out.append(a)
         k = int(round(in_ns * 1e-9 / self.dt))
         if abs(in_ns - stamp_ns(k, self.dt)) > 1000:
@@ -429,7 +439,7 @@ class ControllerManager:
                 s.stale += 1
                 return Dropped("stale", f"step {k} is older than the last answered {last.k}")
         else:
-            r = self.relay.relay(in_stamp_ns, names, position, velocity, effort)
+            r = self.relay.relay_values(in_stamp_ns, names, position, velocity, effort)
             if isinstance(r, Dropped):
                 if r.reason == "after_end":
                     s.after_end += 1
@@ -437,7 +447,7 @@ class ControllerManager:
                 s.rejected[r.reason] = s.rejected.get(r.reason, 0) + 1
                 s.rejected_in_a_row += 1
                 return r
-            k, q, dq, eff = r.k, r.position, r.velocity, r.effort
+            k, q, dq, eff = r
         s.rejected_in_a_row = 0
         return Accepted(k, q, dq, eff, int(in_stamp_ns))
 
@@ -460,8 +470,8 @@ class ControllerManager:
         u = []
         terms = []
         for j, ctl in enumerate(self.controllers):
-            e = qr[j] - q[j]
-            de = dqr[j] - dq[j]
+            e = qr[j] - float(q[j])
+            de = dqr[j] - float(dq[j])
             out = ctl.step(e, de, ff[j])
             u.append(out.u)
             terms.append((out.u_pd, out.u_pi, out.u_ff, e, de))
@@ -474,15 +484,7 @@ class ControllerManager:
         else:
             data = tuple(u[i] for i in self._out)
         return Command(
-            k,
-            stamp_ns(k, self.dt),
-            data,
-            tuple(u),
-            tuple(terms),
-            np.asarray(q, dtype=float),
-            np.asarray(dq, dtype=float),
-            np.asarray(effort, dtype=float),
-            in_stamp_ns,
+            k, stamp_ns(k, self.dt), data, tuple(u), tuple(terms), q, dq, effort, in_stamp_ns
         )
 
     def reference(self, k: int) -> tuple[tuple, tuple, tuple]:
@@ -491,8 +493,11 @@ class ControllerManager:
 
     def diagnostics(self) -> dict:
         lims = [c.effort_limit for c in self.controllers]
+        relay = self.relay.stats.as_dict()
+        if self.grid:  # no relay: every answered state was accepted
+            relay["accepted"] = self.stats.updates
         return {
-            **self.relay.stats.as_dict(),
+            **relay,
             **self.stats.as_dict(),
             "state_stamps": self.config.state_stamps,
             "last_step": None if self.last is None else self.last.k,

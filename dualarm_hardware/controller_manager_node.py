@@ -52,6 +52,8 @@ import sys
 import time
 from typing import Sequence
 
+import numpy as np
+
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -156,6 +158,7 @@ class ControllerManagerNode(LifecycleNode):
         self._t_house = 0.0
         self.rate_message = ""
         self._sub = None
+        self._codec: JointStateCodec | None = None
 
     # -- lifecycle ------------------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -223,7 +226,21 @@ class ControllerManagerNode(LifecycleNode):
         self.clock_every = max(1, int(round(c.clock_period_s / dt)))
         self.record_every = max(1, int(round(c.record_period_s / dt)))
         self.cmd_topic = self.pub_cmd.topic_name
+        self._lat = np.zeros(mgr.n + 1)  # per update: state taken -> command written (s)
+        self._n_lat = 0
+        # per vector written: the robot stamp of the state it answers (ns), for a harness that
+        # measures the applied command's age (the final diagnostics carry it)
+        self._answers = np.zeros(mgr.n + 1, dtype=np.int64)
+        # who reads the recorders' topics: asked between periods, not per publish
+        self._wanted = dict.fromkeys(self._record_pubs(), False)
         self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+
+    def _record_pubs(self) -> list:
+        return [self.pub_js, self.pub_ref, *self.pub_joint, *self.pub_terms]
+
+    def refresh_wanted(self) -> None:
+        for pub in self._wanted:
+            self._wanted[pub] = pub.get_subscription_count() > 0
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         foreign = self.foreign_publishers()
@@ -246,12 +263,19 @@ class ControllerManagerNode(LifecycleNode):
             if why is not None:
                 return self._refuse(f"{why}; refusing to activate")
             self.rate_message = f"robot rate checked over {len(stamps) - 1} periods"
+        if not self._wait_for_subscribers(c.min_subscribers, 10.0):
+            return self._refuse(
+                f"{self.pub_js.topic_name}: {self.pub_js.get_subscription_count()} of "
+                f"min_subscribers {c.min_subscribers} matched within 10 s; refusing to activate"
+            )
         self.error = ""
         gc.collect()
         gc.freeze()  # no collector pauses of the start-up garbage in the loop
         self.publish_diagnostics(message="activating")
         # k = 0 is the first state that arrives from now on: what queued before is not the task's
         self.mgr.reset()
+        self._n_lat = 0
+        self.refresh_wanted()
         self._drain()
         self.active = True
         self.t_last_state = None
@@ -261,8 +285,16 @@ class ControllerManagerNode(LifecycleNode):
         )
         return TransitionCallbackReturn.SUCCESS
 
+    def _wait_for_subscribers(self, n: int, timeout_s: float) -> bool:
+        t0 = time.monotonic()
+        while self.pub_js.get_subscription_count() < n:
+            if time.monotonic() - t0 > timeout_s:
+                return False
+            time.sleep(0.02)
+        return True
+
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._stop_commanding("deactivated")
+        self._stop_commanding("t_end" if self.final_sent else "deactivated")
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -336,6 +368,22 @@ class ControllerManagerNode(LifecycleNode):
                     continue
         return stamps if len(stamps) > 1 else None
 
+    def _decode(self, buf):
+        """(stamp ns, names, position, velocity, effort) of a serialized JointState: through a
+        codec of the names the robot sends (fixed offsets, no message object), built at the
+        first state and again whenever the names change."""
+        codec = self._codec
+        if codec is not None:
+            try:
+                ns, pos, vel, eff = codec.decode(buf, finite=False)
+                return ns, codec.names, pos, vel, eff
+            except MessageError as exc:
+                if exc.reason == "length":
+                    raise
+        ns, names, pos, vel, eff = parse_joint_state_raw(buf)
+        self._codec = JointStateCodec(names)
+        return ns, self._codec.names, pos, vel, eff
+
     def spin_period(self, timeout_s: float) -> None:
         """One period of the loop: wait for the robot's state, answer the newest, write."""
         if not self._wait(timeout_s):
@@ -350,7 +398,7 @@ class ControllerManagerNode(LifecycleNode):
         newest = None
         for b in bufs:
             try:
-                ns, names, pos, vel, eff = parse_joint_state_raw(b)
+                ns, names, pos, vel, eff = self._decode(b)
             except MessageError as exc:
                 r = mgr._reject(exc.reason, str(exc))
             else:
@@ -373,6 +421,9 @@ class ControllerManagerNode(LifecycleNode):
         if not cmd.repeat or mgr.grid:
             self.write(cmd)
         dt_update = time.perf_counter() - t0
+        if self._n_lat < len(self._lat):
+            self._lat[self._n_lat] = dt_update
+            self._n_lat += 1
         self.update_s_sum += dt_update
         self.update_s_max = max(self.update_s_max, dt_update)
         if dt_update > mgr.dt:
@@ -393,7 +444,10 @@ class ControllerManagerNode(LifecycleNode):
                 self.pub_cmd.publish(self._vec.encode(cmd.data))
         else:
             self.pub_cmd.publish(self._vec.encode(cmd.data))
-        self.counts["vectors_sent"] += 1
+        n = self.counts["vectors_sent"]
+        if n < len(self._answers):
+            self._answers[n] = cmd.in_stamp_ns
+        self.counts["vectors_sent"] = n + 1
 
     def record(self, cmd: Command) -> None:
         """The recorders' topics, after the command is out."""
@@ -403,28 +457,30 @@ class ControllerManagerNode(LifecycleNode):
             return
         if self.pub_clock is not None and (k % self.clock_every == 0 or k == self.mgr.n):
             self.pub_clock.publish(clock_msg(cmd.stamp_ns))
-        if self.pub_js.get_subscription_count():
+        w = self._wanted
+        if w[self.pub_js]:
             self.pub_js.publish(
                 self._js.encode(
-                    cmd.stamp_ns, cmd.q, cmd.dq, cmd.effort if cmd.effort.size else None
+                    cmd.stamp_ns, cmd.q, cmd.dq, cmd.effort if len(cmd.effort) else None
                 )
             )
-        if self.pub_ref.get_subscription_count():
+        if w[self.pub_ref]:
             self.pub_ref.publish(self._ref_bytes[k])
         grid = self.mgr.grid
         t = step_time(k, self.mgr.dt)
         for j in range(len(JOINT_NAMES)):
-            if not grid and self.pub_joint[j].get_subscription_count():
-                self.pub_joint[j].publish(self._jc[j].encode(cmd.stamp_ns, effort=(cmd.u[j],)))
-            if self.pub_terms[j].get_subscription_count():
-                self.pub_terms[j].publish(self._terms.encode((t, *cmd.terms[j])))
+            pub = self.pub_joint[j]
+            if not grid and w[pub]:
+                pub.publish(self._jc[j].encode(cmd.stamp_ns, effort=(cmd.u[j],)))
+            pub = self.pub_terms[j]
+            if w[pub]:
+                pub.publish(self._terms.encode((t, *cmd.terms[j])))
 
     def finish(self) -> None:
         """t_end answered: the safe command one period later, the final diagnostics."""
         self.final_sent = True
         time.sleep(self.mgr.dt)
-        self.active = False
-        self.send_safe("t_end")
+        self.trigger_deactivate()  # the safe command (on_deactivate)
         self.get_logger().info(f"t_end reached: {self.summary()}")
         self.publish_diagnostics(message="t_end reached", final=True)
 
@@ -482,6 +538,8 @@ class ControllerManagerNode(LifecycleNode):
             return
         self._t_house = now
         executor.spin_once(timeout_sec=0)
+        if self._sub is not None:
+            self.refresh_wanted()
         if self.active:
             foreign = self.foreign_publishers()
             if foreign:
@@ -532,6 +590,21 @@ class ControllerManagerNode(LifecycleNode):
             ),
             "update_max_s": self.update_s_max,
         }
+        if self.mgr is not None and self._sub is not None and self._n_lat:
+            lat = self._lat[: self._n_lat]
+            edges = np.linspace(0.0, 4.0 * self.mgr.dt, 41)
+            counts, _ = np.histogram(np.minimum(lat, edges[-1]), bins=edges)
+            d.update(
+                {
+                    "latency_p50_s": float(np.percentile(lat, 50)),
+                    "latency_p99_s": float(np.percentile(lat, 99)),
+                    "latency_max_s": float(lat.max()),
+                    "latency_histogram": {
+                        "edges_s": edges.tolist(),
+                        "counts": counts.tolist(),
+                    },
+                }
+            )
         if self.mgr is not None:
             d.update(self.mgr.diagnostics())
             d["answered"] = self.mgr.stats.updates
@@ -545,6 +618,9 @@ class ControllerManagerNode(LifecycleNode):
     def publish_diagnostics(self, ns: int = 0, message: str = "", final: bool = False) -> None:
         values = self.diagnostics()
         values["final"] = bool(final)
+        n = self.counts["vectors_sent"]
+        if final and self._sub is not None and n <= ANSWERS_IN_FINAL:
+            values["answered_in_stamps_ns"] = self._answers[:n].tolist()
         if not ns and self.mgr is not None and self.mgr.last is not None:
             ns = self.mgr.last.stamp_ns
         level = 2 if (self.fault or self.error) else 0
@@ -572,6 +648,9 @@ def _without_node_remap(ros_args: Sequence[str]) -> list[str]:
         out.append(a)
     return out
 
+
+#: The final diagnostics list the robot stamp each vector answered, up to this many vectors.
+ANSWERS_IN_FINAL = 20000
 
 #: Longest wait for the robot's first states at activation (s).
 ACTIVATE_WAIT_S = 5.0

@@ -65,6 +65,14 @@ def main(argv=None) -> int:
         help="the summary's window of step time (s): the approach phase by default",
     )
     ap.add_argument("--no-fifo", action="store_true", help="do not ask for SCHED_FIFO")
+    ap.add_argument(
+        "--answers-from",
+        choices=("manager", "per_joint"),
+        default="manager",
+        help="the measurement harness: which state each vector answers, from the controller "
+        "manager's final diagnostics (the robot stamp of each vector it wrote; nothing on its "
+        "hot path) or from the four fuzzy/<joint>/command topics (the per-joint side)",
+    )
     args = ap.parse_args(argv)
 
     import numpy as np
@@ -151,11 +159,12 @@ def main(argv=None) -> int:
             k = round(ns_of(msg.header.stamp) * 1e-9 / task.dt)
             answered[j].setdefault(float(msg.effort[0]), []).append(k)
 
-    for j, joint in enumerate(JOINT_NAMES):
-        node.create_subscription(
-            JointState, command_topic(joint), lambda m, j=j: on_joint_command(j, m), DATA_QOS
-        )
-    relay = {"first_in_stamp_ns": None, "done": False, "t_done": None}
+    if args.answers_from == "per_joint":
+        for j, joint in enumerate(JOINT_NAMES):
+            node.create_subscription(
+                JointState, command_topic(joint), lambda m, j=j: on_joint_command(j, m), DATA_QOS
+            )
+    relay = {"first_in_stamp_ns": None, "done": False, "t_done": None, "answers": None}
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -164,6 +173,8 @@ def main(argv=None) -> int:
                 v = parse_diagnostic(st)
                 if v.get("first_in_stamp_ns") is not None:
                     relay["first_in_stamp_ns"] = int(v["first_in_stamp_ns"])
+                if v.get("answered_in_stamps_ns") is not None:
+                    relay["answers"] = [int(x) for x in v["answered_in_stamps_ns"]]
                 if v.get("done") and not relay["done"]:
                     relay["done"], relay["t_done"] = True, time.monotonic()
 
@@ -217,7 +228,15 @@ def main(argv=None) -> int:
     # of the steps whose command has a value of the vector (a saturated fuzzy output can repeat a
     # value), the newest one whose state was already published when the vector arrived.
     vec_step = []
-    for data, (arrived, _t) in zip(vec_data, vec_arrival):
+    if relay["answers"] is not None:
+        # the manager's vectors arrive in the order it wrote them (reliable, one writer): vector m
+        # answers the state it names by its robot stamp; the safe commands after it name none
+        index = {s: i for i, s in enumerate(L.stamp_ns)}
+        for m in range(len(vec_data)):
+            s_m = relay["answers"][m] if m < len(relay["answers"]) else None
+            i = index.get(s_m)
+            vec_step.append(i - (i0 or 0) if i is not None else -1)
+    for data, (arrived, _t) in zip(vec_data if relay["answers"] is None else (), vec_arrival):
         latest = arrived - 1 - (i0 or 0)
         ks = [
             k

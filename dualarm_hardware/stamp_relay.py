@@ -314,6 +314,25 @@ class StampRelay:
         self, in_stamp_ns: int, names: Sequence[str], position, velocity, effort=()
     ) -> RelayedState | Dropped:
         """One incoming state -> the state to publish, or why it is not forwarded."""
+        r = self.relay_values(in_stamp_ns, names, position, velocity, effort)
+        if isinstance(r, Dropped):
+            return r
+        k, pos, vel, eff = r
+        return RelayedState(
+            k,
+            stamp_ns(k, self.dt),
+            np.array(pos, dtype=np.float64),
+            np.array(vel, dtype=np.float64),
+            np.array(eff, dtype=np.float64),
+            int(in_stamp_ns),
+        )
+
+    def relay_values(
+        self, in_stamp_ns: int, names: Sequence[str], position, velocity, effort=()
+    ) -> tuple[int, list, list, list] | Dropped:
+        """:meth:`relay` on plain Python values (the controller manager's hot path): (k, position,
+        velocity, effort) as lists of float in JOINT_NAMES order (effort may be empty), or
+        Dropped."""
         idx = self._index(names)
         if isinstance(idx, Dropped):
             return self._reject(idx.reason, idx.detail)
@@ -324,17 +343,18 @@ class StampRelay:
             ("velocity", velocity, False),
             ("effort", effort, True),
         ):
-            a = np.asarray(values, dtype=np.float64)
-            if optional and a.size == 0:
-                out.append(np.empty(0))
+            if optional and len(values) == 0:
+                out.append([])
                 continue
-            if a.shape != (n,):
-                return self._reject("length", f"{what} has {a.size} values for {n} joint names")
-            a = a[idx]
-            if not np.isfinite(a).all():
+            if len(values) != n:
+                return self._reject(
+                    "length", f"{what} has {len(values)} values for {n} joint names"
+                )
+            a = [float(values[i]) for i in idx]
+            if not all(map(math.isfinite, a)):
                 return self._reject(
                     "non_finite",
-                    f"{what} of {list(self.joints)} holds a non-finite value: {a.tolist()}",
+                    f"{what} of {list(self.joints)} holds a non-finite value: {a}",
                 )
             out.append(a)
         in_stamp_ns = int(in_stamp_ns)
@@ -355,4 +375,4 @@ class StampRelay:
         s.accepted += 1
         k = self._next_k
         self._next_k += 1
-        return RelayedState(k, stamp_ns(k, self.dt), out[0], out[1], out[2], in_stamp_ns)
+        return k, out[0], out[1], out[2]

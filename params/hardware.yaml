@@ -52,3 +52,23 @@ stamp_relay:
     period_tolerance_s: 0.0002
     # k = 0 is the first state once 4 controllers + trajectory are matched; earlier ones are dropped.
     min_subscribers: 5
+
+fuzzy_controller_manager:
+  ros__parameters:
+    # The controller manager (dualarm-run --engine hardware, the default controller side): the
+    # four controllers (their <joint>_controller sections) and the reference (the trajectory
+    # section) in one update loop. data[i] of /effort_controller/commands is joints[i]'s torque:
+    # the effort_controller's `joints` parameter, a permutation of our four.
+    command_joints: [arm1_joint1, arm1_joint2, arm2_joint1, arm2_joint2]
+    # The robot's (joint_state_broadcaster's) names of arm1_joint1 .. arm2_joint2, in our order.
+    state_joints: [arm1_joint1, arm1_joint2, arm2_joint1, arm2_joint2]
+    # robot: wall-clock stamps, each accepted state is the next step (the stamp relay's rules)
+    state_stamps: robot
+    # 20 periods (20 ms at 1 kHz) without a robot state: safe command, inactive, the run fails.
+    state_timeout_periods: 20
+    # 10 rejected robot states in a row (malformed, NaN/inf, a stamp not newer): same.
+    max_rejected_states: 10
+    # Activation measures the robot's rate over 50 states: refused when it is not 1 / dt_s (10 %).
+    rate_check_periods: 50
+    rate_tolerance: 0.1
+    safe_command: zero
