@@ -140,7 +140,7 @@ class ControllerManagerNode(LifecycleNode):
         self.fault = ""  # why commanding stopped while active
         self.exit_request: tuple[int, str] | None = None
         self.final_sent = False
-        self.safe_sent = 0
+        self.safe_sent: dict[str, int] = {}  # why -> how many
         self.counts = {
             "states_taken": 0,
             "not_answered": 0,
@@ -321,7 +321,7 @@ class ControllerManagerNode(LifecycleNode):
         if mgr is None or mgr.safe is None or self._sub is None:
             return
         self.pub_cmd.publish(self._vec.encode(mgr.safe))
-        self.safe_sent += 1
+        self.safe_sent[why] = self.safe_sent.get(why, 0) + 1
         self.get_logger().info(f"safe command sent ({why}): 0 N m on every joint")
 
     # -- the update loop ------------------------------------------------------------------------
@@ -581,7 +581,7 @@ class ControllerManagerNode(LifecycleNode):
             "ready": self.active,
             "error": self.error,
             "fault": self.fault,
-            "safe_sent": self.safe_sent,
+            "safe_sent": dict(self.safe_sent),
             **self.counts,
             "update_mean_s": (
                 self.update_s_sum / self.mgr.stats.updates

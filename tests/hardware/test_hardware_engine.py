@@ -28,10 +28,13 @@ T_END = 0.3
 N = round(T_END / 0.001)
 
 
-def _robot(tmp_path, env, procs, t_end=T_END, tail_s=0.3) -> subprocess.Popen:
+def _robot(
+    tmp_path, env, procs, t_end=T_END, tail_s=0.3, side="manager", extra=()
+) -> subprocess.Popen:
     files = default_param_files("paper_1khz") + [params_dir() / "hardware.yaml"]
     p = subprocess.Popen(
         [sys.executable, "-m", "dualarm_hardware.free_running_robot", "--no-fifo"]
+        + ["--answers-from", side, *extra]
         + [a for f in files for a in ("--params-file", str(f))]
         + ["--t-end", repr(t_end), "--tail-s", repr(tail_s), "--max-wall-s", "90"]
         + ["--out", str(tmp_path / "robot.json")],
@@ -105,7 +108,7 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
     from dualarm_bringup.hardware import run_hardware_graph
 
     t_end = 1.2
-    robot = _robot(tmp_path, ros_env, procs, t_end=t_end)
+    robot = _robot(tmp_path, ros_env, procs, t_end=t_end, side="per_joint")
     stopped = {}
 
     def on_started(children):
@@ -125,6 +128,7 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
         tmp_path / "run",
         overrides={"/**": {"t_end_s": t_end}},
         domain_id=int(ros_env["ROS_DOMAIN_ID"]),
+        controllers="per_joint",
         composed=False,
         record=False,
         progress=False,
@@ -147,12 +151,19 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
 
 
 @pytest.mark.ros
-def test_without_a_robot_the_run_fails_naming_the_relay(tmp_path, ros_env, ros_domain, procs):
+@pytest.mark.parametrize(
+    "side, who", [("manager", "fuzzy_controller_manager"), ("per_joint", "stamp_relay")]
+)
+def test_without_a_robot_the_run_fails_naming_who_waited(
+    tmp_path, ros_env, ros_domain, procs, side, who
+):
     run = subprocess.run(
         [
             str(BIN / "dualarm-run"),
             "--engine",
             "hardware",
+            "--controllers",
+            side,
             "--controller",
             "pd",
             "--scenario",
@@ -166,4 +177,4 @@ def test_without_a_robot_the_run_fails_naming_the_relay(tmp_path, ros_env, ros_d
         timeout=120,
     )
     assert run.returncode == 1
-    assert "stamp_relay" in run.stderr and "no robot state" in run.stderr, run.stderr[-2000:]
+    assert who in run.stderr and "no robot state" in run.stderr, run.stderr[-2000:]
