@@ -66,6 +66,13 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--no-fifo", action="store_true", help="do not ask for SCHED_FIFO")
     ap.add_argument(
+        "--nan-after-updates",
+        type=int,
+        default=None,
+        help="fault injection: from this many updates after the first vector on, every state's "
+        "positions are NaN (a broken encoder)",
+    )
+    ap.add_argument(
         "--answers-from",
         choices=("manager", "per_joint"),
         default="manager",
@@ -187,6 +194,7 @@ def main(argv=None) -> int:
     t_start = time.monotonic()
     t_next = t_start
     applied = np.zeros(len(JOINT_NAMES))
+    engaged_for = None
     try:
         while stop["sig"] is None:
             while True:
@@ -198,7 +206,12 @@ def main(argv=None) -> int:
             if now - t_next > 0.5 * period:
                 late += 1
             s = plant.state
-            vals = [s.q, s.dq, applied]
+            q_out = s.q
+            if args.nan_after_updates is not None and robot.engaged:
+                engaged_for = engaged_for + 1 if engaged_for is not None else 0
+                if engaged_for >= args.nan_after_updates:
+                    q_out = np.full(len(JOINT_NAMES), math.nan)
+            vals = [q_out, s.dq, applied]
             vals = [[math.nan if i is None else float(v[i]) for i in order] for v in vals]
             stamp = time.time_ns()
             state_pub.publish(joint_state_msg(stamp, names, *vals))
