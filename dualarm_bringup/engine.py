@@ -405,6 +405,37 @@ def stepwise(comp: Components, events: list | None = None):
                 events.extend(event_dict(ev) for ev in stepped)
 
 
+def _add_row(builder, k, s, r, d, u, outs, inter, grip_row=None) -> None:
+    """Row k of a run: state s_k, reference r_k, disturbance d_k, the torques ``u`` (4,) N m the
+    plant applies with d_k and the controller outputs ``outs`` they came from (None: zeros, the
+    brakes of :func:`run_delayed`), the interaction at s_k under them."""
+    builder.add_row(
+        k,
+        q=s.q,
+        dq=s.dq,
+        q_ref=r.q,
+        dq_ref=r.dq,
+        u=u,
+        u_pd=[o.u_pd for o in outs] if outs is not None else [0.0] * 4,
+        u_pi=[o.u_pi for o in outs] if outs is not None else [0.0] * 4,
+        u_ff=[o.u_ff for o in outs] if outs is not None else [0.0] * 4,
+        noise=d.noise,
+        elastic=d.elastic,
+        F1=inter.F1,
+        F2=inter.F2,
+        Fs1y=inter.Fs1y,
+        Fs2y=inter.Fs2y,
+        friction_margin=inter.friction_margin,
+        mismatch=inter.mismatch,
+        grasped=s.grasped,
+        load_pos=s.load_pos,
+        Fs1z=inter.Fs1z,
+        Fs2z=inter.Fs2z,
+        load_z=s.load_z,
+        grip=grip_row,
+    )
+
+
 def run_stepwise(
     comp: Components, progress: Callable[[float], None] | None = None
 ) -> EngineResult:
@@ -419,31 +450,7 @@ def run_stepwise(
             None if g is None else [*g.tau, g.squeeze_req, g.squeeze_des, g.squeeze, g.shear]
         )
         inter = st.plant.interaction(st.tau, d.total)
-        builder.add_row(
-            k,
-            q=s.q,
-            dq=s.dq,
-            q_ref=r.q,
-            dq_ref=r.dq,
-            u=st.u,
-            u_pd=[o.u_pd for o in outs],
-            u_pi=[o.u_pi for o in outs],
-            u_ff=[o.u_ff for o in outs],
-            noise=d.noise,
-            elastic=d.elastic,
-            F1=inter.F1,
-            F2=inter.F2,
-            Fs1y=inter.Fs1y,
-            Fs2y=inter.Fs2y,
-            friction_margin=inter.friction_margin,
-            mismatch=inter.mismatch,
-            grasped=s.grasped,
-            load_pos=s.load_pos,
-            Fs1z=inter.Fs1z,
-            Fs2z=inter.Fs2z,
-            load_z=s.load_z,
-            grip=grip_row,
-        )
+        _add_row(builder, k, s, r, d, st.u, outs, inter, grip_row)
         if progress is not None and k % 100 == 0:
             progress(st.t)
     wall = time.perf_counter() - wall0
@@ -453,6 +460,44 @@ def run_stepwise(
         events=events,
         wall_s=wall,
         info={"saturation": saturation_info(st.controllers)},
+    )
+
+
+def run_delayed(
+    comp: Components, delay_updates: int, progress: Callable[[float], None] | None = None
+) -> EngineResult:
+    """The closed loop of a robot that applies each command ``delay_updates`` updates late: the
+    cores of :func:`stepwise` in ``dualarm_hardware.free_running.delayed_loop`` (the torque over
+    [t_k, t_k+1] is the answer to s_(k - delay), the disturbance d_k acts at once, brakes before
+    the first answer). Row k records s_k and the torques applied over [t_k, t_k+1] (``u_*``,
+    ``u_pd_*``, ... of the answer to s_(k - delay); zeros while braked). ``delay_updates`` 0
+    gives :func:`run_inprocess`'s series bit for bit. Grip-force control is not covered."""
+    from dualarm_hardware.free_running import delayed_loop
+
+    if comp.grip_params is not None:
+        raise ValueError("run_delayed: grip-force control is not covered by the delayed loop")
+    builder = TimeSeriesBuilder(comp.robot, comp.task)
+    trajectory, plant, disturbance, controllers = _build(comp)
+    for c in controllers:
+        c.reset()
+    raw: list = []
+    wall0 = time.perf_counter()
+    n = comp.task.n_steps
+    for up in delayed_loop(trajectory, plant, controllers, delay_updates, n, disturbance, raw):
+        inter = plant.interaction(up.u, up.dist.total)
+        _add_row(builder, up.i, up.state, up.ref, up.dist, up.u, up.applied, inter)
+        if progress is not None and up.i % 100 == 0:
+            progress(up.t)
+    wall = time.perf_counter() - wall0
+    return EngineResult(
+        series=builder.finish(),
+        events=[event_dict(ev) for ev in raw],
+        wall_s=wall,
+        info={
+            "saturation": saturation_info(controllers),
+            "engine_path": "delayed",
+            "delay_updates": int(delay_updates),
+        },
     )
 
 

@@ -24,7 +24,9 @@ Angles rad, velocities rad/s, torques N m, times s, stamps ns.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -143,6 +145,64 @@ def summarize(
     }
 
 
+class DelayedUpdate(NamedTuple):
+    """Update i of :func:`delayed_loop`, before the plant integrates it."""
+
+    i: int
+    t: float  # s, t_i = i dt
+    state: Any  # PlantState s_i (its clock at t_i, also while the brakes hold it)
+    ref: Any  # the reference r_i
+    dist: Any  # the disturbance d_i (None without a disturbance generator)
+    answer: list  # the controllers' outputs (ControlOutput) for s_i
+    #: the outputs applied over [t_i, t_i+1]: the answer to s_(i - delay); None while the brakes
+    #: hold the robot (no answer yet)
+    applied: list | None
+    u: np.ndarray  # (4,) N m, the applied torques (0 while braked)
+
+
+def delayed_loop(
+    trajectory, plant, controllers, delay: int, n: int, disturbance=None, events=None
+):
+    """The core loop of a robot that applies each command ``delay`` updates late.
+
+    Update i reads s_i and r_i, the controllers answer s_i, and the plant integrates [t_i, t_i+1]
+    with the answer to s_(i - delay) plus the disturbance d_i (which acts on the robot at once).
+    Before the first answer the brakes hold the state while the robot's clock goes on, as the
+    stand-in stands still before its first vector. ``delay`` 0 is the in-process engine's
+    lockstep loop, call for call (docs/architecture.md, "One control step"). The cores
+    (``trajectory``, ``plant``, the four ``controllers``, the ``disturbance`` generator or None)
+    are built and reset by the caller. Yields :class:`DelayedUpdate` i = 0..n, each before the
+    plant integrates it (the caller evaluates ``plant.interaction`` as it needs), then steps the
+    plant (i < n), adding its events to ``events`` (a list, or None)."""
+    delay = int(delay)
+    if delay < 0:
+        raise ValueError(f"delay = {delay!r}: expected an integer >= 0")
+    zero = np.zeros(4)
+    dt = plant.dt
+    pending: deque = deque()  # the answers not applied yet, oldest first
+    for i in range(n + 1):
+        t = step_time(i, dt)
+        s = plant.state
+        r = trajectory.sample(t)
+        d = None if disturbance is None else disturbance.step(i, s.q, s.dq)
+        out = [
+            c.step(r.q[j] - s.q[j], r.dq[j] - s.dq[j], r.tau_ff[j])
+            for j, c in enumerate(controllers)
+        ]
+        pending.append(out)
+        applied = pending.popleft() if len(pending) > delay else None
+        u = zero if applied is None else np.array([o.u for o in applied])
+        yield DelayedUpdate(i, t, s, r, d, out, applied, u)
+        if i == n:
+            break
+        if applied is None:  # brakes: the state is held, the clock goes on
+            plant.set_state(replace(s, k=i + 1, t=step_time(i + 1, dt)))
+        else:
+            stepped = plant.step(u, zero if d is None else d.total)
+            if events is not None:
+                events.extend(stepped)
+
+
 def one_update_delay_run(
     robot,
     task,
@@ -152,9 +212,10 @@ def one_update_delay_run(
     delay: int = 1,
     t_end: float | None = None,
 ) -> dict:
-    """The ideal free-running loop in one process: the torque over [t_i, t_i+1] is the controllers'
-    answer to s_(i - delay) (brakes before the first answer, as the stand-in). Returns q, q_ref
-    (N+1, 4) and u (N, 4). ``delay`` 0 is the lockstep loop."""
+    """The ideal free-running loop in one process (:func:`delayed_loop`, no disturbance): the
+    torque over [t_i, t_i+1] is the controllers' answer to s_(i - delay) (brakes before the first
+    answer, as the stand-in). Returns q, q_ref (N+1, 4) and u (N, 4). ``delay`` 0 is the lockstep
+    loop."""
     from dualarm_sim.plant import make_plant
     from dualarm_trajectory.reference import TrajectoryGenerator
 
@@ -165,28 +226,10 @@ def one_update_delay_run(
     plant.reset()
     ctrls = [FuzzyJointController(p) for p in controller_params]
     n = task.n_steps if t_end is None else int(round(t_end / task.dt))
-    zero = np.zeros(4)
-    answers: list[np.ndarray] = []
     qs, qrs, us = [], [], []
-    for i in range(n + 1):
-        s = plant.state
-        r = gen.sample(step_time(i, task.dt))
-        qs.append(s.q.copy())
-        qrs.append(r.q.copy())
-        answers.append(
-            np.array(
-                [
-                    c.step(r.q[j] - s.q[j], r.dq[j] - s.dq[j], r.tau_ff[j]).u
-                    for j, c in enumerate(ctrls)
-                ]
-            )
-        )
-        if i == n:
-            break
-        if i - delay >= 0:
-            u = answers[i - delay]
-            plant.step(u, zero)
-        else:
-            u = zero  # brakes: the state is held
-        us.append(u)
+    for up in delayed_loop(gen, plant, ctrls, delay, n):
+        qs.append(up.state.q.copy())
+        qrs.append(up.ref.q.copy())
+        if up.i < n:
+            us.append(up.u)
     return {"q": np.array(qs), "q_ref": np.array(qrs), "u": np.array(us)}
