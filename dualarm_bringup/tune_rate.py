@@ -1,7 +1,8 @@
 """``dualarm-tune-rate``: retune the paper's scaling factors for another control rate (a grid).
 
     dualarm-tune-rate --dt 0.001 [--sf-de 0.15 0.2 ...] [--sf-u 1500 3000 ...] [--sf-du 20 40 ...]
-                      [--sf-e 10] [--step-margin 0.5] [--out DIR] [--write FILE]
+                      [--sf-e 10] [--step-margin 0.5] [--delay-updates N] [--out DIR]
+                      [--write FILE]
 
 Every candidate keeps the controller's structure and the paper's shared scaling of both parts
 (SF3 = SF1 = ``--sf-e``, SF4 = SF2 = ``--sf-de``) and sets SFu (``--sf-u``), SFdu (``--sf-du``).
@@ -14,6 +15,12 @@ on) and is *feasible* when all of the following hold (docs/results.md, "A tuning
 - the reproduction claims: PI+PD abs(e(t_end)) < 1e-3 rad on every joint; PD-only abs(e(t_end)) on
   arm1_joint1 more than 5x PI+PD's; PI+PD's transport maximum below PD-only's on every joint;
   F1 = F2 = 0 before t_grasp and within 1 % of Mg/2mu at t_end (paper model, both controllers).
+
+With ``--delay-updates N`` (N > 0) every run is the loop of a robot that applies each command N
+updates late (``engine.run_delayed``: the cores of the in-process engine in
+``dualarm_hardware.free_running.delayed_loop``, as a ros2_control robot applies a command in the
+update after the state it answers; docs/results.md, "Tuning for one update of delay"), with the
+same conditions; N = 0 (the default) is the lockstep engine, as before.
 
 Among the feasible candidates the one with the smallest sum over the joints of PI+PD's maximum
 transport error (paper model) wins. A candidate stops at its first failing run. ``--out`` gets
@@ -44,7 +51,7 @@ from dualarm_msgs_util.params import (
 )
 from dualarm_msgs_util.robot import TASK_SCHEMA
 
-from .engine import Components, run_inprocess
+from .engine import Components, run_delayed, run_inprocess
 from .metrics import LIMIT_CYCLE_MAX_STEP_N_M, run_metrics
 
 #: The order a candidate's runs are made in: the run most likely to fail first.
@@ -69,14 +76,20 @@ def candidate_gains(sf_e: float, sf_de: float, sf_u: float, sf_du: float) -> dic
 
 
 def run_candidate(
-    files: Sequence[Path], dt: float, plant: str, controller: str, gains: Mapping[str, float]
+    files: Sequence[Path],
+    dt: float,
+    plant: str,
+    controller: str,
+    gains: Mapping[str, float],
+    delay_updates: int = 0,
 ) -> dict:
-    """One in-process run of a candidate: its metrics, plus the forces-before-grasp check."""
+    """One in-process run of a candidate: its metrics, plus the forces-before-grasp check.
+    ``delay_updates`` > 0: each command applied that many updates late (``run_delayed``)."""
     ov: dict = {WILDCARD: {"dt_s": float(dt)}, "plant": {"model": plant}}
     for n in CONTROLLER_NODES:
         ov[n] = {"controller_type": controller, **gains}
     comp = Components.from_files(files, ov)
-    res = run_inprocess(comp)
+    res = run_inprocess(comp) if delay_updates == 0 else run_delayed(comp, delay_updates)
     m = run_metrics(res.series, res.events, comp.task)
     s = res.series
     before = s["t_s"] < comp.task.t_grasp - 0.5 * comp.task.dt
@@ -125,12 +138,16 @@ def score(runs: Mapping[tuple[str, str], Mapping]) -> float:
 
 
 def evaluate(
-    files: Sequence[Path], dt: float, gains: Mapping[str, float], step_margin: float
+    files: Sequence[Path],
+    dt: float,
+    gains: Mapping[str, float],
+    step_margin: float,
+    delay_updates: int = 0,
 ) -> dict:
     """Every run of one candidate (stopping at the first failed condition) and its verdict."""
     runs: dict = {}
     for plant, c in RUN_ORDER:
-        runs[plant, c] = run_candidate(files, dt, plant, c, gains)
+        runs[plant, c] = run_candidate(files, dt, plant, c, gains, delay_updates)
         if not all(claims(runs, step_margin).values()):
             break
     verdict = claims(runs, step_margin)
@@ -155,15 +172,30 @@ def evaluate(
 
 
 def scenario_text(
-    base: Path, dt: float, gains: Mapping[str, float], command: str, note: str = ""
+    base: Path,
+    dt: float,
+    gains: Mapping[str, float],
+    command: str,
+    note: str = "",
+    delay_updates: int = 0,
 ) -> str:
     """A scenario file's text: the task of ``base`` (a scenario file) at ``dt``, and the winner's
     factors in ``/**``."""
     task = dict(read_params_file(base).get(WILDCARD, {}))
     task["dt_s"] = float(dt)
-    lines = [
-        f"# The paper's task ({base.name}) at dt = {dt * 1e3:g} ms, with the scaling factors",
-        "# retuned for that rate by a grid search (docs/results.md, sample-time study).",
+    lines = [f"# The paper's task ({base.name}) at dt = {dt * 1e3:g} ms, with the scaling factors"]
+    if delay_updates == 0:
+        lines.append(
+            "# retuned for that rate by a grid search (docs/results.md, sample-time study)."
+        )
+    else:
+        upd = "update" if delay_updates == 1 else "updates"
+        lines += [
+            f"# retuned for that rate and a robot that applies each command {delay_updates} {upd}",
+            "# late, as a ros2_control robot does, by a grid search (docs/results.md,",
+            '# "Tuning for one update of delay").',
+        ]
+    lines += [
         "# Written by:",
         f"#   {command}",
     ]
@@ -218,10 +250,17 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="feasible only if every checked torque step is <= this x 60 N m (default 0.5)",
     )
     p.add_argument(
+        "--delay-updates",
+        type=int,
+        default=0,
+        help="evaluate every candidate with each command applied N updates late (default 0: "
+        "the lockstep loop)",
+    )
+    p.add_argument(
         "--out",
         type=Path,
         default=None,
-        help="directory for search.json (default results/tune-<dt>)",
+        help="directory for search.json (default results/tune-<dt>[-delay<N>])",
     )
     p.add_argument(
         "--write", type=Path, default=None, help="write the winner as a scenario file here"
@@ -240,17 +279,20 @@ def main(argv=None) -> int:
         check_value(dt_spec, float(a.dt), where="--dt")
         if not 0.0 < a.step_margin <= 1.0:
             raise ParamError(f"--step-margin = {a.step_margin!r}: expected a value in (0, 1]")
+        if a.delay_updates < 0:
+            raise ParamError(f"--delay-updates = {a.delay_updates!r}: expected an integer >= 0")
     except (ParamError, ValueError) as exc:
         print(f"dualarm-tune-rate: error: {exc}", file=sys.stderr)
         return 2
-    out = a.out or Path("results") / f"tune-{a.dt:g}"
+    suffix = f"-delay{a.delay_updates}" if a.delay_updates else ""
+    out = a.out or Path("results") / f"tune-{a.dt:g}{suffix}"
     out.mkdir(parents=True, exist_ok=True)
     grid = list(itertools.product(a.sf_e, a.sf_de, a.sf_u, a.sf_du))
     results = []
     t0 = time.perf_counter()
     for i, g in enumerate(grid):
         gains = candidate_gains(*g)
-        r = evaluate(files, a.dt, gains, a.step_margin)
+        r = evaluate(files, a.dt, gains, a.step_margin, a.delay_updates)
         results.append(r)
         steps = max(max(m["max_abs_torque_step_checked_Nm"]) for m in r["runs"].values())
         print(
@@ -260,12 +302,11 @@ def main(argv=None) -> int:
             f"({time.perf_counter() - t0:.0f} s)",
             flush=True,
         )
-        (out / "search.json").write_text(
-            json.dumps(
-                {"dt_s": a.dt, "step_margin": a.step_margin, "candidates": results}, indent=1
-            )
-            + "\n"
-        )
+        doc = {"dt_s": a.dt, "step_margin": a.step_margin}
+        if a.delay_updates:
+            doc["delay_updates"] = a.delay_updates
+        doc["candidates"] = results
+        (out / "search.json").write_text(json.dumps(doc, indent=1) + "\n")
     feasible = [r for r in results if r["feasible"]]
     if not feasible:
         print("dualarm-tune-rate: no feasible candidate on this grid", file=sys.stderr)
@@ -275,7 +316,9 @@ def main(argv=None) -> int:
     if a.write is not None:
         cmd = "dualarm-tune-rate " + " ".join(argv if argv is not None else sys.argv[1:])
         base = default_param_files(a.scenario)[-1]
-        a.write.write_text(scenario_text(base, a.dt, best["gains"], cmd))
+        a.write.write_text(
+            scenario_text(base, a.dt, best["gains"], cmd, delay_updates=a.delay_updates)
+        )
         print(f"wrote {a.write}")
     print(f"search: {out / 'search.json'}")
     return 0
