@@ -1,8 +1,8 @@
 """``dualarm-tune-rate``: retune the paper's scaling factors for another control rate (a grid).
 
     dualarm-tune-rate --dt 0.001 [--sf-de 0.15 0.2 ...] [--sf-u 1500 3000 ...] [--sf-du 20 40 ...]
-                      [--sf-e 10] [--step-margin 0.5] [--delay-updates N] [--out DIR]
-                      [--write FILE]
+                      [--sf-e 10] [--step-margin 0.5] [--delay-updates N]
+                      [--also-delay-updates M ...] [--out DIR] [--write FILE]
 
 Every candidate keeps the controller's structure and the paper's shared scaling of both parts
 (SF3 = SF1 = ``--sf-e``, SF4 = SF2 = ``--sf-de``) and sets SFu (``--sf-u``), SFdu (``--sf-du``).
@@ -20,7 +20,10 @@ With ``--delay-updates N`` (N > 0) every run is the loop of a robot that applies
 updates late (``engine.run_delayed``: the cores of the in-process engine in
 ``dualarm_hardware.free_running.delayed_loop``, as a ros2_control robot applies a command in the
 update after the state it answers; docs/results.md, "Tuning for one update of delay"), with the
-same conditions; N = 0 (the default) is the lockstep engine, as before.
+same conditions; N = 0 (the default) is the lockstep engine, as before. ``--also-delay-updates M
+...`` makes a candidate feasible only if the same conditions hold with M updates of delay too
+(each M after the first passes, stopping at the first failure; e.g. ``0 2``: the paper's claims in
+lockstep, and stable with one more update of delay than tuned for); the score stays that of N.
 
 Among the feasible candidates the one with the smallest sum over the joints of PI+PD's maximum
 transport error (paper model) wins. A candidate stops at its first failing run. ``--out`` gets
@@ -171,6 +174,35 @@ def evaluate(
     }
 
 
+def evaluate_robust(
+    files: Sequence[Path],
+    dt: float,
+    gains: Mapping[str, float],
+    step_margin: float,
+    delay_updates: int = 0,
+    also_delay_updates: Sequence[int] = (),
+) -> dict:
+    """:func:`evaluate` with ``delay_updates``; if feasible, again with each of
+    ``also_delay_updates`` (stopping at the first that fails: the candidate is then infeasible,
+    its failures named ``delay<M>:<condition>``). Each extra evaluation is under
+    ``"also_delay_updates"`` {M: {"feasible", "failed", "score_rad", "runs"}}."""
+    r = evaluate(files, dt, gains, step_margin, delay_updates)
+    if not also_delay_updates:
+        return r
+    r["also_delay_updates"] = {}
+    for m in also_delay_updates:
+        if not r["feasible"]:
+            break
+        r2 = evaluate(files, dt, gains, step_margin, m)
+        r["also_delay_updates"][str(m)] = {
+            k: r2[k] for k in ("feasible", "failed", "score_rad", "runs")
+        }
+        if not r2["feasible"]:
+            r["feasible"] = False
+            r["failed"] = r["failed"] + [f"delay{m}:{x}" for x in r2["failed"]]
+    return r
+
+
 def scenario_text(
     base: Path,
     dt: float,
@@ -257,6 +289,14 @@ def parse_args(argv=None) -> argparse.Namespace:
         "the lockstep loop)",
     )
     p.add_argument(
+        "--also-delay-updates",
+        type=int,
+        nargs="+",
+        default=[],
+        metavar="M",
+        help="feasible only if the conditions also hold with M updates of delay (each M)",
+    )
+    p.add_argument(
         "--out",
         type=Path,
         default=None,
@@ -281,6 +321,9 @@ def main(argv=None) -> int:
             raise ParamError(f"--step-margin = {a.step_margin!r}: expected a value in (0, 1]")
         if a.delay_updates < 0:
             raise ParamError(f"--delay-updates = {a.delay_updates!r}: expected an integer >= 0")
+        for m in a.also_delay_updates:
+            if m < 0:
+                raise ParamError(f"--also-delay-updates {m!r}: expected integers >= 0")
     except (ParamError, ValueError) as exc:
         print(f"dualarm-tune-rate: error: {exc}", file=sys.stderr)
         return 2
@@ -292,7 +335,9 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     for i, g in enumerate(grid):
         gains = candidate_gains(*g)
-        r = evaluate(files, a.dt, gains, a.step_margin, a.delay_updates)
+        r = evaluate_robust(
+            files, a.dt, gains, a.step_margin, a.delay_updates, a.also_delay_updates
+        )
         results.append(r)
         steps = max(max(m["max_abs_torque_step_checked_Nm"]) for m in r["runs"].values())
         print(
@@ -305,6 +350,8 @@ def main(argv=None) -> int:
         doc = {"dt_s": a.dt, "step_margin": a.step_margin}
         if a.delay_updates:
             doc["delay_updates"] = a.delay_updates
+        if a.also_delay_updates:
+            doc["also_delay_updates"] = a.also_delay_updates
         doc["candidates"] = results
         (out / "search.json").write_text(json.dumps(doc, indent=1) + "\n")
     feasible = [r for r in results if r["feasible"]]
