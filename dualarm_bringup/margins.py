@@ -2,6 +2,7 @@
 fuzzy surface linearised at the origin, and K dt / M per joint (docs/controller.md).
 
     dualarm-margins [--scenario paper] [--params FILE ...] [--dt S] [--controller pi_pd|pd]
+                    [--delay-updates N]
 
 Near e_N = de_N = 0 the surface F is close to a plane, F ~ s_e e_N + s_de de_N, so each part is a
 linear controller there:
@@ -19,6 +20,16 @@ roughly K_D dt / M < 2 + a; for p < 0 its response alternates in sign from sampl
 inertia a joint's own torque sees is between M_jj (the other joint of the arm held) and
 1 / (M^-1)_jj (the other joint free); the second is the smaller, so it gives the worse margin.
 Both depend on the elbow angle: the margins are the worst over the run's reference trajectory.
+
+With ``--delay-updates N`` it adds the joint's whole linearised loop with the command applied N
+updates late (a ros2_control robot: N = 1), in discrete time: the exact zero-order-hold model of
+inertia dv/dt = -b v + u(k - N), dq/dt = v (the free inertia, the smallest over the run), under
+u(k) = -(K_P q + K_D v) + u_PI(k), u_PI(k) = u_PI(k-1) - dt (K_I q + K_PI v), i.e. the
+characteristic polynomial with z^-N on the command. It prints the spectral radius (stable < 1)
+with 0 and with N updates, the gain margin (the factor on both parts' gains at which that loop
+becomes unstable) and the delay margin (the fewest updates of delay that make it unstable). What
+this cannot say: it is one joint alone (no coupling through the mass matrix, no load, no elastic
+element) and the surface's slope at the origin (no saturation, so no limit cycle's amplitude).
 """
 
 from __future__ import annotations
@@ -132,6 +143,119 @@ def joint_margins(
     return out
 
 
+def delayed_loop_matrix(
+    gains: LinearGains, inertia: float, b: float, dt: float, delay: int, scale: float = 1.0
+) -> np.ndarray:
+    """The state matrix of one joint's linearised sampled loop with the command applied ``delay``
+    updates late (module doc), the controller's gains times ``scale``. State: q_k, v_k,
+    u_PI(k-1) and the ``delay`` commands not applied yet (newest first)."""
+    from scipy.linalg import expm
+
+    a = np.array([[0.0, 1.0, 0.0], [0.0, -b / inertia, 1.0 / inertia], [0.0, 0.0, 0.0]])
+    ed = expm(a * dt)
+    ad, bd = ed[:2, :2], ed[:2, 2]
+    kp, kd = scale * gains.kp_pd_N_m_rad, scale * gains.kd_pd_N_m_s_rad
+    ki, kpi = scale * gains.ki_pi_N_m_rad_s, scale * gains.kp_pi_N_m_rad
+    n = 3 + delay
+    m = np.zeros((n, n))
+    # u_PI(k) = u_PI(k-1) - dt (K_I q + K_PI v);  u(k) = -(K_P q + K_D v) + u_PI(k)
+    w_row = np.zeros(n)
+    w_row[0], w_row[1], w_row[2] = -dt * ki, -dt * kpi, 1.0
+    u_row = w_row.copy()
+    u_row[0] -= kp
+    u_row[1] -= kd
+    applied = u_row if delay == 0 else np.eye(n)[2 + delay]
+    m[0:2, 0:2] = ad
+    m[0:2, :] += np.outer(bd, applied)
+    m[2] = w_row
+    if delay > 0:
+        m[3] = u_row  # the newest command, applied in ``delay`` updates
+        for i in range(4, n):
+            m[i, i - 1] = 1.0
+    return m
+
+
+def spectral_radius(m: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(m))))
+
+
+def gain_margin(
+    gains: LinearGains, inertia: float, b: float, dt: float, delay: int, k_max: float = 100.0
+) -> float:
+    """The smallest factor >= 1 on the controller's gains at which the loop of
+    :func:`delayed_loop_matrix` is unstable (spectral radius >= 1; bisection to 0.1 %); 1.0 if it
+    is unstable already, ``inf`` if still stable at ``k_max``."""
+
+    def rho(k):
+        return spectral_radius(delayed_loop_matrix(gains, inertia, b, dt, delay, k))
+
+    if rho(1.0) >= 1.0:
+        return 1.0
+    lo, hi = 1.0, 2.0
+    while rho(hi) < 1.0:
+        lo, hi = hi, hi * 2.0
+        if hi > k_max:
+            return math.inf
+    while hi - lo > 1e-3 * lo:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if rho(mid) < 1.0 else (lo, mid)
+    return hi
+
+
+def delay_margin(
+    gains: LinearGains, inertia: float, b: float, dt: float, max_updates: int = 50
+) -> int | None:
+    """The fewest updates of delay that make the loop of :func:`delayed_loop_matrix` unstable
+    (0: unstable in lockstep), None if stable up to ``max_updates``."""
+    for n in range(max_updates + 1):
+        if spectral_radius(delayed_loop_matrix(gains, inertia, b, dt, n)) >= 1.0:
+            return n
+    return None
+
+
+def delay_table(comp, delay: int, trajectory=None) -> list[str]:
+    """Markdown lines: per joint, the linearised loop with ``delay`` updates of delay (module
+    doc): the spectral radius in lockstep and with the delay, the gain margin with the delay and
+    the delay margin."""
+    params = comp.controller_params
+    margins = joint_margins(comp.robot, comp.task, params, trajectory)
+    g0 = linear_gains(params[0])
+    upd = "update" if delay == 1 else "updates"
+    lines = [
+        "",
+        f"The whole linearised loop of each joint (free inertia) with the command applied {delay} "
+        f"{upd} late:",
+        "",
+        f"| joint | spectral radius, lockstep | spectral radius, {delay} {upd} "
+        f"| gain margin, {delay} {upd} | delay margin (updates) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    worst = None
+    for j, (p, m) in enumerate(zip(params, margins)):
+        g = linear_gains(p, (g0.s_e, g0.s_de))
+        b, inertia, dt = float(comp.robot.b[j]), m.inertia_free_kg_m2, p.dt
+        r0 = spectral_radius(delayed_loop_matrix(g, inertia, b, dt, 0))
+        rn = spectral_radius(delayed_loop_matrix(g, inertia, b, dt, delay))
+        gm = gain_margin(g, inertia, b, dt, delay)
+        dm = delay_margin(g, inertia, b, dt)
+        if worst is None or (gm, -rn) < (worst[2], -worst[1]):
+            worst = (m.joint, rn, gm, dm)
+        lines.append(
+            f"| {m.joint} | {r0:.4f} | {rn:.4f} | {gm:.2f} | {'> 50' if dm is None else dm} |"
+        )
+    joint, rn, gm, dm = worst
+    verdict = "unstable" if rn >= 1.0 else "stable"
+    dms = "> 50 updates" if dm is None else f"{dm} update" + ("" if dm == 1 else "s")
+    lines += [
+        "",
+        f"With {delay} {upd} of delay: worst joint {joint} (the smallest gain margin), spectral "
+        f"radius {rn:.4f} ({verdict}; gain margin {gm:.2f}, unstable from {dms} of delay). One "
+        "joint alone at the surface's slope at the origin: no coupling, no load, no elastic "
+        "element, no saturation (so nothing on a limit cycle's amplitude).",
+    ]
+    return lines
+
+
 def margin_table(comp, trajectory=None) -> list[str]:
     """Markdown lines: the linearised gains and the per-joint margins of ``comp`` (Components)."""
     params = comp.controller_params
@@ -187,6 +311,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--dt", type=float, default=None, help="override the scenario's dt_s (s)")
     p.add_argument("--controller", choices=("pi_pd", "pd"), default="pi_pd")
+    p.add_argument(
+        "--delay-updates",
+        type=int,
+        default=None,
+        metavar="N",
+        help="also the linearised loop with the command applied N updates late",
+    )
     a = p.parse_args(argv)
     from dualarm_trajectory.reference import TrajectoryGenerator
 
@@ -202,10 +333,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         comp = Components.from_files(files, ov)
         traj = TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params)
         traj.check()
+        if a.delay_updates is not None and a.delay_updates < 0:
+            raise ParamError(f"--delay-updates = {a.delay_updates!r}: expected an integer >= 0")
     except (ParamError, ValueError) as exc:
         print(f"dualarm-margins: error: {exc}", file=sys.stderr)
         return 2
-    print("\n".join(margin_table(comp, traj)))
+    lines = margin_table(comp, traj)
+    if a.delay_updates is not None:
+        lines += delay_table(comp, a.delay_updates, traj)
+    print("\n".join(lines))
     return 0
 
 
