@@ -240,16 +240,22 @@ def delay_table(comp, delay: int, trajectory=None) -> list[str]:
         dm = delay_margin(g, inertia, b, dt)
         if worst is None or (gm, -rn) < (worst[2], -worst[1]):
             worst = (m.joint, rn, gm, dm)
+        gms = "none (unstable)" if rn >= 1.0 else f"{gm:.2f}"
         lines.append(
-            f"| {m.joint} | {r0:.4f} | {rn:.4f} | {gm:.2f} | {'> 50' if dm is None else dm} |"
+            f"| {m.joint} | {r0:.4f} | {rn:.4f} | {gms} | {'> 50' if dm is None else dm} |"
         )
     joint, rn, gm, dm = worst
-    verdict = "unstable" if rn >= 1.0 else "stable"
     dms = "> 50 updates" if dm is None else f"{dm} update" + ("" if dm == 1 else "s")
     lines += [
         "",
         f"With {delay} {upd} of delay: worst joint {joint} (the smallest gain margin), spectral "
-        f"radius {rn:.4f} ({verdict}; gain margin {gm:.2f}, unstable from {dms} of delay). One "
+        f"radius {rn:.4f} ("
+        + (
+            f"unstable, from {dms} of delay on"
+            if rn >= 1.0
+            else f"stable; gain margin {gm:.2f}, unstable from {dms} of delay"
+        )
+        + "). One "
         "joint alone at the surface's slope at the origin: no coupling, no load, no elastic "
         "element, no saturation (so nothing on a limit cycle's amplitude).",
     ]

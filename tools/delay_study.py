@@ -106,8 +106,9 @@ def table(rows: list[dict], margins: dict, base: float) -> list[str]:
         j = min(per, key=lambda k: (per[k]["gain_margin"], -per[k]["spectral_radius"]))
         w = per[j]
         dm = w["delay_margin_updates"]
+        gm = "none (unstable)" if w["spectral_radius"] >= 1.0 else f"{w['gain_margin']:.2f}"
         lines.append(
-            f"| `{sc}` | {d} | {j} | {w['spectral_radius']:.4f} | {w['gain_margin']:.2f} "
+            f"| `{sc}` | {d} | {j} | {w['spectral_radius']:.4f} | {gm} "
             f"| {'> 50' if dm is None else dm} |"
         )
     return lines

@@ -265,7 +265,10 @@ def test_margins_cli_with_a_delay():
         return r.stdout
 
     old = run("--scenario", "paper_1khz", "--delay-updates", "1")
-    assert "With 1 update of delay: worst joint arm1_joint2" in old and "(unstable;" in old
+    assert (
+        "With 1 update of delay: worst joint arm1_joint2" in old
+        and "(unstable, from 1 update" in old
+    )
     new = run("--scenario", ROBOT, "--delay-updates", "2")
-    assert "(stable;" in new and "unstable from 3 updates of delay" in new
+    assert "(stable; gain margin" in new and "unstable from 3 updates of delay" in new
     assert "delay margin" not in run("--scenario", ROBOT)  # without the option: as before
