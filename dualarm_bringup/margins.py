@@ -143,17 +143,26 @@ def joint_margins(
     return out
 
 
+def zoh_joint(inertia: float, b: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The exact zero-order-hold model of inertia dv/dt = -b v + u, dq/dt = v over ``dt``:
+    (A (2, 2), B (2,)) with [q, v](k+1) = A [q, v](k) + B u(k)."""
+    if b <= 0.0:
+        return np.array([[1.0, dt], [0.0, 1.0]]), np.array(
+            [dt * dt / (2.0 * inertia), dt / inertia]
+        )
+    a = b / inertia
+    e = math.exp(-a * dt)
+    g = (1.0 - e) / a  # integral of exp(-a s) over [0, dt]
+    return np.array([[1.0, g], [0.0, e]]), np.array([(dt - g) / b, (1.0 - e) / b])
+
+
 def delayed_loop_matrix(
     gains: LinearGains, inertia: float, b: float, dt: float, delay: int, scale: float = 1.0
 ) -> np.ndarray:
     """The state matrix of one joint's linearised sampled loop with the command applied ``delay``
     updates late (module doc), the controller's gains times ``scale``. State: q_k, v_k,
     u_PI(k-1) and the ``delay`` commands not applied yet (newest first)."""
-    from scipy.linalg import expm
-
-    a = np.array([[0.0, 1.0, 0.0], [0.0, -b / inertia, 1.0 / inertia], [0.0, 0.0, 0.0]])
-    ed = expm(a * dt)
-    ad, bd = ed[:2, :2], ed[:2, 2]
+    ad, bd = zoh_joint(inertia, b, dt)
     kp, kd = scale * gains.kp_pd_N_m_rad, scale * gains.kd_pd_N_m_s_rad
     ki, kpi = scale * gains.ki_pi_N_m_rad_s, scale * gains.kp_pi_N_m_rad
     n = 3 + delay
