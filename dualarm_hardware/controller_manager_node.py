@@ -57,6 +57,8 @@ import numpy as np
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.callback_groups import CallbackGroup
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
@@ -71,6 +73,7 @@ from dualarm_msgs_util.conversions import (
     diagnostic_msg,
     parse_joint_state_raw,
 )
+from dualarm_msgs_util.guard import PublisherGuard, load_graph_publishers
 from dualarm_msgs_util.layouts import TERMS_FIELDS
 from dualarm_msgs_util.names import (
     CLOCK_TOPIC,
@@ -112,7 +115,7 @@ STATE_DEPTH = 100
 class ControllerManagerNode(LifecycleNode):
     """The managed node (services, diagnostics); the hot path is :meth:`spin_period`."""
 
-    def __init__(self, ros_args: Sequence[str] = (), *, context=None):
+    def __init__(self, ros_args: Sequence[str] = (), *, context=None, callback_mode: bool = False):
         ros_args = list(ros_args)
         if ros_args and ros_args[0] != "--ros-args":
             ros_args = ["--ros-args"] + ros_args
@@ -124,15 +127,15 @@ class ControllerManagerNode(LifecycleNode):
         self.files = params_files_from_args(ros_args)
         known = {s.name for s in CONTROLLER_MANAGER_NODE_SCHEMA}
         self.own_overrides = {k: v for k, v in overrides_from_args(ros_args).items() if k in known}
-        self.io = rclpy.create_node(
-            f"{name}_io",
-            namespace=self.get_namespace(),
-            context=context,
-            start_parameter_services=False,
-            enable_rosout=False,
-            cli_args=_without_node_remap(ros_args) or None,
-            use_global_arguments=False,
+        # Started by dualarm-run's simulation graph: states only from the plant (guard.py).
+        pubs = load_graph_publishers()
+        self.guard: PublisherGuard | None = (
+            PublisherGuard(self, pubs) if pubs is not None else None
         )
+        #: composed (one executor for the whole graph): the state subscription's callback runs
+        #: the update instead of the loop's wait set
+        self.callback_mode = callback_mode
+        self._matched_sent: dict | None = None
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
         self.mgr: ControllerManager | None = None
         self.active = False
@@ -185,7 +188,7 @@ class ControllerManagerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _make_endpoints(self) -> None:
-        io, mgr = self.io, self.mgr
+        io, mgr = self, self.mgr
         c = mgr.config
         if self._sub is not None:
             return
@@ -198,12 +201,32 @@ class ControllerManagerNode(LifecycleNode):
             reliability=LATEST_QOS.reliability,
             durability=LATEST_QOS.durability,
         )
-        self._sub = io.create_subscription(
-            JointState, c.state_topic, lambda _m: None, qos, raw=True
-        )
+        if self.callback_mode:
+            self._sub = io.create_subscription(
+                JointState, c.state_topic, self._on_state, qos, raw=True
+            )
+            self.create_timer(
+                HOUSEKEEPING_S, self._on_timer, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+            )
+        else:  # taken by the update loop only: an executor never looks at it
+            self._sub = io.create_subscription(
+                JointState,
+                c.state_topic,
+                lambda _m: None,
+                qos,
+                raw=True,
+                callback_group=_LoopOnly(),
+            )
+        if self.guard is not None and self.guard.guards(c.state_topic):
+            self.guard.watch(c.state_topic, self._sub)
         self._vec = LabelledCodec(c.command_joints)
         self.pub_cmd = io.create_publisher(Float64MultiArray, EFFORT_COMMANDS_TOPIC, DATA_QOS)
-        self.pub_js = io.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
+        # on the grid the robot (the plant) publishes joint_states itself
+        self.pub_js = (
+            io.create_publisher(JointState, JOINT_STATES_TOPIC, DATA_QOS)
+            if c.state_stamps == "robot"
+            else None
+        )
         self.pub_ref = io.create_publisher(JointState, REFERENCE_TOPIC, DATA_QOS)
         self.pub_joint = [
             io.create_publisher(JointState, command_topic(j), DATA_QOS) for j in JOINT_NAMES
@@ -236,7 +259,8 @@ class ControllerManagerNode(LifecycleNode):
         self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
 
     def _record_pubs(self) -> list:
-        return [self.pub_js, self.pub_ref, *self.pub_joint, *self.pub_terms]
+        pubs = [self.pub_ref, *self.pub_joint, *self.pub_terms]
+        return pubs if self.pub_js is None else [self.pub_js, *pubs]
 
     def refresh_wanted(self) -> None:
         for pub in self._wanted:
@@ -264,9 +288,10 @@ class ControllerManagerNode(LifecycleNode):
                 return self._refuse(f"{why}; refusing to activate")
             self.rate_message = f"robot rate checked over {len(stamps) - 1} periods"
         if not self._wait_for_subscribers(c.min_subscribers, 10.0):
+            pub = self.pub_js if self.pub_js is not None else self.pub_ref
             return self._refuse(
-                f"{self.pub_js.topic_name}: {self.pub_js.get_subscription_count()} of "
-                f"min_subscribers {c.min_subscribers} matched within 10 s; refusing to activate"
+                f"{pub.topic_name}: {pub.get_subscription_count()} of min_subscribers "
+                f"{c.min_subscribers} matched within 10 s; refusing to activate"
             )
         self.error = ""
         gc.collect()
@@ -287,7 +312,8 @@ class ControllerManagerNode(LifecycleNode):
 
     def _wait_for_subscribers(self, n: int, timeout_s: float) -> bool:
         t0 = time.monotonic()
-        while self.pub_js.get_subscription_count() < n:
+        pub = self.pub_js if self.pub_js is not None else self.pub_ref
+        while pub.get_subscription_count() < n:
             if time.monotonic() - t0 > timeout_s:
                 return False
             time.sleep(0.02)
@@ -390,13 +416,29 @@ class ControllerManagerNode(LifecycleNode):
             return
         t0 = time.perf_counter()
         bufs = self._drain()
-        if not bufs:
-            return
+        if bufs:
+            self.process(bufs, t0)
+
+    def _on_state(self, buf) -> None:
+        """Composed: the executor hands over a state; the rest that queued is taken with it."""
+        if self.active:
+            self.process([buf, *self._drain()], time.perf_counter())
+
+    def _on_timer(self) -> None:
+        self.check_gap()
+        self.housekeeping(None)
+
+    def process(self, bufs: list, t0: float) -> None:
+        """Answer the newest of ``bufs`` (raw states, oldest first), write, record."""
         self.t_last_state = time.monotonic()
         self.counts["states_taken"] += len(bufs)
         mgr = self.mgr
         newest = None
+        guard = self.guard
         for b in bufs:
+            if guard is not None and not guard.admit(self._sub.topic_name, self._sub):
+                mgr._reject("foreign", "not from a publisher of this run's graph")
+                continue
             try:
                 ns, names, pos, vel, eff = self._decode(b)
             except MessageError as exc:
@@ -458,7 +500,7 @@ class ControllerManagerNode(LifecycleNode):
         if self.pub_clock is not None and (k % self.clock_every == 0 or k == self.mgr.n):
             self.pub_clock.publish(clock_msg(cmd.stamp_ns))
         w = self._wanted
-        if w[self.pub_js]:
+        if self.pub_js is not None and w[self.pub_js]:
             self.pub_js.publish(
                 self._js.encode(
                     cmd.stamp_ns, cmd.q, cmd.dq, cmd.effort if len(cmd.effort) else None
@@ -521,12 +563,20 @@ class ControllerManagerNode(LifecycleNode):
                 "not resuming with a reference that has moved on"
             )
 
+    def matched_counts(self) -> dict[str, int]:
+        """{topic: subscriptions matched} of the publishers (the collector waits on these)."""
+        return {
+            p.topic_name: p.get_subscription_count()
+            for p in self.publishers
+            if p.topic_name not in ("/rosout", "/parameter_events")
+        }
+
     def foreign_publishers(self) -> list[str]:
         if self._sub is None:
             return []
         out = []
-        own = (self.io.get_name(), self.io.get_namespace())
-        for info in self.io.get_publishers_info_by_topic(self.cmd_topic):
+        own = (self.get_name(), self.get_namespace())
+        for info in self.get_publishers_info_by_topic(self.cmd_topic):
             if (info.node_name, info.node_namespace) != own:
                 ns = info.node_namespace.rstrip("/")
                 out.append(f"{ns}/{info.node_name}")
@@ -537,9 +587,21 @@ class ControllerManagerNode(LifecycleNode):
         if now - self._t_house < HOUSEKEEPING_S:
             return
         self._t_house = now
-        executor.spin_once(timeout_sec=0)
+        if executor is not None:
+            executor.spin_once(timeout_sec=0)
         if self._sub is not None:
             self.refresh_wanted()
+        if self.guard is not None:
+            failure = self.guard.check()
+            if failure is not None and not self.fault:
+                if self.active:
+                    self.fail_run(failure)
+                else:
+                    self.fault = failure
+                    self.publish_diagnostics(message=failure, final=True)
+                    self.exit_request = (EXIT_RUN_FAILED, failure)
+        if self._sub is not None and self._matched_sent != self.matched_counts():
+            self.publish_diagnostics(message="matched")
         if self.active:
             foreign = self.foreign_publishers()
             if foreign:
@@ -618,6 +680,9 @@ class ControllerManagerNode(LifecycleNode):
     def publish_diagnostics(self, ns: int = 0, message: str = "", final: bool = False) -> None:
         values = self.diagnostics()
         values["final"] = bool(final)
+        values["matched"] = self._matched_sent = self.matched_counts()
+        if self.guard is not None:
+            values.update(self.guard.status())
         n = self.counts["vectors_sent"]
         if final and self._sub is not None and n <= ANSWERS_IN_FINAL:
             values["answered_in_stamps_ns"] = self._answers[:n].tolist()
@@ -629,24 +694,25 @@ class ControllerManagerNode(LifecycleNode):
         )
 
     def destroy(self) -> None:
-        self.io.destroy_node()
         self.destroy_node()
 
+    def before_shutdown(self) -> None:
+        """Composed: the safe command before the publishers drain (runtime.shutdown_nodes)."""
+        self._stop_commanding("shutdown")
 
-def _without_node_remap(ros_args: Sequence[str]) -> list[str]:
-    """``ros_args`` less ``-r __node:=...`` (the io node keeps its own name)."""
-    out: list[str] = []
-    skip = False
-    args = list(ros_args)
-    for i, a in enumerate(args):
-        if skip:
-            skip = False
-            continue
-        if a in ("-r", "--remap") and i + 1 < len(args) and args[i + 1].startswith("__node:="):
-            skip = True
-            continue
-        out.append(a)
-    return out
+
+class _LoopOnly(CallbackGroup):
+    """A callback group no executor runs: the update loop takes the state subscription itself,
+    while the executor serves the lifecycle and parameter services of the same node."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
 
 
 #: The final diagnostics list the robot stamp each vector answered, up to this many vectors.
