@@ -73,7 +73,12 @@ from dualarm_msgs_util.conversions import (
     diagnostic_msg,
     parse_joint_state_raw,
 )
-from dualarm_msgs_util.guard import PublisherGuard, load_graph_publishers
+from dualarm_msgs_util.guard import (
+    NAME_WAIT_S,
+    UNKNOWN_NAME,
+    PublisherGuard,
+    load_graph_publishers,
+)
 from dualarm_msgs_util.layouts import TERMS_FIELDS
 from dualarm_msgs_util.names import (
     CLOCK_TOPIC,
@@ -136,6 +141,9 @@ class ControllerManagerNode(LifecycleNode):
         #: the update instead of the loop's wait set
         self.callback_mode = callback_mode
         self._matched_sent: dict | None = None
+        self._foreign_since: float | None = None
+        self._t_created = time.monotonic()
+        self._foreign_seen: list[str] = []
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
         self.mgr: ControllerManager | None = None
         self.active = False
@@ -267,12 +275,6 @@ class ControllerManagerNode(LifecycleNode):
             self._wanted[pub] = pub.get_subscription_count() > 0
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        foreign = self.foreign_publishers()
-        if foreign:
-            return self._refuse(
-                f"another publisher on {self.cmd_topic}: {', '.join(foreign)} (a second "
-                "controller side on this robot?); refusing to activate"
-            )
         c = self.mgr.config
         self._drain()
         if c.state_stamps == "robot" and c.rate_check_periods > 0:
@@ -287,6 +289,17 @@ class ControllerManagerNode(LifecycleNode):
             if why is not None:
                 return self._refuse(f"{why}; refusing to activate")
             self.rate_message = f"robot rate checked over {len(stamps) - 1} periods"
+        # after the rate check, and not before discovery had DISCOVERY_SETTLE_S since the start:
+        # another controller side already running must be seen now, not a period into the run
+        settle = DISCOVERY_SETTLE_S - (time.monotonic() - self._t_created)
+        if settle > 0:
+            time.sleep(settle)
+        foreign = self._named_foreign(NAME_WAIT_S)
+        if foreign:
+            return self._refuse(
+                f"another publisher on {self.cmd_topic}: {', '.join(foreign)} (a second "
+                "controller side on this robot?); refusing to activate"
+            )
         if not self._wait_for_subscribers(c.min_subscribers, 10.0):
             pub = self.pub_js if self.pub_js is not None else self.pub_ref
             return self._refuse(
@@ -571,6 +584,36 @@ class ControllerManagerNode(LifecycleNode):
             if p.topic_name not in ("/rosout", "/parameter_events")
         }
 
+    def _named_foreign(self, wait_s: float) -> list[str]:
+        """Foreign publishers of the commands topic, waiting up to ``wait_s`` for rmw to name
+        a writer it has just discovered (it reports the node as unknown until then)."""
+        t0 = time.monotonic()
+        while True:
+            foreign = self.foreign_publishers()
+            if not any(UNKNOWN_NAME in f for f in foreign) or time.monotonic() - t0 > wait_s:
+                return foreign
+            time.sleep(0.05)
+
+    def _watch_foreign(self, now: float) -> None:
+        """Another publisher on the commands topic during the run: the safe command at once, then
+        (once rmw names it, at most NAME_WAIT_S later) the fault naming it."""
+        foreign = self.foreign_publishers()
+        if not foreign and self._foreign_since is None:
+            return
+        self.counts["foreign_publishers"] = max(self.counts["foreign_publishers"], len(foreign))
+        if self._foreign_since is None:
+            self._foreign_since = now
+            self._foreign_seen = foreign
+            self._stop_commanding("foreign publisher")
+        if foreign:
+            self._foreign_seen = foreign
+        named = not any(UNKNOWN_NAME in f for f in self._foreign_seen)
+        if named or now - self._foreign_since > NAME_WAIT_S:
+            self.fail_run(
+                f"another publisher on {self.cmd_topic} during the run: "
+                f"{', '.join(self._foreign_seen)}; stopped with the safe command"
+            )
+
     def foreign_publishers(self) -> list[str]:
         if self._sub is None:
             return []
@@ -602,14 +645,8 @@ class ControllerManagerNode(LifecycleNode):
                     self.exit_request = (EXIT_RUN_FAILED, failure)
         if self._sub is not None and self._matched_sent != self.matched_counts():
             self.publish_diagnostics(message="matched")
-        if self.active:
-            foreign = self.foreign_publishers()
-            if foreign:
-                self.counts["foreign_publishers"] = len(foreign)
-                self.fail_run(
-                    f"another publisher on {self.cmd_topic} during the run: "
-                    f"{', '.join(foreign)}; stopped with the safe command"
-                )
+        if self.active or self._foreign_since is not None:
+            self._watch_foreign(now)
         if self.mgr is not None and now - self._t_diag >= self.mgr.config.diagnostics_period_s:
             self._t_diag = now
             self._check_fresh()
@@ -714,6 +751,10 @@ class _LoopOnly(CallbackGroup):
     def ending_execution(self, entity) -> None:
         pass
 
+
+#: Activation looks for another publisher on the commands topic no earlier than this long after
+#: the node started (s): rmw discovers the endpoints of other processes within about a second.
+DISCOVERY_SETTLE_S = 2.0
 
 #: The final diagnostics list the robot stamp each vector answered, up to this many vectors.
 ANSWERS_IN_FINAL = 20000

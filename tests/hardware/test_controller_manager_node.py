@@ -159,14 +159,8 @@ def test_a_robot_that_stops_publishing_ends_the_run_with_the_safe_command(
     back (the robot, resumed, applies 0 N m)."""
     robot = _robot(procs, ros_env, tmp_path, 3.0, "--tail-s", "0.3", "--max-wall-s", "6")
     mgr = _manager(procs, ros_env, FILES, "t_end_s:=3.0")
-    deadline = time.monotonic() + 30
-    # wait until the manager is commanding (its log says so)
-    lines = []
-    while time.monotonic() < deadline:
-        line = mgr.stdout.readline()
-        lines.append(line)
-        if "active: commanding" in line or not line:
-            break
+    lines: list = []
+    _wait_active(mgr, lines)
     time.sleep(0.3)
     os.kill(robot.pid, signal.SIGSTOP)
     time.sleep(0.5)
@@ -197,16 +191,43 @@ def test_non_finite_states_are_counted_never_answered_and_a_stream_of_them_stops
     assert np.array_equal(np.array(rec["applied"])[-1], np.zeros(4))
 
 
+# Another controller side on the same robot: its node is up at once, its commands publisher once
+# it reads a line on stdin.
 _SECOND_SIDE = """
 import sys, time, rclpy
 from std_msgs.msg import Float64MultiArray
 rclpy.init()
 n = rclpy.create_node("second_controller_side")
-pub = n.create_publisher(Float64MultiArray, "effort_controller/commands", 10)
 print("up", flush=True)
+sys.stdin.readline()
+pub = n.create_publisher(Float64MultiArray, "effort_controller/commands", 10)
+print("publisher", flush=True)
 while True:
     time.sleep(0.1)
 """
+
+
+def _second_side(procs, env) -> subprocess.Popen:
+    p = _start(procs, [sys.executable, "-c", _SECOND_SIDE], env, stdin=subprocess.PIPE)
+    assert "up" in p.stdout.readline()
+    return p
+
+
+def _publish(p: subprocess.Popen) -> None:
+    p.stdin.write("go\n")
+    p.stdin.flush()
+    assert "publisher" in p.stdout.readline()
+
+
+def _wait_active(mgr: subprocess.Popen, lines: list, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        line = mgr.stdout.readline()
+        lines.append(line)
+        if "active: commanding" in line:
+            return
+        assert line, "".join(lines)[-3000:]
+    raise AssertionError("".join(lines)[-3000:])
 
 
 @pytest.mark.ros
@@ -214,16 +235,16 @@ def test_a_second_publisher_on_the_commands_topic_is_refused_at_activation(
     tmp_path, ros_env, procs
 ):
     robot = _robot(procs, ros_env, tmp_path, 2.0)
-    other = _start(procs, [sys.executable, "-c", _SECOND_SIDE], ros_env)
-    assert "up" in other.stdout.readline()
+    other = _second_side(procs, ros_env)
+    _publish(other)
     time.sleep(1.5)  # discovery
     mgr = _manager(procs, ros_env, FILES, "t_end_s:=2.0")
     log = _out(mgr, timeout=60)
-    assert mgr.returncode == 3, log[-3000:]
-    assert "second_controller_side" in log and "refusing to activate" in log
     for p in (robot, other):
         p.send_signal(signal.SIGINT)
         _out(p)
+    assert mgr.returncode == 3, log[-3000:]
+    assert "second_controller_side" in log and "refusing to activate" in log, log[-3000:]
 
 
 @pytest.mark.ros
@@ -231,22 +252,18 @@ def test_a_second_publisher_during_the_run_stops_it_with_the_safe_command(
     tmp_path, ros_env, procs
 ):
     robot = _robot(procs, ros_env, tmp_path, 4.0)
+    other = _second_side(procs, ros_env)  # up and discovered before the run; no publisher yet
     mgr = _manager(procs, ros_env, FILES, "t_end_s:=4.0")
-    deadline = time.monotonic() + 30
-    lines = []
-    while time.monotonic() < deadline:
-        line = mgr.stdout.readline()
-        lines.append(line)
-        if "active: commanding" in line or not line:
-            break
-    other = _start(procs, [sys.executable, "-c", _SECOND_SIDE], ros_env)
+    lines: list = []
+    _wait_active(mgr, lines)
+    time.sleep(0.3)
+    _publish(other)
     log = "".join(lines) + _out(mgr, timeout=60)
+    for p in (other, robot):
+        p.send_signal(signal.SIGINT)
+        _out(p)
     assert mgr.returncode == 3, log[-3000:]
-    assert "during the run" in log and "second_controller_side" in log
-    other.send_signal(signal.SIGINT)
-    _out(other)
-    robot.send_signal(signal.SIGINT)
-    _out(robot)
+    assert "during the run" in log and "second_controller_side" in log, log[-3000:]
     rec = json.loads((tmp_path / "robot.json").read_text())
     assert np.array_equal(np.array(rec["applied"])[-1], np.zeros(4))
 
