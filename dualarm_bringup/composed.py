@@ -63,6 +63,10 @@ def node_class(role: str):
         from dualarm_hardware.effort_bridge_node import EffortBridgeNode
 
         return EffortBridgeNode
+    if role == "manager":
+        from dualarm_hardware.controller_manager_node import composed_manager
+
+        return composed_manager
     raise ValueError(f"unknown node role {role!r}")
 
 
@@ -91,7 +95,7 @@ def main(argv=None) -> int:
         for spec in cfg["nodes"]:
             try:
                 nodes.append(node_class(spec["role"])(spec["ros_args"]))
-            except (ParamError, ValueError) as exc:
+            except (ParamError, ValueError, RuntimeError) as exc:
                 msg = " ".join(str(exc).split())
                 print(f"{spec['name']}: error: {msg}", file=sys.stderr, flush=True)
                 emit(f"@@failed {spec['name']}: {msg}")

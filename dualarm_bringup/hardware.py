@@ -295,10 +295,21 @@ class HardwareSide:
 
 
 def overrides_yaml(overrides: Mapping[str, Mapping[str, Any]]) -> str:
-    """``{node or '/**': {param: value}}`` as a ROS 2 params file (the manager reads the four
-    controllers' and the trajectory's sections from its files, so their overrides go in one)."""
+    """The overrides the controller manager reads, as a ROS 2 params file: it takes the four
+    controllers' and the trajectory's sections from its files, so their overrides go in one --
+    the cores' keys of those sections (the per-joint nodes' own, e.g. ``state_policy``, are how
+    those nodes run), its own section and ``/**``."""
+    from dualarm_fuzzy_control.params import CONTROLLER_SCHEMA
+    from dualarm_hardware.controller_manager import CONTROLLER_MANAGER_NODE_SCHEMA
+    from dualarm_trajectory.params import TRAJECTORY_SCHEMA
+
+    keys = {n: {p.name for p in CONTROLLER_SCHEMA} for n in CONTROLLER_NODES}
+    keys[TRAJECTORY_NODE] = {p.name for p in TRAJECTORY_SCHEMA}
+    keys[MANAGER_NODE] = {p.name for p in CONTROLLER_MANAGER_NODE_SCHEMA}
     lines = ["# dualarm-run's overrides of this run (written by dualarm_bringup.hardware)"]
     for node, values in overrides.items():
+        if node != WILDCARD:
+            values = {k: v for k, v in values.items() if k in keys.get(node, ())}
         if not values:
             continue
         lines += [f"{node}:" if node != WILDCARD else '"/**":', "  ros__parameters:"]

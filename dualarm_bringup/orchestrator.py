@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from dualarm_hardware.controller_manager import MANAGER_NODE
 from dualarm_msgs_util import lifeline
 from dualarm_model.scene import marker_every, marker_steps
 from dualarm_msgs_util.dds import graph_env
@@ -51,6 +52,7 @@ from dualarm_msgs_util.names import (
     DISTURBANCE_COMPONENTS_TOPIC,
     DISTURBANCE_NODE,
     DISTURBANCE_TORQUES_TOPIC,
+    EFFORT_COMMANDS_TOPIC,
     EVENTS_TOPIC,
     GRIP_NODE,
     GRIP_TERMS_TOPIC,
@@ -93,6 +95,7 @@ NODE_EXECUTABLES = {
         for n in CONTROLLER_NODES
     },
     GRIP_NODE: ("grip_controller_node", "dualarm_fuzzy_control.grip_controller_node"),
+    MANAGER_NODE: ("controller_manager_node", "dualarm_hardware.controller_manager_node"),
 }
 #: Role of each node (the composed process builds nodes by role).
 NODE_ROLES = {
@@ -101,19 +104,40 @@ NODE_ROLES = {
     DISTURBANCE_NODE: "disturbance",
     **{n: "controller" for n in CONTROLLER_NODES},
     GRIP_NODE: "grip",
+    MANAGER_NODE: "manager",
 }
 RECORDER_NODE = "recorder"
 #: Longest wait (s) at the end of a run for the recorder to hold every message of the run.
 RECORDER_CATCH_UP_S = 10.0
 #: Wall time without progress of sim time after which a started run is declared hung (s).
 STALL_TIMEOUT_S = 60.0
-#: The nodes of every simulated run; a run with grip-force control adds GRIP_NODE (graph_nodes).
-GRAPH_NODES = tuple(n for n in NODE_EXECUTABLES if n != GRIP_NODE)
+#: The nodes of every simulated run with the per-joint controller side; a run with grip-force
+#: control adds GRIP_NODE (graph_nodes).
+GRAPH_NODES = (PLANT_NODE, TRAJECTORY_NODE, DISTURBANCE_NODE, *CONTROLLER_NODES)
+#: The same with the controller manager in place of the trajectory and the four controllers.
+MANAGER_GRAPH_NODES = (PLANT_NODE, DISTURBANCE_NODE, MANAGER_NODE)
+#: ``controllers`` of a simulated run: one node per joint (the design card's graph, the default)
+#: or the controller manager.
+CONTROLLER_SIDES = ("per_joint", "manager")
 
 
-def graph_nodes(grip: bool = False) -> tuple[str, ...]:
+def graph_nodes(grip: bool = False, controllers: str = "per_joint") -> tuple[str, ...]:
     """The graph's nodes, with the grip-force controller when ``grip``."""
-    return GRAPH_NODES + ((GRIP_NODE,) if grip else ())
+    base = MANAGER_GRAPH_NODES if controllers == "manager" else GRAPH_NODES
+    return base + ((GRIP_NODE,) if grip else ())
+
+
+def manager_overrides(timing_mode: str) -> dict[str, Any]:
+    """The controller manager's own values in the simulation graph: the plant's states are on the
+    grid already and it never waits for a rate; in lockstep the plant waits for it, so no gap is
+    the robot's fault."""
+    return {
+        "state_stamps": "grid",
+        "state_topic": JOINT_STATES_TOPIC,
+        "rate_check_periods": 0,
+        "state_timeout_periods": 10**9,
+        "autostart": True,
+    }
 
 
 # : Default range of per-run domain ids (Fast DDS: 0..232; 0 is everyone's default, stay away from
@@ -184,18 +208,25 @@ def plant_marker_every(files: Sequence[Path], overrides: Mapping[str, Mapping[st
 
 
 def expected_graph(
-    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/", grip: bool = False
+    record: bool,
+    recorded_topics: Sequence[str] = (),
+    namespace: str = "/",
+    grip: bool = False,
+    controllers: str = "per_joint",
 ) -> dict[str, dict[str, list[str]]]:
     """{topic: {"pub": [nodes], "sub": [nodes]}} that must be present before sim time starts;
     topics fully qualified in ``namespace`` (as the nodes' diagnostics report them); ``grip``:
-    with the grip-force controller."""
-    ctrl = list(CONTROLLER_NODES)
+    with the grip-force controller; ``controllers``: the per-joint nodes or the manager."""
+    manager = controllers == "manager"
+    ctrl = [MANAGER_NODE] if manager else list(CONTROLLER_NODES)
     g: dict[str, dict[str, list[str]]] = {
         JOINT_STATES_TOPIC: {
             "pub": [PLANT_NODE],
-            "sub": ctrl + [DISTURBANCE_NODE, TRAJECTORY_NODE],
+            "sub": ctrl + [DISTURBANCE_NODE] + ([] if manager else [TRAJECTORY_NODE]),
         },
-        REFERENCE_TOPIC: {"pub": [TRAJECTORY_NODE], "sub": ctrl},
+        REFERENCE_TOPIC: {"pub": [MANAGER_NODE if manager else TRAJECTORY_NODE], "sub": []}
+        if manager
+        else {"pub": [TRAJECTORY_NODE], "sub": ctrl},
         DISTURBANCE_TORQUES_TOPIC: {"pub": [DISTURBANCE_NODE], "sub": [PLANT_NODE]},
         DISTURBANCE_COMPONENTS_TOPIC: {"pub": [DISTURBANCE_NODE], "sub": []},
         INTERACTION_TOPIC: {"pub": [PLANT_NODE], "sub": []},
@@ -205,9 +236,11 @@ def expected_graph(
         MARKERS_TOPIC: {"pub": [PLANT_NODE], "sub": []},
         START_TOPIC: {"pub": [], "sub": [PLANT_NODE]},
     }
-    for j, n in zip(JOINT_NAMES, ctrl):
+    for j, n in zip(JOINT_NAMES, ctrl * 4 if manager else ctrl):
         g[command_topic(j)] = {"pub": [n], "sub": [PLANT_NODE]}
         g[terms_topic(j)] = {"pub": [n], "sub": []}
+    if manager:  # the vector a ros2_control robot would take, for the recorders
+        g[EFFORT_COMMANDS_TOPIC] = {"pub": [MANAGER_NODE], "sub": []}
     if grip:
         for t in (JOINT_STATES_TOPIC, ARM1_TIP_WRENCH_TOPIC, ARM2_TIP_WRENCH_TOPIC):
             g[t]["sub"].append(GRIP_NODE)
@@ -222,16 +255,20 @@ def expected_graph(
 
 
 def graph_publishers(
-    record: bool, recorded_topics: Sequence[str] = (), namespace: str = "/", grip: bool = False
+    record: bool,
+    recorded_topics: Sequence[str] = (),
+    namespace: str = "/",
+    grip: bool = False,
+    controllers: str = "per_joint",
 ) -> dict[str, list[str]]:
     """{fully qualified topic: [the nodes that publish it]} of every topic a node of the graph
     subscribes to: the graph file of :mod:`dualarm_msgs_util.guard` (a publisher of any other node,
     or a second one of a listed name, is foreign)."""
-    exp = expected_graph(record, recorded_topics, namespace, grip)
+    exp = expected_graph(record, recorded_topics, namespace, grip, controllers)
     pubs = {t: list(spec["pub"]) for t, spec in exp.items()}
     pubs[resolve(START_TOPIC, namespace)] = [COLLECTOR_NODE]
     pubs[resolve(COLLECTOR_PROGRESS_TOPIC, namespace)] = [COLLECTOR_NODE]
-    pubs[DIAGNOSTICS_TOPIC] = list(graph_nodes(grip))
+    pubs[DIAGNOSTICS_TOPIC] = list(graph_nodes(grip, controllers))
     pubs[CLOCK_TOPIC] = [PLANT_NODE]
     for t in recorded_topics:  # recorded, but published by nobody in a simulated run (hardware)
         pubs.setdefault(t, [])
@@ -281,17 +318,28 @@ def run_overrides(
             ov[n].setdefault("state_policy", "latest")
     if timing_mode == "realtime":
         ov.setdefault(TRAJECTORY_NODE, {}).setdefault("state_policy", "latest")
+    for k, v in manager_overrides(timing_mode).items():
+        ov.setdefault(MANAGER_NODE, {}).setdefault(k, v)
     return ov
 
 
 def check_run(
-    files: Sequence[Path], overrides: Mapping[str, Mapping[str, Any]], grip: bool = False
+    files: Sequence[Path],
+    overrides: Mapping[str, Mapping[str, Any]],
+    grip: bool = False,
+    controllers: str = "per_joint",
 ) -> None:
     """Every file against every schema, then each node's resolved values with its overrides
-    (ParamError)."""
+    (ParamError); the manager reads the controllers' and the trajectory's sections too."""
     schemas = graph_schemas()
     check_files(files, schemas)
-    for node in graph_nodes(grip):
+    nodes = graph_nodes(grip, controllers)
+    if controllers == "manager":
+        from dualarm_hardware.controller_manager import ManagerSetup
+
+        ManagerSetup.from_files(files, overrides=overrides)
+        nodes = tuple(n for n in nodes if n != MANAGER_NODE)
+    for node in nodes:
         resolve_node_params(files, node, schemas[node], node_params(node, overrides, schemas))
 
 
@@ -362,6 +410,7 @@ def run_ros_graph(
     on_started: Callable[[dict[str, supervisor.Child]], None] | None = None,
     load_series: bool = True,
     run_name: str | None = None,
+    controllers: str = "per_joint",
 ) -> EngineResult:
     """Run ``controller`` on ``plant_model`` through the ROS graph; return the collected result.
 
@@ -385,6 +434,8 @@ def run_ros_graph(
     with the children once sim time started
     (tests use it to kill a node). run_name: the run's name in ``out_dir`` (logs, bag, time series;
     default ``controller``; ``dualarm-run --grip`` names a grip run ``<controller>_grip``).
+    controllers: ``per_joint`` (trajectory_node and four fuzzy_controller_node, the default) or
+    ``manager`` (controller_manager_node: the same cores in one node and one update loop).
 
     Raises ParamError (bad parameters; nothing was started), GraphError (a node failed; every
     process stopped), KeyboardInterrupt (after stopping every process).
@@ -393,15 +444,19 @@ def run_ros_graph(
         raise ParamError(
             f"timing_mode = {timing_mode!r}: must be one of {', '.join(TIMING_MODES)}"
         )
+    if controllers not in CONTROLLER_SIDES:
+        raise ParamError(
+            f"controllers = {controllers!r}: must be one of {', '.join(CONTROLLER_SIDES)}"
+        )
     files = [Path(f).resolve() for f in files]
     namespace = check_namespace(namespace)
     ov = run_overrides(plant_model, controller, timing_mode, overrides)
-    check_run(files, ov)
+    check_run(files, ov, controllers=controllers)
     # grip-force control: the plant waits for the grip torques, so the grip node must run too
     grip = bool(plant_values(files, ov)["grip_torques_enabled"])
     if grip:
-        check_run(files, ov, grip)
-    nodes = graph_nodes(grip)
+        check_run(files, ov, grip, controllers)
+    nodes = graph_nodes(grip, controllers)
     schemas = graph_schemas()
     from .collector import robot_task
 
@@ -430,7 +485,7 @@ def run_ros_graph(
         "files": [str(f) for f in files],
         "overrides": ov,
         "result": str(result_path),
-        "expect": expected_graph(record, recorded, namespace, grip),
+        "expect": expected_graph(record, recorded, namespace, grip, controllers),
         "namespace": namespace,
         "connect_timeout_s": connect_timeout_s,
         "final_wait_s": 2.0,
@@ -444,12 +499,25 @@ def run_ros_graph(
 
     graph_file = log_dir / "graph.json"
     graph_file.write_text(
-        json.dumps(graph_publishers(record, recorded, namespace, grip), indent=1) + "\n"
+        json.dumps(graph_publishers(record, recorded, namespace, grip, controllers), indent=1)
+        + "\n"
     )
     env[GRAPH_FILE_ENV] = str(graph_file)  # only the graph's own publishers (guard.py)
 
     children: dict[str, supervisor.Child] = {}
-    node_args = {n: ros_args(n, files, node_params(n, ov, schemas), namespace) for n in nodes}
+    node_args = {
+        n: ros_args(n, files, node_params(n, ov, schemas), namespace)
+        for n in nodes
+        if n != MANAGER_NODE
+    }
+    if MANAGER_NODE in nodes:
+        # it reads the four controllers' and the trajectory's sections: their overrides go in a
+        # params file of the run, after the others
+        from .hardware import overrides_yaml
+
+        ov_file = log_dir / "overrides.yaml"
+        ov_file.write_text(overrides_yaml(ov))
+        node_args[MANAGER_NODE] = ros_args(MANAGER_NODE, files + [ov_file], {}, namespace)
     if composed:
         cfg_path = log_dir / "composed.json"
         cfg_path.write_text(
@@ -618,6 +686,7 @@ def run_ros_graph(
     report = info_in.get("plant_report") or {}
     ros_info = {
         "engine": "ros",
+        "controllers": controllers,
         "composed": composed,
         "timing_mode": timing_mode,
         "domain_id": domain,
@@ -676,6 +745,12 @@ def run_ros_graph(
 def _saturation(diagnostics: Mapping[str, dict]) -> dict:
     """The controllers' final counters, as :func:`dualarm_bringup.engine.saturation_info`
     gives them."""
+    m = diagnostics.get(MANAGER_NODE)
+    if m is not None:  # the manager reports them as lists, JOINT_NAMES order
+        return {
+            k: list(m.get(k) or [None] * 4)
+            for k in ("effort_limit_N_m", "saturated_samples", "windup_held_samples")
+        }
     d = [diagnostics.get(n, {}) for n in CONTROLLER_NODES]
     return {
         "effort_limit_N_m": [x.get("effort_limit_N_m") for x in d],

@@ -299,6 +299,7 @@ def run_one(
         namespace=args.namespace,
         load_series=False,  # the collector streamed it to the run directory: metrics from the file
         run_name=controller + (GRIP_SUFFIX if grip else ""),
+        controllers=args.controllers or "per_joint",
     )
 
 

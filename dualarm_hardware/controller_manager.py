@@ -256,10 +256,13 @@ class ManagerSetup:
         controller sections and the trajectory's. ParamError names file, key and value."""
         ov = overrides or {}
 
-        def own(name, schema):  # '/**' overrides where the node has the key, then its own
+        def own(name, schema, strict=True):
+            # '/**' overrides where the section has the key, then its own; of the per-joint
+            # nodes' sections only the core's keys (their node-only ones, e.g. state_policy,
+            # are how those nodes run, not what the manager computes)
             names = {p.name for p in schema}
             out = {k: v for k, v in ov.get(WILDCARD, {}).items() if k in names}
-            out.update(ov.get(name, {}))
+            out.update({k: v for k, v in ov.get(name, {}).items() if strict or k in names})
             return out
 
         mine = resolve_node_params(
@@ -267,12 +270,16 @@ class ManagerSetup:
         )
         task = TaskParams.from_values(mine.values)
         ctrls = tuple(
-            ControllerParams.from_files(files, node=n, overrides=own(n, CONTROLLER_SCHEMA))
+            ControllerParams.from_files(
+                files, node=n, overrides=own(n, CONTROLLER_SCHEMA, strict=False)
+            )
             for n in CONTROLLER_NODES
         )
         robot = RobotParams.from_files(files, node=TRAJECTORY_NODE)
         traj = TrajectoryParams.from_files(
-            files, node=TRAJECTORY_NODE, overrides=own(TRAJECTORY_NODE, TRAJECTORY_SCHEMA)
+            files,
+            node=TRAJECTORY_NODE,
+            overrides=own(TRAJECTORY_NODE, TRAJECTORY_SCHEMA, strict=False),
         )
         own_values = mine.values
         return cls(task, robot, traj, ctrls, ManagerConfig.from_values(own_values, where=node))

@@ -534,6 +534,11 @@ class ControllerManagerNode(LifecycleNode):
     def finish(self) -> None:
         """t_end answered: the safe command one period later, the final diagnostics."""
         self.final_sent = True
+        if self.mgr.grid:
+            # the simulator: stay up to answer a resend of state N; nothing to make safe
+            self.get_logger().info(f"t_end reached: {self.summary()}")
+            self.publish_diagnostics(message="t_end reached", final=True)
+            return
         time.sleep(self.mgr.dt)
         self.trigger_deactivate()  # the safe command (on_deactivate)
         self.get_logger().info(f"t_end reached: {self.summary()}")
@@ -763,6 +768,28 @@ ANSWERS_IN_FINAL = 20000
 ACTIVATE_WAIT_S = 5.0
 
 
+def autostart(node: ControllerManagerNode) -> tuple[int, str] | None:
+    """Configure and activate ``node`` (its ``autostart``); (exit code, why) when a transition
+    failed."""
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        return EXIT_BAD_PARAMS, f"configure failed: {node.error}"
+    if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+        return EXIT_RUN_FAILED, f"activate failed: {node.error}"
+    return None
+
+
+def composed_manager(ros_args: Sequence[str] = ()) -> ControllerManagerNode:
+    """The manager on the composed graph's executor (``dualarm_bringup.composed``): its state
+    subscription's callback runs the update, and it is configured and activated at once (a
+    failure raises RuntimeError with the reason)."""
+    node = ControllerManagerNode(ros_args, callback_mode=True)
+    failed = autostart(node)
+    if failed is not None:
+        node.destroy()
+        raise RuntimeError(failed[1])
+    return node
+
+
 def realtime_setup(fifo_priority: int, lock_memory: bool) -> list[str]:
     """SCHED_FIFO for the process (before rclpy starts its threads, which inherit it) and
     mlockall; what was done or why not, as log lines."""
@@ -830,11 +857,11 @@ def main(argv=None) -> int:
     executor.add_node(node)
     code = EXIT_OK
     try:
-        if values["autostart"]:
-            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                return EXIT_BAD_PARAMS
-            if node.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-                return EXIT_RUN_FAILED
+        failed = autostart(node) if values["autostart"] else None
+        if failed is not None:
+            code = failed[0]
+            print(f"{name}: error: {failed[1]}", file=sys.stderr, flush=True)
+            return code
         code = run(node, executor, stop)
     except KeyboardInterrupt:
         code = EXIT_OK
