@@ -40,6 +40,7 @@ EXECUTABLES = (
     ("dualarm_fuzzy_control", "grip_controller_node", "grip_controller"),
     ("dualarm_hardware", "effort_bridge_node", "effort_bridge"),
     ("dualarm_hardware", "stamp_relay_node", "stamp_relay"),
+    ("dualarm_hardware", "controller_manager_node", "fuzzy_controller_manager"),
 )
 #: rosdep keys of Python libraries -> import name
 PY_KEYS = {
