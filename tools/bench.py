@@ -7,17 +7,21 @@ retuned for 1 kHz), results side by side in ``DIR/bench.json``, ``DIR/bench.md``
 docs/results.md) and ``DIR/latency.png``:
 
 * ``lockstep``: control steps per second of the 4 s scenario per engine -- the in-process loop,
-  the ROS graph as separate processes and composed -- every ROS run checked bit-identical to the
-  in-process one (a fast but wrong configuration cannot look good); with the no-compute probe of
-  the same graph shape (``tools/lockstep_probe.py``, the floor) and the in-process engine as
-  ratios. Targets: separate >= 1,000 steps/s, composed >= 2,000.
-* ``realtime``: ``--composed --timing realtime --real-time-factor 1.0``: missed deadlines
-  (target < 1 %).
-* ``hardware``: ``dualarm-run --engine hardware`` (composed, and separate processes) against the
-  free-running stand-in robot at 1 kHz over the approach (0-2 s, free arms): the share of robot
-  periods with a fresh command (targets: composed >= 99 %, separate >= 95 %), the applied
-  command's age (p99 <= 2 periods), the max approach error against the one-update-delay ideal (the
-  same cores with exactly one update of delay, computed here; target within 2x).
+  the ROS graph as separate processes and composed, with the per-joint controller side and with
+  the controller manager -- every ROS run checked bit-identical to the in-process one (a fast but
+  wrong configuration cannot look good); with the no-compute probe of the per-joint graph's shape
+  (``tools/lockstep_probe.py``, its floor) and the in-process engine as ratios. Targets: the
+  manager separate (plant, manager, disturbance) >= 1,500 steps/s, composed >= 3,000.
+* ``realtime``: ``--composed --timing realtime --real-time-factor 1.0``, both controller sides:
+  missed deadlines (target < 1 % with the manager).
+* ``hardware``: ``dualarm-run --engine hardware`` against the free-running stand-in robot (its own
+  process at SCHED_FIFO 10) over the approach (0-2 s, free arms): the controller manager at 1 kHz
+  (its normal policy, SCHED_FIFO, and SCHED_FIFO with two CPU-bound processes beside it), at
+  2 kHz (the default dt of 0.5 ms), with a recorder, and the per-joint side composed for the
+  ratio: the share of robot updates with a fresh command (targets at 1 kHz: >= 99.5 %, >= 99 %
+  beside the two processes; goal at 2 kHz >= 99 %), the applied command's age (p99 <= 2
+  updates), the max approach error against the one-update-delay ideal (the same cores with
+  exactly one update of delay, computed here; target within 2x).
 
 * ``plant_cost``: the cost of one control step of each plant model (``interaction`` + ``step``),
   side by side: the torques of an in-process run of that model are replayed into a fresh plant (the
@@ -50,14 +54,19 @@ from dualarm_msgs_util.names import JOINT_NAMES, PLANT_MODELS
 from dualarm_msgs_util.param_files import default_param_files, params_dir
 
 TARGETS = {
-    "separate_steps_per_s": 1000.0,
-    "composed_steps_per_s": 2000.0,
+    "manager_separate_steps_per_s": 1500.0,
+    "manager_composed_steps_per_s": 3000.0,
     "realtime_missed_fraction": 0.01,
-    "composed_fresh": 0.99,
-    "separate_fresh": 0.95,
+    "manager_fresh_1khz": 0.995,
+    "manager_fresh_loaded": 0.99,
+    "manager_fresh_2khz": 0.99,
     "age_p99_periods": 2.0,
     "error_over_ideal": 2.0,
 }
+#: The manager's SCHED_FIFO priority in the bench: above the stand-in robot's 10 (a robot's
+#: controller_manager runs its update at 50; here the robot is the lower one, so that our update,
+#: once woken, is not preempted by the robot's own loop on the same core).
+MANAGER_FIFO = 20
 APPROACH_S = 2.0
 
 
@@ -135,6 +144,17 @@ def _domain(i: int) -> int:
 
 
 # -- lockstep -----------------------------------------------------------------------------------
+ENGINES = (
+    "inprocess",
+    "ros separate",
+    "ros composed",
+    "manager separate",
+    "manager composed",
+    "probe separate",
+    "probe composed",
+)
+
+
 def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
     from dualarm_bringup.orchestrator import run_ros_graph
 
@@ -152,28 +172,33 @@ def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
                 "max_diff": _same(res.series, ref),
             }
         )
-        for composed in (False, True):
-            with tempfile.TemporaryDirectory() as tmp:
-                r = run_ros_graph(
-                    files,
-                    plant,
-                    controller,
-                    tmp,
-                    overrides=ov,
-                    composed=composed,
-                    record=False,
-                    progress=False,
-                    domain_id=_domain(rep),
+        for controllers in ("per_joint", "manager"):
+            for composed in (False, True):
+                with tempfile.TemporaryDirectory() as tmp:
+                    r = run_ros_graph(
+                        files,
+                        plant,
+                        controller,
+                        tmp,
+                        overrides=ov,
+                        composed=composed,
+                        record=False,
+                        progress=False,
+                        domain_id=_domain(rep + (10 if controllers == "manager" else 0)),
+                        controllers=controllers,
+                    )
+                eng = ("manager " if controllers == "manager" else "ros ") + (
+                    "composed" if composed else "separate"
                 )
-            rows.append(
-                {
-                    "engine": "ros composed" if composed else "ros separate",
-                    "loop_wall_s": r.wall_s,
-                    "load": _load(),
-                    "max_diff": _same(r.series, ref),
-                    "cpu_s": r.info["ros"].get("cpu_s"),
-                }
-            )
+                rows.append(
+                    {
+                        "engine": eng,
+                        "loop_wall_s": r.wall_s,
+                        "load": _load(),
+                        "max_diff": _same(r.series, ref),
+                        "cpu_s": r.info["ros"].get("cpu_s"),
+                    }
+                )
         for composed in (False, True):
             out = subprocess.run(
                 [
@@ -200,7 +225,7 @@ def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
             )
     n = len(ref["t_s"]) - 1
     summary = {}
-    for eng in ("inprocess", "ros separate", "ros composed", "probe separate", "probe composed"):
+    for eng in ENGINES:
         best = min(r["loop_wall_s"] for r in rows if r["engine"] == eng)
         summary[eng] = {
             "loop_wall_s_best": best,
@@ -209,7 +234,7 @@ def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
                 (r.get("max_diff", 0.0) for r in rows if r["engine"] == eng), default=0.0
             ),
         }
-    for eng in ("ros separate", "ros composed"):
+    for eng in ("ros separate", "ros composed", "manager separate", "manager composed"):
         probe = summary["probe " + eng.split()[1]]
         summary[eng]["over_inprocess"] = (
             summary[eng]["steps_per_s"] / summary["inprocess"]["steps_per_s"]
@@ -219,7 +244,7 @@ def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
 
 
 # -- realtime -----------------------------------------------------------------------------------
-def bench_realtime(files, plant: str, controller: str) -> dict:
+def bench_realtime(files, plant: str, controller: str, controllers: str = "manager") -> dict:
     from dualarm_bringup.orchestrator import run_ros_graph
 
     ov = node_overrides(plant, controller)
@@ -235,13 +260,15 @@ def bench_realtime(files, plant: str, controller: str) -> dict:
             timing_mode="realtime",
             record=False,
             progress=False,
-            domain_id=_domain(40),
+            domain_id=_domain(40 + (controllers == "manager")),
+            controllers=controllers,
         )
     rt = r.info["ros"]["realtime"]
     n = len(r.series["t_s"]) - 1
     e = np.column_stack([r.series[f"e_{j}"] for j in JOINT_NAMES])
     return {
         **rt,
+        "controllers": controllers,
         "steps": n,
         "missed_fraction": rt["missed_deadlines"] / n,
         "load": _load(),
@@ -251,7 +278,8 @@ def bench_realtime(files, plant: str, controller: str) -> dict:
 
 # -- hardware -----------------------------------------------------------------------------------
 def ideal_errors(files) -> dict:
-    """Max approach error (rad, per joint) of the same cores with 0 and 1 update of delay."""
+    """Max approach error (rad, per joint) of the same cores with 0 and 1 update of delay
+    (``files``: the scenario's)."""
     from dualarm_hardware.free_running import one_update_delay_run
 
     ov = node_overrides("paper", "pi_pd", APPROACH_S)
@@ -271,12 +299,56 @@ def ideal_errors(files) -> dict:
     return {"lockstep": out[0], "one_update_delay": out[1]}
 
 
-def bench_hardware(files, composed: bool, record: bool, i: int, fifo: int = 0) -> dict:
+#: The hardware configurations: (label, scenario, controllers, composed, record, fifo, hogs).
+HARDWARE_CONFIGS = (
+    ("manager, 1 kHz", "paper_1khz", "manager", True, False, 0, 0),
+    ("manager, 1 kHz, SCHED_FIFO", "paper_1khz", "manager", True, False, MANAGER_FIFO, 0),
+    (
+        "manager, 1 kHz, SCHED_FIFO, 2 CPU hogs",
+        "paper_1khz",
+        "manager",
+        True,
+        False,
+        MANAGER_FIFO,
+        2,
+    ),
+    ("manager, 2 kHz, SCHED_FIFO", "paper", "manager", True, False, MANAGER_FIFO, 0),
+    (
+        "manager + recorder, 1 kHz, SCHED_FIFO",
+        "paper_1khz",
+        "manager",
+        True,
+        True,
+        MANAGER_FIFO,
+        0,
+    ),
+    ("per-joint composed, 1 kHz", "paper_1khz", "per_joint", True, False, 0, 0),
+    (
+        "per-joint composed, 1 kHz, SCHED_FIFO",
+        "paper_1khz",
+        "per_joint",
+        True,
+        False,
+        MANAGER_FIFO,
+        0,
+    ),
+)
+
+
+def _hogs(n: int) -> list[subprocess.Popen]:
+    """``n`` CPU-bound processes (a busy loop each) beside the run."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
+def bench_hardware(cfg: tuple, i: int) -> dict:
     from dualarm_bringup.hardware import run_hardware_graph
     from dualarm_msgs_util.dds import graph_env
 
+    label, scenario, controllers, composed, record, fifo, hogs = cfg
+    files = default_param_files(scenario)
     domain = _domain(50 + i)
     env = graph_env(domain)
+    hog_procs = _hogs(hogs)
     with tempfile.TemporaryDirectory() as tmp:
         robot_out = Path(tmp) / "robot.json"
         robot = subprocess.Popen(
@@ -286,7 +358,8 @@ def bench_hardware(files, composed: bool, record: bool, i: int, fifo: int = 0) -
                 for f in files + [params_dir() / "hardware.yaml"]
                 for a in ("--params-file", str(f))
             ]
-            + ["--t-end", repr(APPROACH_S), "--out", str(robot_out), "--max-wall-s", "120"],
+            + ["--t-end", repr(APPROACH_S), "--out", str(robot_out), "--max-wall-s", "120"]
+            + ["--answers-from", controllers],
             env=env,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -300,34 +373,46 @@ def bench_hardware(files, composed: bool, record: bool, i: int, fifo: int = 0) -
                 Path(tmp) / "run",
                 overrides={"/**": {"t_end_s": APPROACH_S}},
                 domain_id=domain,
+                controllers=controllers,
                 composed=composed,
                 record=record,
                 progress=False,
                 fifo_priority=fifo,
             )
+            load = _load()
             out, _ = robot.communicate(timeout=60)
         finally:
-            if robot.poll() is None:
-                robot.kill()
-                robot.wait()
+            for p in [robot, *hog_procs]:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait()
         rec = json.loads(robot_out.read_text())
     ages = np.array([a for a in rec["age"] if a is not None], dtype=float)
     hw = res.info["hardware"]
     return {
+        "label": label,
+        "scenario": scenario,
+        "rate_hz": rec["rate_hz"],
+        "controllers": controllers,
         "composed": composed,
         "record": record,
         "fifo_priority": fifo,
-        "load": _load(),
+        "hogs": hogs,
+        "load": load,
         "summary": rec["summary"],
         "scheduler": rec["scheduler"],
         "robot_period_p99_s": rec["period_p99_s"],
         "late_updates": rec["late_updates"],
         "relay": hw["relay"],
         "bridge": hw["bridge"],
+        "manager": {
+            k: (hw.get("manager") or {}).get(k)
+            for k in ("update_mean_s", "update_max_s", "overruns", "not_answered")
+        },
         "age_histogram": np.bincount(np.clip(ages.astype(int), 0, 50)).tolist()
         if ages.size
         else [],
-        "controllers": hw["controllers"],
+        "controllers_counts": hw["controllers"],
     }
 
 
@@ -346,13 +431,7 @@ def markdown(doc: dict) -> str:
             "| max \\|diff\\| vs in-process |",
             "| --- | --- | --- | --- | --- |",
         ]
-        for eng in (
-            "inprocess",
-            "ros separate",
-            "ros composed",
-            "probe separate",
-            "probe composed",
-        ):
+        for eng in ENGINES:
             r = s[eng]
             over_in = r.get("over_inprocess", 1.0 if eng == "inprocess" else None)
             over_probe = r.get("over_probe")
@@ -365,27 +444,27 @@ def markdown(doc: dict) -> str:
             ]
             L.append("| " + " | ".join(cells) + " |")
         L.append("")
-    rt = doc.get("realtime")
-    if rt:
+    for rt in doc.get("realtime") or ():
         L += [
-            f"Realtime, composed, real-time factor 1.0: {rt['missed_deadlines']} missed deadlines "
-            f"of {rt['steps']} ({100 * rt['missed_fraction']:.1f} %), period mean "
+            f"Realtime, composed, {rt['controllers']}, real-time factor 1.0: "
+            f"{rt['missed_deadlines']} missed deadlines of {rt['steps']} "
+            f"({100 * rt['missed_fraction']:.1f} %), period mean "
             f"{rt['period_mean_s'] * 1e3:.3f} ms, max {rt['period_max_s'] * 1e3:.1f} ms; "
             f"load {rt['load']}.",
             "",
         ]
     hw = doc.get("hardware")
     if hw:
-        ideal = doc["ideal"]
         L += [
-            "Against the free-running stand-in robot at 1 kHz, approach (0-2 s):",
+            "Against the free-running stand-in robot (SCHED_FIFO 10), approach (0-2 s):",
             "",
-            "| controller side | fresh commands | age p50 / p99 / max (periods) "
+            "| controller side | fresh commands | age p50 / p99 / max (updates) "
             "| max \\|e\\| approach (rad) | x one-update-delay ideal | latency p50 / p99 (ms) "
             "| load |",
             "| --- | --- | --- | --- | --- | --- | --- |",
         ]
         for r in hw:
+            ideal = doc["ideal"][r["scenario"]]
             sm = r["summary"] or {}
             err = sm.get("max_abs_error_rad") or [float("nan")] * 4
             ratio = max(e / i for e, i in zip(err, ideal["one_update_delay"]))
@@ -394,11 +473,7 @@ def markdown(doc: dict) -> str:
                 "-" if b.get(k) is None else f"{b[k] * 1e3:.2f}"
                 for k in ("latency_p50_s", "latency_p99_s")
             )
-            side = (
-                ("composed" if r["composed"] else "separate")
-                + (" + recorder" if r["record"] else "")
-                + (f", SCHED_FIFO {r['fifo_priority']}" if r.get("fifo_priority") else "")
-            )
+            side = r["label"]
             ages = f"{sm.get('age_p50')} / {sm.get('age_p99')} / {sm.get('age_max')}"
             cells = [
                 side,
@@ -410,12 +485,14 @@ def markdown(doc: dict) -> str:
                 str(r["load"]),
             ]
             L.append("| " + " | ".join(cells) + " |")
-        L += [
-            "",
-            f"One-update-delay ideal: max \\|e\\| {max(ideal['one_update_delay']):.2e} rad; "
-            f"lockstep (no delay): {max(ideal['lockstep']):.2e} rad.",
-            "",
-        ]
+        L.append("")
+        for sc, ideal in doc["ideal"].items():
+            L += [
+                f"One-update-delay ideal ({sc}): max \\|e\\| "
+                f"{max(ideal['one_update_delay']):.2e} rad; lockstep (no delay): "
+                f"{max(ideal['lockstep']):.2e} rad.",
+            ]
+        L.append("")
     return "\n".join(L) + "\n"
 
 
@@ -430,10 +507,7 @@ def figure(doc: dict, path: Path) -> Path | None:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
     for r in hw:
-        label = ("composed" if r["composed"] else "separate") + (
-            " + recorder" if r["record"] else ""
-        )
-        label += f", FIFO {r['fifo_priority']}" if r.get("fifo_priority") else ""
+        label = r["label"]
         h = np.array(r["age_histogram"], dtype=float)
         if h.size:
             axes[0].step(np.arange(h.size), h / h.sum(), where="mid", label=label)
@@ -442,20 +516,18 @@ def figure(doc: dict, path: Path) -> Path | None:
             c = np.array(b["counts"], dtype=float)
             edges = np.array(b["edges_s"]) * 1e3
             axes[1].step(edges[:-1], c / max(c.sum(), 1), where="post", label=label)
-    axes[0].set_xlabel("applied command's age at the robot (periods of 1 ms)")
+    axes[0].set_xlabel("applied command's age at the robot (robot updates)")
     axes[0].set_ylabel("share of robot updates")
     axes[0].set_yscale("log")
     axes[0].set_xlim(0, 20)
-    axes[1].set_xlabel("command latency: state at the bridge -> vector sent (ms)")
+    axes[1].set_xlabel("command latency: state taken -> vector sent (ms)")
     axes[1].set_ylabel("share of vectors")
     axes[1].set_yscale("log")
     axes[1].set_xlim(0, 10)
     for ax in axes:
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-    fig.suptitle(
-        "dualarm-run --engine hardware against the free-running stand-in, 1 kHz", fontsize=10
-    )
+    fig.suptitle("dualarm-run --engine hardware against the free-running stand-in", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -501,15 +573,25 @@ def main(argv=None) -> int:
         doc["lockstep"] = bench_lockstep(files, a.repeat, a.plant, a.controller)
     if "realtime" not in a.skip:
         print("realtime ...", flush=True)
-        doc["realtime"] = bench_realtime(files, a.plant, a.controller)
+        doc["realtime"] = [
+            bench_realtime(files, a.plant, a.controller, side) for side in ("manager", "per_joint")
+        ]
     if "hardware" not in a.skip:
         print("hardware ...", flush=True)
-        doc["ideal"] = ideal_errors(files)
+        doc["ideal"] = {
+            sc: ideal_errors(default_param_files(sc)) for sc in {c[1] for c in HARDWARE_CONFIGS}
+        }
         doc["hardware"] = []
-        configs = ((True, False, 0), (True, False, 5), (False, False, 0), (True, True, 0))
-        for i, (composed, record, fifo) in enumerate(configs):
+        for i, cfg in enumerate(HARDWARE_CONFIGS):
             for rep in range(a.repeat):
-                doc["hardware"].append(bench_hardware(files, composed, record, 2 * i + rep, fifo))
+                r = bench_hardware(cfg, 2 * i + rep)
+                doc["hardware"].append(r)
+                sm = r["summary"] or {}
+                print(
+                    f"  {cfg[0]}: fresh {sm.get('fresh_fraction')}, age p99 {sm.get('age_p99')}, "
+                    f"load {r['load']}",
+                    flush=True,
+                )
     (a.out / "bench.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
     md = markdown(doc)
     (a.out / "bench.md").write_text(md)
