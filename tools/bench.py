@@ -314,6 +314,15 @@ HARDWARE_CONFIGS = (
     ),
     ("manager, 2 kHz, SCHED_FIFO", "paper", "manager", True, False, MANAGER_FIFO, 0),
     (
+        "manager, 1 kHz, SCHED_FIFO, paper_1khz_robot",
+        "paper_1khz_robot",
+        "manager",
+        True,
+        False,
+        MANAGER_FIFO,
+        0,
+    ),
+    (
         "manager + recorder, 1 kHz, SCHED_FIFO",
         "paper_1khz",
         "manager",
