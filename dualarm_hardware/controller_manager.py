@@ -93,7 +93,7 @@ CONTROLLER_MANAGER_SCHEMA = (
     ParamSpec(
         "state_timeout_periods",
         "int",
-        20,
+        50,
         "periods (dt_s each, wall time) without a robot state after which an active manager "
         "sends the safe command, deactivates and ends the run with an error naming the gap",
         min=1,
@@ -211,7 +211,7 @@ class ManagerConfig:
     state_joints: tuple[str, ...] = JOINT_NAMES
     state_stamps: str = "robot"
     state_topic: str = "hardware/joint_states"
-    state_timeout_periods: int = 20
+    state_timeout_periods: int = 50
     max_rejected_states: int = 10
     rate_check_periods: int = 50
     rate_tolerance: float = 0.1

@@ -64,8 +64,10 @@ fuzzy_controller_manager:
     state_joints: [arm1_joint1, arm1_joint2, arm2_joint1, arm2_joint2]
     # robot: wall-clock stamps, each accepted state is the next step (the stamp relay's rules)
     state_stamps: robot
-    # 20 periods (20 ms at 1 kHz) without a robot state: safe command, inactive, the run fails.
-    state_timeout_periods: 20
+    # 50 periods (50 ms at 1 kHz, the bridge's watchdog_s) without a robot state: safe command,
+    # inactive, the run fails. (20 was too tight here: beside two CPU-bound processes a 1 kHz
+    # stand-in's states once stopped arriving for 20.2 ms.)
+    state_timeout_periods: 50
     # 10 rejected robot states in a row (malformed, NaN/inf, a stamp not newer): same.
     max_rejected_states: 10
     # Activation measures the robot's rate over 50 states: refused when it is not 1 / dt_s (10 %).

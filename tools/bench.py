@@ -494,6 +494,8 @@ def markdown(doc: dict) -> str:
                 str(r["load"]),
             ]
             L.append("| " + " | ".join(cells) + " |")
+        for f in doc.get("hardware_failed") or ():
+            L.append(f"| {f['label']} | failed: {f['error'][:200]} | | | | | {f['load']} |")
         L.append("")
         for sc, ideal in doc["ideal"].items():
             L += [
@@ -593,7 +595,14 @@ def main(argv=None) -> int:
         doc["hardware"] = []
         for i, cfg in enumerate(HARDWARE_CONFIGS):
             for rep in range(a.repeat):
-                r = bench_hardware(cfg, 2 * i + rep)
+                try:
+                    r = bench_hardware(cfg, 2 * i + rep)
+                except Exception as exc:  # noqa: BLE001 - a failed run is a result too
+                    print(f"  {cfg[0]}: failed: {exc}", flush=True)
+                    doc.setdefault("hardware_failed", []).append(
+                        {"label": cfg[0], "error": str(exc), "load": _load()}
+                    )
+                    continue
                 doc["hardware"].append(r)
                 sm = r["summary"] or {}
                 print(

@@ -154,7 +154,7 @@ def test_against_the_free_running_robot_it_commands_to_t_end_then_sends_zero(
 def test_a_robot_that_stops_publishing_ends_the_run_with_the_safe_command(
     tmp_path, ros_env, procs
 ):
-    """SIGSTOP the robot mid-run for 0.5 s (25 x the 20 ms state timeout): the manager sends the
+    """SIGSTOP the robot mid-run for 0.5 s (10 x the 50 ms state timeout): the manager sends the
     safe command, deactivates and exits 3 naming the gap; it does not resume when the robot comes
     back (the robot, resumed, applies 0 N m)."""
     robot = _robot(procs, ros_env, tmp_path, 3.0, "--tail-s", "0.3", "--max-wall-s", "6")
