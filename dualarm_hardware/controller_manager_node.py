@@ -110,6 +110,14 @@ from .controller_manager import (
 )
 from .stamp_relay import Dropped
 
+#: The housekeeping tasks, one per visit, in turn.
+_HOUSEKEEPING_TASKS = (
+    "_hk_wanted",
+    "_hk_foreign",
+    "_hk_guard",
+    "_hk_diagnostics",
+    "_hk_matched",
+)
 #: Wall time between two visits of the management executor (lifecycle, parameters, diagnostics).
 HOUSEKEEPING_S = 0.05
 #: Depth of the robot state reader: states that queued while the process was descheduled are
@@ -143,6 +151,7 @@ class ControllerManagerNode(LifecycleNode):
         self._matched_sent: dict | None = None
         self._foreign_since: float | None = None
         self._t_created = time.monotonic()
+        self._task_i = 0
         self._foreign_seen: list[str] = []
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS_QOS)
         self.mgr: ControllerManager | None = None
@@ -214,7 +223,9 @@ class ControllerManagerNode(LifecycleNode):
                 JointState, c.state_topic, self._on_state, qos, raw=True
             )
             self.create_timer(
-                HOUSEKEEPING_S, self._on_timer, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+                HOUSEKEEPING_S / len(_HOUSEKEEPING_TASKS),
+                self._on_timer,
+                clock=RosClock(clock_type=ClockType.STEADY_TIME),
             )
         else:  # taken by the update loop only: an executor never looks at it
             self._sub = io.create_subscription(
@@ -264,7 +275,11 @@ class ControllerManagerNode(LifecycleNode):
         self._answers = np.zeros(mgr.n + 1, dtype=np.int64)
         # who reads the recorders' topics: asked between periods, not per publish
         self._wanted = dict.fromkeys(self._record_pubs(), False)
-        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+        # the state, and the node's services: a lifecycle or parameter request wakes the loop,
+        # which then lets the executor serve it (no executor call in a period without one)
+        self._services = list(self.services)
+        self._ws = _rclpy.WaitSet(1, 0, 0, 0, len(self._services), 0, self.context.handle)
+        self.service_ready = False
 
     def _record_pubs(self) -> list:
         pubs = [self.pub_ref, *self.pub_joint, *self.pub_terms]
@@ -375,12 +390,19 @@ class ControllerManagerNode(LifecycleNode):
                     return out
                 out.append(r[0])
 
-    def _wait(self, timeout_s: float) -> bool:
+    def _wait(self, timeout_s: float, services: bool = False) -> bool:
+        """Wait for a state (and, with ``services``, a service request: ``service_ready``)."""
         ws = self._ws
         ws.clear_entities()
         with self._sub.handle:
             ws.add_subscription(self._sub.handle)
+        if services:
+            for srv in self._services:
+                with srv.handle:
+                    ws.add_service(srv.handle)
         ws.wait(max(0, int(timeout_s * 1e9)))
+        if services and ws.get_ready_entities("service"):
+            self.service_ready = True
         return bool(ws.get_ready_entities("subscription"))
 
     def _measure_rate(self, periods: int) -> list[int] | None:
@@ -425,7 +447,7 @@ class ControllerManagerNode(LifecycleNode):
 
     def spin_period(self, timeout_s: float) -> None:
         """One period of the loop: wait for the robot's state, answer the newest, write."""
-        if not self._wait(timeout_s):
+        if not self._wait(timeout_s, services=True):
             return
         t0 = time.perf_counter()
         bufs = self._drain()
@@ -631,27 +653,51 @@ class ControllerManagerNode(LifecycleNode):
         return out
 
     def housekeeping(self, executor) -> None:
+        """Between periods, one small task at a time (each well under a period): a service
+        request the loop's wait set saw (the executor serves it), then in turn every
+        HOUSEKEEPING_S / 5: who reads the recorders' topics, the publisher guard, the matched
+        counts, another commands publisher, the diagnostics when due."""
+        if executor is not None and self.service_ready:
+            self.service_ready = False
+            executor.spin_once(timeout_sec=0)
+            return
         now = time.monotonic()
-        if now - self._t_house < HOUSEKEEPING_S:
+        if now - self._t_house < HOUSEKEEPING_S / len(_HOUSEKEEPING_TASKS):
             return
         self._t_house = now
-        if executor is not None:
-            executor.spin_once(timeout_sec=0)
+        task = _HOUSEKEEPING_TASKS[self._task_i % len(_HOUSEKEEPING_TASKS)]
+        self._task_i += 1
+        getattr(self, task)(now)
+
+    def _hk_wanted(self, now: float) -> None:
         if self._sub is not None:
             self.refresh_wanted()
-        if self.guard is not None:
-            failure = self.guard.check()
-            if failure is not None and not self.fault:
-                if self.active:
-                    self.fail_run(failure)
-                else:
-                    self.fault = failure
-                    self.publish_diagnostics(message=failure, final=True)
-                    self.exit_request = (EXIT_RUN_FAILED, failure)
-        if self._sub is not None and self._matched_sent != self.matched_counts():
+
+    def _hk_guard(self, now: float) -> None:
+        if self.guard is None:
+            return
+        failure = self.guard.check()
+        if failure is not None and not self.fault:
+            if self.active:
+                self.fail_run(failure)
+            else:
+                self.fault = failure
+                self.publish_diagnostics(message=failure, final=True)
+                self.exit_request = (EXIT_RUN_FAILED, failure)
+
+    def _hk_matched(self, now: float) -> None:
+        # the collector of a simulated run starts once the writers matched its readers; on a
+        # robot nobody waits for it once the manager is active
+        if self._sub is None or (self.active and not self.mgr.grid):
+            return
+        if self._matched_sent != self.matched_counts():
             self.publish_diagnostics(message="matched")
+
+    def _hk_foreign(self, now: float) -> None:
         if self.active or self._foreign_since is not None:
             self._watch_foreign(now)
+
+    def _hk_diagnostics(self, now: float) -> None:
         if self.mgr is not None and now - self._t_diag >= self.mgr.config.diagnostics_period_s:
             self._t_diag = now
             self._check_fresh()
@@ -822,8 +868,8 @@ def run(node: ControllerManagerNode, executor, stop: StopFlag) -> int:
             node.check_gap()
             node.housekeeping(executor)
         else:
-            executor.spin_once(timeout_sec=HOUSEKEEPING_S)
-            node._t_house = 0.0
+            executor.spin_once(timeout_sec=HOUSEKEEPING_S / len(_HOUSEKEEPING_TASKS))
+            node.service_ready = False
             node.housekeeping(executor)
     return node.exit_request[0] if node.exit_request else EXIT_OK
 
