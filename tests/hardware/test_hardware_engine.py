@@ -107,13 +107,13 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
     watchdog_s while the others go on; SIGCONT: its commands flow again."""
     from dualarm_bringup.hardware import run_hardware_graph
 
-    t_end = 1.2
+    t_end = 2.5
     robot = _robot(tmp_path, ros_env, procs, t_end=t_end, side="per_joint")
     stopped = {}
 
     def on_started(children):
         def pause():
-            time.sleep(0.3)
+            time.sleep(0.1)
             c = children["arm2_joint1_controller"]
             os.kill(c.pid, signal.SIGSTOP)
             stopped["t"] = time.monotonic()
@@ -141,13 +141,21 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
     applied = np.array(rec["applied"])
     j = JOINT_NAMES.index("arm2_joint1")
     others = [i for i in range(4) if i != j]
-    # On a loaded machine the other controllers miss deadlines now and then too (the bridge zeroes
-    # them for those samples), so "the others ran" is: some other joint's command got through,
-    # and the hung joint was zeroed on more samples than any other.
-    # (the robot runs before and after the graph too: only the rows with some command count)
-    zero = (applied == 0.0)[np.abs(applied).max(axis=1) > 0.0]
-    assert zero[:, j].sum() > 0, "the hung joint never got 0 N m while the others ran"
-    assert zero[:, j].sum() > max(zero[:, i].sum() for i in others), zero.sum(axis=0)
+    # The robot's updates while the controller was stopped, from four watchdog_s (50 ms) after the
+    # SIGSTOP to its SIGCONT (the robot's t_wall and the test's clock are both CLOCK_MONOTONIC;
+    # the bridge times a joint's silence from when it took its last command, which on a loaded
+    # machine can be 100 ms after it was sent: one run zeroed 74 % of the updates from 2 x).
+    # The hung joint is zeroed on (nearly) every one of them; the others ran: some other joint's
+    # command got through on most of them. (The monitor's @@started comes with the relay's
+    # once-a-second diagnostics, so with t_end 1.2 s and a pause 0.3 s after it the hang often
+    # fell after t_end, where every joint gets the safe command: this test failed 2 of 3 times.)
+    t = np.array(rec["t_wall_s"])
+    hung = (t > stopped["t"] + 0.2) & (t < stopped["t"] + 0.45)
+    assert hung.sum() > 50, hung.sum()
+    zeroed = (applied[hung, j] == 0.0).mean()
+    others_ran = (np.abs(applied[hung][:, others]).max(axis=1) > 0.0).mean()
+    assert zeroed > 0.8, (zeroed, others_ran)
+    assert others_ran > 0.5, (zeroed, others_ran)
 
 
 @pytest.mark.ros
