@@ -384,6 +384,20 @@ def _launch(children, protocol, env, result_path, task, desc, progress, on_start
     return t_started, done_path, cpu, how, t_end_loop
 
 
+#: The robot's rate statistics both controller sides report (``stamp_relay.RelayStats``).
+PERIOD_KEYS = (
+    "periods",
+    "period_mean_s",
+    "period_jitter_s",
+    "period_min_s",
+    "period_max_s",
+    "max_period_error_s",
+    "periods_outside_tolerance",
+    "rate_mismatch",
+    "drift_s",
+)
+
+
 def manager_info(d: Mapping[str, Any], **extra) -> dict:
     """The manager's last diagnostics in the report's terms (its relay part as ``relay``, its
     writes and latency as ``bridge``, per joint as ``controllers``) and whole as ``manager``."""
@@ -396,20 +410,7 @@ def manager_info(d: Mapping[str, Any], **extra) -> dict:
         "not_forwarded": d.get("not_answered"),
         "rejected_total": d.get("rejected_total"),
         "after_end": d.get("after_end"),
-        **{
-            k: d.get(k)
-            for k in (
-                "periods",
-                "period_mean_s",
-                "period_jitter_s",
-                "period_min_s",
-                "period_max_s",
-                "max_period_error_s",
-                "periods_outside_tolerance",
-                "rate_mismatch",
-                "drift_s",
-            )
-        },
+        **{k: d.get(k) for k in PERIOD_KEYS},
         "vectors_per_state": (d["vectors_sent"] / d["accepted"] if d.get("accepted") else None),
     }
     bridge = {
@@ -461,15 +462,7 @@ def hardware_info(diags: Mapping[str, dict], **extra) -> dict:
         "rejected_total",
         "after_end",
         "waiting",
-        "periods",
-        "period_mean_s",
-        "period_jitter_s",
-        "period_min_s",
-        "period_max_s",
-        "max_period_error_s",
-        "periods_outside_tolerance",
-        "rate_mismatch",
-        "drift_s",
+        *PERIOD_KEYS,
         "vectors_per_state",
     )
     keys_bridge = (

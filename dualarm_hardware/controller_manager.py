@@ -398,33 +398,15 @@ class ControllerManager:
 
     def _grid_state(self, in_ns, names, position, velocity, effort):
         """A state stamped t_k: (k, q, dq, effort) in JOINT_NAMES order, or Dropped."""
-        r = self.relay._index(names)  # the relay's name lookup (cached per name list)
-        if isinstance(r, Dropped):
-            return self._reject(r.reason, r.detail)
-        out = []
-        n = len(names)
-        for what, values, optional in (
-            ("position", position, False),
-            ("velocity", velocity, False),
-            ("effort", effort, True),
-        ):
-            if optional and len(values) == 0:
-                out.append([])
-                continue
-            if len(values) != n:
-                return self._reject(
-                    "length", f"{what} has {len(values)} values for {n} joint names"
-                )
-            a = [float(values[i]) for i in r]
-            if not all(map(math.isfinite, a)):
-                return self._reject("non_finite", f"{what} holds a non-finite value: {a}")
-            out.append(a)
+        picked = self.relay.pick(names, position, velocity, effort)  # the relay's value rules
+        if isinstance(picked, Dropped):
+            return self._reject(picked.reason, picked.detail)
         k = int(round(in_ns * 1e-9 / self.dt))
         if abs(in_ns - stamp_ns(k, self.dt)) > 1000:
             return self._reject("stamp", f"stamp {in_ns} ns is not on the grid k * {self.dt:g} s")
         if k > self.n:
             return self._reject("future", f"step {k} is past the last step {self.n}")
-        return k, out[0], out[1], out[2]
+        return (k, *picked)
 
     def accept(
         self, in_stamp_ns: int, names: Sequence[str], position, velocity, effort=()

@@ -327,15 +327,15 @@ class StampRelay:
             int(in_stamp_ns),
         )
 
-    def relay_values(
-        self, in_stamp_ns: int, names: Sequence[str], position, velocity, effort=()
-    ) -> tuple[int, list, list, list] | Dropped:
-        """:meth:`relay` on plain Python values (the controller manager's hot path): (k, position,
-        velocity, effort) as lists of float in JOINT_NAMES order (effort may be empty), or
-        Dropped."""
+    def pick(
+        self, names: Sequence[str], position, velocity, effort=()
+    ) -> tuple[list, list, list] | Dropped:
+        """Our joints' values of one state (``names``, ``names``, ``length``, ``non_finite``
+        rules; nothing counted): (position, velocity, effort) as lists of float in JOINT_NAMES
+        order (effort may be empty), or Dropped saying why not."""
         idx = self._index(names)
         if isinstance(idx, Dropped):
-            return self._reject(idx.reason, idx.detail)
+            return idx
         n = len(names)
         out = []
         for what, values, optional in (
@@ -347,16 +347,26 @@ class StampRelay:
                 out.append([])
                 continue
             if len(values) != n:
-                return self._reject(
-                    "length", f"{what} has {len(values)} values for {n} joint names"
-                )
+                return Dropped("length", f"{what} has {len(values)} values for {n} joint names")
             a = [float(values[i]) for i in idx]
             if not all(map(math.isfinite, a)):
-                return self._reject(
+                return Dropped(
                     "non_finite",
                     f"{what} of {list(self.joints)} holds a non-finite value: {a}",
                 )
             out.append(a)
+        return out[0], out[1], out[2]
+
+    def relay_values(
+        self, in_stamp_ns: int, names: Sequence[str], position, velocity, effort=()
+    ) -> tuple[int, list, list, list] | Dropped:
+        """:meth:`relay` on plain Python values (the controller manager's hot path): (k, position,
+        velocity, effort) as lists of float in JOINT_NAMES order (effort may be empty), or
+        Dropped."""
+        picked = self.pick(names, position, velocity, effort)
+        if isinstance(picked, Dropped):
+            return self._reject(picked.reason, picked.detail)
+        out = picked
         in_stamp_ns = int(in_stamp_ns)
         if self._last_in is not None and in_stamp_ns <= self._last_in:
             return self._reject(
