@@ -398,7 +398,15 @@ def bench_hardware(cfg: tuple, i: int) -> dict:
         rec = json.loads(robot_out.read_text())
     ages = np.array([a for a in rec["age"] if a is not None], dtype=float)
     hw = res.info["hardware"]
+    # the raw applied torques over the approach, every robot update (a chatter at the sample rate
+    # hides behind a small tracking error)
+    i0 = rec["i0"] or 0
+    u = np.array(rec["applied"])[i0 : i0 + int(round(APPROACH_S * rec["rate_hz"]))]
+    du = np.abs(np.diff(u, axis=0)) if len(u) > 1 else np.zeros((1, 4))
     return {
+        "max_abs_torque_N_m": float(np.abs(u).max()) if u.size else None,
+        "max_torque_step_N_m": float(du.max()),
+        "p99_torque_step_N_m": float(np.percentile(du, 99)),
         "label": label,
         "scenario": scenario,
         "rate_hz": rec["rate_hz"],
@@ -469,8 +477,8 @@ def markdown(doc: dict) -> str:
             "",
             "| controller side | fresh commands | age p50 / p99 / max (updates) "
             "| max \\|e\\| approach (rad) | x one-update-delay ideal | latency p50 / p99 (ms) "
-            "| load |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
+            "| max \\|u\\| / torque step max, p99 (N m) | load |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         for r in hw:
             ideal = doc["ideal"][r["scenario"]]
@@ -491,11 +499,13 @@ def markdown(doc: dict) -> str:
                 f"{max(err):.2e}",
                 f"{ratio:.2f}",
                 lat,
+                f"{r['max_abs_torque_N_m']:.0f} / {r['max_torque_step_N_m']:.1f}, "
+                f"{r['p99_torque_step_N_m']:.1f}",
                 str(r["load"]),
             ]
             L.append("| " + " | ".join(cells) + " |")
         for f in doc.get("hardware_failed") or ():
-            L.append(f"| {f['label']} | failed: {f['error'][:200]} | | | | | {f['load']} |")
+            L.append(f"| {f['label']} | failed: {f['error'][:200]} | | | | | | {f['load']} |")
         L.append("")
         for sc, ideal in doc["ideal"].items():
             L += [
