@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* a
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
-	$(BIN)/python -c "from dualarm_bringup.engine import warm_up; print(f'compiled core ready ({warm_up():.0f} s)')"
+	$(BIN)/python -c "from dualarm_engine.inprocess import warm_up; print(f'compiled core ready ({warm_up():.0f} s)')"
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -1,26 +1,14 @@
-"""dualarm_bringup: Running the graph and the in-process engine, recording and reporting (no rclpy
-at import; the node modules are collector, composed, record_node).
+"""dualarm_bringup: the graph's launch (``dualarm-run``) and its parameter files (``params/``).
+
+``run`` is the command; ``orchestrator`` starts the simulation graph and ``hardware`` the
+controller side against a robot, both through the one launch loop; ``supervisor`` starts, watches
+and stops every process; ``collector`` and ``hardware_monitor`` are the nodes that follow a run;
+``composed`` puts a graph's nodes in one process; ``preflight`` checks a run's inputs before
+anything starts. No rclpy at import (only the node modules import it).
 
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .engine import Components, EngineResult, node_overrides, run_inprocess
 from .orchestrator import GraphError, run_ros_graph
-from .metrics import build_metrics, run_metrics
-from .timeseries import read_csv, write_csv
-from .bag import BagWriter, graph_topics
 
-__all__ = [
-    "Components",
-    "EngineResult",
-    "node_overrides",
-    "run_inprocess",
-    "GraphError",
-    "run_ros_graph",
-    "build_metrics",
-    "run_metrics",
-    "read_csv",
-    "write_csv",
-    "BagWriter",
-    "graph_topics",
-]
+__all__ = ["GraphError", "run_ros_graph"]

@@ -5,7 +5,7 @@ present, and its own subscriptions matched -- then publishes the plant's start t
 subscribes to the state, reference, commands, controller terms, disturbance components,
 interaction,
 events and diagnostics, and assembles row k of the time series from the messages stamped t_k with
-the same :class:`~dualarm_bringup.timeseries.TimeSeriesBuilder` the in-process engine uses;
+the same :class:`~dualarm_engine.timeseries.TimeSeriesBuilder` the in-process engine uses;
 (3) when row N is in and the plant reported ``run_complete``, writes the result (pickle) and stops.
 
 Progress goes to stdout as lines ``@@progress <sim time s>`` (the orchestrator draws the bar).
@@ -67,13 +67,14 @@ from dualarm_msgs_util.names import (
     terms_topic,
 )
 from dualarm_msgs_util.params import WILDCARD, resolve_node_params
+from dualarm_msgs_util.progress import done_line, emit, failed_line, progress_line, started_line
 from dualarm_msgs_util.qos import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATEST_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
 from dualarm_msgs_util.timing import stamp_ns, step_index, step_time
 
-from .schemas import graph_schemas
-from .timeseries import COLUMNS, GRIP_COLUMNS, CsvRowSink, TimeSeriesBuilder
+from dualarm_engine.schemas import graph_schemas
+from dualarm_engine.timeseries import COLUMNS, GRIP_COLUMNS, CsvRowSink, TimeSeriesBuilder
 
 #: Event kinds of the node layer that are reported in ``info``, not in the run's event list.
 NODE_REPORT_KINDS = ("run_complete", "lockstep_timeout")
@@ -96,12 +97,6 @@ def robot_task(
 #: Lockstep: wall time (s) after the plant's end, with no row assembled, before the collector
 #: declares the missing messages lost.
 LOST_WAIT_S = 5.0
-
-
-def emit(line: str) -> None:
-    """A protocol line for the orchestrator on stdout."""
-    sys.stdout.write(line + "\n")
-    sys.stdout.flush()
 
 
 class Collector:
@@ -229,7 +224,7 @@ class Collector:
         k = min(max(self.next_row - 1, self.newest_state), self.n)
         if k > self._progress_sent and self.cfg.get("progress", True):
             self._progress_sent = k
-            emit(f"@@progress {k * self.dt:.6f}")
+            emit(progress_line(k * self.dt))
         now = time.monotonic()
         if self.guard is not None and self.exit_request is None and now >= self._next_guard_check:
             self._next_guard_check = now + 0.05
@@ -269,7 +264,7 @@ class Collector:
         if failure is None:
             return True
         if self.exit_request is None:
-            emit(f"@@failed {who}: {failure}")
+            emit(failed_line(who, failure))
             self.node.get_logger().error(f"{who}: {failure}")
             self.exit_request = (EXIT_RUN_FAILED, failure)
         return False
@@ -323,13 +318,13 @@ class Collector:
         if not missing:
             self.t_start = time.monotonic()
             self.pub_start.publish(Empty())
-            emit(f"@@started {self.t_start - self.t0:.3f}")
+            emit(started_line(self.t_start - self.t0))
             return
         if time.monotonic() - self.t0 > self.cfg.get("connect_timeout_s", 60.0):
             msg = (
                 "graph not connected after %.0f s: " % (time.monotonic() - self.t0)
             ) + "; ".join(missing)
-            emit("@@failed collector: " + msg)
+            emit(failed_line("collector", msg))
             self.node.get_logger().error(msg)
             self.exit_request = (EXIT_RUN_FAILED, msg)
 
@@ -516,7 +511,7 @@ class Collector:
                     f"row {k}: the commands received ({got} N m) differ from the torques the "
                     f"plant applied ({used} N m): a publisher from outside the graph?"
                 )
-                emit("@@failed collector: " + msg)
+                emit(failed_line("collector", msg))
                 self.node.get_logger().error(msg)
                 self.exit_request = (EXIT_RUN_FAILED, msg)
                 return
@@ -576,7 +571,7 @@ class Collector:
                     f"the plant finished but row {self.next_row} of {self.n} never completed: "
                     f"missing " + ", ".join(self.missing_parts(self.next_row))
                 )
-                emit("@@failed collector: " + msg)
+                emit(failed_line("collector", msg))
                 self.node.get_logger().error(msg)
                 self.exit_request = (EXIT_RUN_FAILED, msg)
             return
@@ -625,7 +620,7 @@ class Collector:
         with tmp.open("wb") as fh:
             pickle.dump(self.result(), fh)
         tmp.replace(path)
-        emit(f"@@done {path}")
+        emit(done_line(path))
 
     def destroy(self) -> None:
         if self.sink is not None:

@@ -31,7 +31,9 @@ from dualarm_msgs_util.runtime import (
     shutdown_nodes,
 )
 
-from .collector import Collector, emit
+from dualarm_msgs_util.progress import emit, failed_line
+
+from .collector import Collector
 
 
 def node_class(role: str):
@@ -98,7 +100,7 @@ def main(argv=None) -> int:
             except (ParamError, ValueError, RuntimeError) as exc:
                 msg = " ".join(str(exc).split())
                 print(f"{spec['name']}: error: {msg}", file=sys.stderr, flush=True)
-                emit(f"@@failed {spec['name']}: {msg}")
+                emit(failed_line(spec["name"], msg))
                 return EXIT_BAD_PARAMS
         if "monitor" in cfg:  # a hardware run: the monitor reads /diagnostics only
             from .hardware_monitor import HardwareMonitor
@@ -132,7 +134,7 @@ def main(argv=None) -> int:
             code = collector.exit_request[0]
         failed = [n for n in nodes if n.exit_request is not None and n.exit_request[0] != EXIT_OK]
         if failed:
-            emit(f"@@failed {failed[0].get_name()}: {' '.join(failed[0].exit_request[1].split())}")
+            emit(failed_line(failed[0].get_name(), " ".join(failed[0].exit_request[1].split())))
         nodes.append(collector)
     except KeyboardInterrupt:
         code = EXIT_OK

@@ -33,12 +33,13 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from dualarm_msgs_util.dds import graph_env
+from dualarm_msgs_util.progress import DONE, FAILED, PROGRESS, STARTED, Bar, parse
 from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES, TRAJECTORY_NODE
 from dualarm_hardware.controller_manager import MANAGER_NODE
 from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params, yaml_text
 
 from . import supervisor
-from .engine import EngineResult
+from dualarm_engine.inprocess import EngineResult
 from .orchestrator import (
     GraphError,
     _executable,
@@ -47,7 +48,7 @@ from .orchestrator import (
     poll_children,
     ros_args,
 )
-from .schemas import graph_schemas
+from dualarm_engine.schemas import graph_schemas
 
 RELAY_NODE = "stamp_relay"
 BRIDGE_NODE = "effort_bridge"
@@ -146,7 +147,7 @@ def run_hardware_graph(
     if record:
         children[RECORDER_NODE] = supervisor.Child(
             RECORDER_NODE,
-            _executable("dualarm-record", "dualarm_bringup.record_node")
+            _executable("dualarm-record", "dualarm_recording.record_node")
             + [
                 "--out",
                 str(bag_dir),
@@ -320,19 +321,7 @@ def overrides_yaml(overrides: Mapping[str, Mapping[str, Any]]) -> str:
 def _launch(children, protocol, env, result_path, task, desc, progress, on_started):
     """Start ``children`` (the recorder first), follow the protocol child's ``@@`` lines until
     ``@@done``, then stop and reap every child; GraphError on a failure, after the stop."""
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=round(task.t_end, 6),
-            desc=desc,
-            unit="s",
-            leave=False,
-            mininterval=0.5,
-            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s step time "
-            "[{elapsed}]",
-        )
+    bar = Bar(task.t_end, desc, enabled=progress, time_label="s step time")
     lines: queue.Queue = queue.Queue()
     t_started = None
     done_path = None
@@ -347,19 +336,19 @@ def _launch(children, protocol, env, result_path, task, desc, progress, on_start
                 _name, line = lines.get(timeout=0.05)
             except queue.Empty:
                 line = None
-            if line is not None:
-                if line.startswith("@@progress") and bar is not None:
-                    bar.update(round(min(float(line.split()[1]), task.t_end), 6) - bar.n)
-                elif line.startswith("@@started"):
+            msg = parse(line) if line is not None else None
+            if msg is not None:
+                if msg.kind == PROGRESS:
+                    bar.update_to(msg.t_s)
+                elif msg.kind == STARTED:
                     t_started = time.monotonic()
                     if on_started is not None:
                         on_started(children)
-                elif line.startswith("@@done"):
-                    done_path = Path(line.split(None, 1)[1])
+                elif msg.kind == DONE:
+                    done_path = Path(msg.path)
                     break
-                elif line.startswith("@@failed"):
-                    who, _, msg = line[len("@@failed ") :].partition(": ")
-                    raise GraphError(who, msg)
+                elif msg.kind == FAILED:
+                    raise GraphError(msg.who, msg.message)
             done_path = poll_children(children, protocol, result_path)
             if t_started is not None and time.monotonic() - t_started > 10.0 * task.t_end + 60.0:
                 raise GraphError(
@@ -377,8 +366,7 @@ def _launch(children, protocol, env, result_path, task, desc, progress, on_start
             how.update(
                 supervisor.stop([children[RECORDER_NODE]], int_timeout_s=20.0, term_timeout_s=5.0)
             )
-        if bar is not None:
-            bar.close()
+        bar.close()
     if failure is not None:
         raise failure
     return t_started, done_path, cpu, how, t_end_loop
@@ -521,17 +509,17 @@ def hardware_series(bag: str | Path, robot, task) -> dict[str, np.ndarray]:
     commands and terms where they answered it, NaN where not; plant columns NaN (no plant)."""
     from dualarm_model.kinematics import fk
 
-    from .report import _fields, _stamp_ns, read_bag
-    from .timeseries import COLUMNS
+    from dualarm_recording.reader import header_stamp_ns, read_bag, vector_fields
+    from dualarm_engine.timeseries import COLUMNS
     from dualarm_msgs_util import layouts, names
 
     msgs, _ = read_bag(bag)
     dt_ns = task.dt * 1e9
     state = {}
     for _t, m in msgs.get(names.JOINT_STATES_TOPIC, []):
-        state[int(round(_stamp_ns(m.header.stamp) / dt_ns))] = m
+        state[int(round(header_stamp_ns(m.header.stamp) / dt_ns))] = m
     ref = {
-        int(round(_stamp_ns(m.header.stamp) / dt_ns)): m
+        int(round(header_stamp_ns(m.header.stamp) / dt_ns)): m
         for _t, m in msgs.get(names.REFERENCE_TOPIC, [])
     }
     ks = sorted(k for k in state if k in ref)
@@ -547,11 +535,11 @@ def hardware_series(bag: str | Path, robot, task) -> dict[str, np.ndarray]:
             s[f"de_{j}"][i] = r.velocity[jj] - m.velocity[jj]
     for j in JOINT_NAMES:
         for _t, m in msgs.get(names.command_topic(j), []):
-            i = idx.get(int(round(_stamp_ns(m.header.stamp) / dt_ns)))
+            i = idx.get(int(round(header_stamp_ns(m.header.stamp) / dt_ns)))
             if i is not None and len(m.effort) == 1:
                 s[f"u_{j}"][i] = m.effort[0]
         for _t, m in msgs.get(names.terms_topic(j), []):
-            d = dict(zip(_fields(m, layouts.TERMS_FIELDS), m.data))
+            d = dict(zip(vector_fields(m, layouts.TERMS_FIELDS), m.data))
             i = idx.get(int(round(d["stamp_s"] / task.dt)))
             if i is not None:
                 s[f"u_pd_{j}"][i], s[f"u_pi_{j}"][i], s[f"u_ff_{j}"][i] = (
@@ -578,7 +566,7 @@ def hardware_metrics(series: Mapping[str, np.ndarray] | None, info: Mapping, tas
         "steps": task.n_steps + 1,
     }
     if series is not None and len(series["t_s"]):
-        from .timeseries import joint_columns
+        from dualarm_engine.timeseries import joint_columns
 
         t = series["t_s"]
         e = np.column_stack([series[c] for c in joint_columns("e")])

@@ -37,7 +37,7 @@ from dualarm_msgs_util.names import DIAGNOSTICS_TOPIC, HARDWARE_JOINT_STATES_TOP
 from dualarm_msgs_util.qos import DIAGNOSTICS_QOS
 from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
 
-from .collector import emit
+from dualarm_msgs_util.progress import done_line, emit, failed_line, progress_line, started_line
 
 MONITOR_NODE = "hardware_monitor"
 
@@ -76,11 +76,11 @@ class HardwareMonitor:
                 self.t_ready = time.monotonic()
             if (d.get("accepted") or 0) > 0 and not self.started:
                 self.started = True
-                emit("@@started")
+                emit(started_line())
             t = (d.get("next_step") or 0) * float(self.cfg["dt_s"])
             if t > self._last_progress:
                 self._last_progress = t
-                emit(f"@@progress {t:.6f}")
+                emit(progress_line(t))
             if d.get("done") and self.t_final is None:
                 self.t_final = time.monotonic()
 
@@ -91,7 +91,7 @@ class HardwareMonitor:
         for lc in self.lifecycle:
             failure = lc.poll(self.diagnostics, now - self.t_start, self.cfg["robot_timeout_s"])
             if failure is not None:
-                emit(f"@@failed {lc.name}: {failure}")
+                emit(failed_line(lc.name, failure))
                 self.exit_request = (EXIT_RUN_FAILED, failure)
                 return
         if (
@@ -106,7 +106,7 @@ class HardwareMonitor:
                 "there, on this "
                 "ROS_DOMAIN_ID?"
             )
-            emit("@@failed stamp_relay: " + msg)
+            emit(failed_line("stamp_relay", msg))
             self.exit_request = (EXIT_RUN_FAILED, msg)
             return
         # Done when the relay and the bridge (its safe command sent) have both reported their end,
@@ -122,7 +122,7 @@ class HardwareMonitor:
             path.write_text(json.dumps({"diagnostics": self.diagnostics}, default=str) + "\n")
             self.done = True
             self.exit_request = (EXIT_OK, "")
-            emit(f"@@done {path}")
+            emit(done_line(path))
 
     def destroy(self) -> None:
         self.node.destroy_node()

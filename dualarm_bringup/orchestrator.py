@@ -1,7 +1,7 @@
 """The ROS engine of ``dualarm-run``: start the node graph as processes, run it, collect, stop.
 
 :func:`run_ros_graph` runs one controller on one plant model through the ROS graph and returns the
-same :class:`~dualarm_bringup.engine.EngineResult` as the in-process engine:
+same :class:`~dualarm_engine.inprocess.EngineResult` as the in-process engine:
 
 1. every params file is checked against every node's schema (and the run's overrides against each
    node) before anything starts;
@@ -40,6 +40,16 @@ from dualarm_msgs_util import lifeline
 from dualarm_model.scene import marker_every, marker_steps
 from dualarm_msgs_util.dds import graph_env
 from dualarm_msgs_util.guard import GRAPH_FILE_ENV
+from dualarm_msgs_util.progress import (
+    DONE,
+    FAILED,
+    PROGRESS,
+    STARTED,
+    Bar,
+    eof_line,
+    is_protocol,
+    parse,
+)
 from dualarm_msgs_util.names import (
     ARM1_TIP_WRENCH_TOPIC,
     ARM2_TIP_WRENCH_TOPIC,
@@ -80,10 +90,10 @@ from dualarm_msgs_util.params import (
 )
 
 from . import supervisor
-from .engine import EngineResult
-from .bag import bag_counts, bag_lost, graph_topics, wait_for_counts
-from .schemas import graph_schemas
-from .timeseries import read_csv
+from dualarm_engine.inprocess import EngineResult
+from dualarm_recording.bag import bag_counts, bag_lost, graph_topics, wait_for_counts
+from dualarm_engine.schemas import graph_schemas
+from dualarm_engine.timeseries import read_csv
 
 #: The graph's nodes: name -> (console script, module).
 NODE_EXECUTABLES = {
@@ -354,14 +364,14 @@ class _Lines(threading.Thread):
     def run(self):
         for line in self.child.proc.stdout:
             line = line.rstrip("\n")
-            if line.startswith("@@"):
+            if is_protocol(line):
                 self.q.put((self.child.name, line))
             elif self.child.log is not None:
                 try:
                     self.child.log.write(line + "\n")
                 except ValueError:
                     break
-        self.q.put((self.child.name, "@@eof"))
+        self.q.put((self.child.name, eof_line()))
 
 
 def poll_children(
@@ -415,7 +425,7 @@ def run_ros_graph(
     """Run ``controller`` on ``plant_model`` through the ROS graph; return the collected result.
 
     files: params files (later wins). overrides: ``{node or '/**': {param: value}}`` as
-    :func:`dualarm_bringup.engine.node_overrides` gives. out_dir: logs go to
+    :func:`dualarm_engine.inprocess.node_overrides` gives. out_dir: logs go to
     ``out_dir/logs/<controller>/``, the bag (``record``) to ``out_dir/bag/<controller>/``, the
     time series, streamed row by row as the collector assembles it, to
     ``out_dir/timeseries_<controller>.csv`` (``EngineResult.series_path``; ``load_series``: also
@@ -555,7 +565,7 @@ def run_ros_graph(
     if record:
         children[RECORDER_NODE] = supervisor.Child(
             RECORDER_NODE,
-            _executable("dualarm-record", "dualarm_bringup.record_node")
+            _executable("dualarm-record", "dualarm_recording.record_node")
             + [
                 "--out",
                 str(bag_dir),
@@ -574,19 +584,11 @@ def run_ros_graph(
 
     if run_timeout_s is None and timing_mode == "realtime":
         run_timeout_s = 10.0 * task.t_end + 60.0
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=round(task.t_end, 6),
-            desc=f"{plant_model}/{run_name} (ros{', composed' if composed else ''})",
-            unit="s",
-            leave=False,
-            mininterval=0.5,
-            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim "
-            "[{elapsed}<{remaining}]",
-        )
+    bar = Bar(
+        task.t_end,
+        f"{plant_model}/{run_name} (ros{', composed' if composed else ''})",
+        enabled=progress,
+    )
     lines: queue.Queue = queue.Queue()
     t_launch = time.monotonic()
     t_started = None
@@ -604,24 +606,21 @@ def run_ros_graph(
                 _name, line = lines.get(timeout=0.05)
             except queue.Empty:
                 line = None
-            if line is not None:
-                if line.startswith("@@progress"):
+            msg = parse(line) if line is not None else None
+            if msg is not None:
+                if msg.kind == PROGRESS:
                     t_moved = time.monotonic()
-                    t_sim_last = round(min(float(line.split()[1]), task.t_end), 6)
-                    if bar is not None:
-                        bar.update(
-                            t_sim_last - bar.n
-                        )  # update() honours mininterval; refresh() would not
-                elif line.startswith("@@started"):
+                    t_sim_last = round(min(msg.t_s, task.t_end), 6)
+                    bar.update_to(t_sim_last)
+                elif msg.kind == STARTED:
                     t_started = t_moved = time.monotonic()
                     if on_started is not None:
                         on_started(children)
-                elif line.startswith("@@done"):
-                    done_path = Path(line.split(None, 1)[1])
+                elif msg.kind == DONE:
+                    done_path = Path(msg.path)
                     break
-                elif line.startswith("@@failed"):
-                    who, _, msg = line[len("@@failed ") :].partition(": ")
-                    raise GraphError(who, msg)
+                elif msg.kind == FAILED:
+                    raise GraphError(msg.who, msg.message)
             done_path = poll_children(children, protocol, result_path)
             if t_started is None and time.monotonic() - t_launch > connect_timeout_s + 30.0:
                 raise GraphError(
@@ -674,8 +673,7 @@ def run_ros_graph(
                         hurry=sigs,
                     )
                 )
-            if bar is not None:
-                bar.close()
+            bar.close()
         if sigs.count and failure is None:
             raise KeyboardInterrupt
     if failure is not None:
@@ -743,7 +741,7 @@ def run_ros_graph(
 
 
 def _saturation(diagnostics: Mapping[str, dict]) -> dict:
-    """The controllers' final counters, as :func:`dualarm_bringup.engine.saturation_info`
+    """The controllers' final counters, as :func:`dualarm_engine.inprocess.saturation_info`
     gives them."""
     m = diagnostics.get(MANAGER_NODE)
     if m is not None:  # the manager reports them as lists, JOINT_NAMES order

@@ -19,20 +19,20 @@ import time
 from pathlib import Path
 
 from dualarm_msgs_util.names import CONTROLLER_TYPES, PLANT_MODELS
-from dualarm_msgs_util.names import check_namespace
+from dualarm_msgs_util.names import check_namespace, run_name
 from dualarm_msgs_util.params import ParamError, check_files
+from dualarm_msgs_util.progress import Bar
 from dualarm_msgs_util.param_files import default_param_files
 
-from .grip_figures import GRIP_SUFFIX
-from .engine import Components, EngineResult, node_overrides, run_inprocess
-from .metrics import build_metrics, run_metrics, run_metrics_csv, write_metrics
-from .timeseries import write_csv, write_events
+from dualarm_engine.inprocess import Components, EngineResult, node_overrides, run_inprocess
+from dualarm_engine.metrics import build_metrics, run_metrics, run_metrics_csv, write_metrics
+from dualarm_engine.timeseries import write_csv, write_events
 
 
 def graph_schemas() -> dict:
     """Node name -> full parameter schema of every node of the graph (what params files may
     set)."""
-    from .schemas import graph_schemas as _gs
+    from dualarm_engine.schemas import graph_schemas as _gs
 
     return _gs()
 
@@ -247,27 +247,6 @@ def grip_variants(mode: str, plant: str) -> list[bool]:
     return {"off": [False], "on": [True], "both": [False, True]}[mode]
 
 
-def _progress_bar(desc: str, t_end: float, enabled: bool):
-    if not enabled:
-        return None, None
-    from tqdm import tqdm
-
-    bar = tqdm(
-        total=round(t_end, 6),
-        desc=desc,
-        unit="s(sim)",
-        leave=False,
-        mininterval=0.5,
-        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s sim "
-        "[{elapsed}<{remaining}]",
-    )
-
-    def update(t: float):
-        bar.update(round(min(t, t_end), 6) - bar.n)
-
-    return bar, update
-
-
 def run_one(
     engine: str, files, plant: str, controller: str, out_dir: Path, args, grip: bool = False
 ) -> EngineResult:
@@ -276,13 +255,12 @@ def run_one(
         overrides.setdefault("plant", {})["real_time_factor"] = float(args.real_time_factor)
     if engine == "inprocess":
         comp = Components.from_files(files, overrides, grip=grip)
-        name = controller + (GRIP_SUFFIX if grip else "")
-        bar, update = _progress_bar(f"{plant}/{name}", comp.task.t_end, not args.no_progress)
+        name = run_name(controller, grip)
+        bar = Bar(comp.task.t_end, f"{plant}/{name}", enabled=not args.no_progress)
         try:
-            return run_inprocess(comp, progress=update)
+            return run_inprocess(comp, progress=bar.update_to)
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
     from .orchestrator import run_ros_graph
 
     return run_ros_graph(
@@ -298,7 +276,7 @@ def run_one(
         progress=not args.no_progress,
         namespace=args.namespace,
         load_series=False,  # the collector streamed it to the run directory: metrics from the file
-        run_name=controller + (GRIP_SUFFIX if grip else ""),
+        run_name=run_name(controller, grip),
         controllers=args.controllers or "per_joint",
     )
 
@@ -416,7 +394,7 @@ def _run(args, files, plant_files, plants, controllers, comps, out: Path) -> int
         pdir = out / plant if len(plants) > 1 else out
         runs = {}
         for c, grip in [(c, g) for c in controllers for g in grip_variants(args.grip, plant)]:
-            name = c + (GRIP_SUFFIX if grip else "")
+            name = run_name(c, grip)
             try:
                 res = run_one(args.engine, plant_files[plant], plant, c, pdir, args, grip=grip)
             except KeyboardInterrupt:
@@ -460,7 +438,7 @@ def _run(args, files, plant_files, plants, controllers, comps, out: Path) -> int
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not args.no_report:
         try:
-            from .report import build_report
+            from dualarm_reporting.report import build_report
 
             report = build_report(out)
             print(f"report: {report}")
@@ -474,7 +452,7 @@ def hardware_main(args, files, controllers, task, out: Path) -> int:
     """``--engine hardware``: one run per controller against the running robot (docs/hardware.md);
     ``metrics.json``, the time series from the bag, ``report_hardware.md``."""
     from .hardware import hardware_metrics, run_hardware_graph
-    from .hardware_report import write_hardware_report
+    from dualarm_reporting.hardware_report import write_hardware_report
 
     runs = {}
     ov = {"/**": {"t_end_s": float(args.t_end)}} if args.t_end is not None else {}

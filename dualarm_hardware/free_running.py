@@ -216,7 +216,7 @@ def one_update_delay_run(
     torque over [t_i, t_i+1] is the controllers' answer to s_(i - delay) (brakes before the first
     answer, as the stand-in). Returns q, q_ref (N+1, 4) and u (N, 4). ``delay`` 0 is the lockstep
     loop."""
-    from dualarm_sim.plant import make_plant
+    from dualarm_sim.plants import make_plant
     from dualarm_trajectory.reference import TrajectoryGenerator
 
     from dualarm_fuzzy_control.controller import FuzzyJointController

@@ -100,7 +100,7 @@ def main(argv=None) -> int:
     from dualarm_msgs_util.robot import RobotParams, TaskParams
     from dualarm_msgs_util.runtime import make_executor
     from dualarm_sim.params import PlantParams
-    from dualarm_sim.plant import make_plant
+    from dualarm_sim.plants import make_plant
     from dualarm_trajectory.params import TrajectoryParams
     from dualarm_trajectory.reference import TrajectoryGenerator
 

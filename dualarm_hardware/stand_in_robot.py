@@ -93,7 +93,7 @@ def main(argv=None) -> int:
     from dualarm_msgs_util.robot import RobotParams, TaskParams
     from dualarm_msgs_util.timing import stamp_ns, step_time
     from dualarm_sim.params import PlantParams
-    from dualarm_sim.plant import make_plant
+    from dualarm_sim.plants import make_plant
 
     files = args.params_file
     robot = RobotParams.from_files(files, node="plant")

@@ -4,7 +4,7 @@
 F2, Fs1y, Fs2y, friction margin) and the load reference into :data:`MARKERS_PER_FRAME`
 :class:`Marker` values, plain data in the vocabulary of ``visualization_msgs/Marker``. The plant
 node converts them with ``dualarm_msgs_util.conversions.marker_array_msg`` and publishes them on
-``visualization/markers``; the report's animation (``dualarm_bringup.animation``) draws the same
+``visualization/markers``; the report's animation (``dualarm_reporting.animation``) draws the same
 markers with matplotlib, so a bag in Foxglove and ``animation.gif`` show one geometry.
 
 Frame :data:`FRAME_ID` (``world``): x, y the plane of the robot (origin midway between the bases,

@@ -10,6 +10,13 @@ CONTROLLER_TYPES = ("pi_pd", "pd")
 PLANT_MODELS = ("paper", "closed_chain", "mujoco")
 #: Sim timing of the plant node: lockstep (deterministic) or realtime (wall-clock timer).
 TIMING_MODES = ("lockstep", "realtime")
+#: Suffix of the run name of a run with grip-force control (``dualarm-run --grip``).
+GRIP_SUFFIX = "_grip"
+
+
+def run_name(controller: str, grip: bool = False) -> str:
+    """The name of a run in a run directory: the controller type, ``_grip`` with grip control."""
+    return controller + (GRIP_SUFFIX if grip else "")
 
 
 def joint_index(joint: str) -> int:

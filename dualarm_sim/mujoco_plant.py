@@ -24,7 +24,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_model.kinematics import fk
 
 from .params import PlantParams
-from .plant import INF, Event, Interaction, Plant, PlantState, _tau4
+from .plant import INF, Event, Interaction, Plant, PlantState, total_torque
 
 JOINTS = ("arm1_joint1", "arm1_joint2", "arm2_joint1", "arm2_joint2")
 TIP_GEOMS = ("arm1_tip", "arm2_tip")
@@ -325,7 +325,7 @@ class MujocoPlant(Plant):
         """Advance one control period dt with ``tau_c + tau_d`` (4,) N m held (ZOH) over
         ``dt / mujoco_timestep_s`` physics steps; checks slip and drop at the current state
         first."""
-        tau = _tau4(tau_c, tau_d)
+        tau = total_torque(tau_c, tau_d)
         events: list[Event] = []
         self._interaction(tau)
         cs = self._contacts

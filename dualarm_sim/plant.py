@@ -1,6 +1,6 @@
 """The plant: both arms and the load, integrated over one control period at a time. No rclpy.
 
-One interface for every interaction model (``make_plant``):
+One interface for every interaction model (``dualarm_sim.plants.make_plant`` picks one):
 
 * free phase (before the grasp, and after a release): two independent arms, Eqs. 3-6 with F = 0;
   the load rests at ``task.load_initial`` (or stays where it was let go);
@@ -92,7 +92,8 @@ class Event:
     detail: dict = field(default_factory=dict)
 
 
-def _tau4(tau_c, tau_d) -> tuple[float, float, float, float]:
+def total_torque(tau_c, tau_d) -> tuple[float, float, float, float]:
+    """The torque of each joint (N m): the controllers' plus the disturbance's, as floats."""
     c, d = tau_c, tau_d
     return (
         float(c[0]) + float(d[0]),
@@ -110,6 +111,8 @@ class Plant:
     """
 
     model = "free"
+    #: The compiled core (``kernels.py``) runs this model's grasped phase.
+    compiled = False
 
     def __init__(self, robot: RobotParams, task: TaskParams, params: PlantParams):
         if params.substeps < 1:
@@ -124,7 +127,7 @@ class Plant:
         self.k_grasp = int(math.ceil(task.t_grasp / task.dt - 1e-9))
         self._half_mg = 0.5 * robot.load_mass * robot.g
         self.reset()
-        if self.model in ("paper", "closed_chain"):  # the models the compiled core runs
+        if self.compiled:
             self._load_kernels()
 
     def _load_kernels(self) -> None:
@@ -226,7 +229,7 @@ class Plant:
         """Contact forces at the current state under control torque ``tau_c`` and disturbance
         ``tau_d``
         (4,) N m. Does not change the state."""
-        tau = _tau4(tau_c, tau_d)
+        tau = total_torque(tau_c, tau_d)
         return self._interaction(tau)
 
     def _interaction(self, tau) -> Interaction:
@@ -268,7 +271,7 @@ class Plant:
         the
         step that reaches t_grasp. Returns the events of this step.
         """
-        tau = _tau4(tau_c, tau_d)
+        tau = total_torque(tau_c, tau_d)
         events: list[Event] = []
         if self._grasped:
             self._check_grasp(tau, events)
@@ -347,6 +350,7 @@ class PaperPlant(Plant):
     separate."""
 
     model = "paper"
+    compiled = True
 
     def __init__(self, robot: RobotParams, task: TaskParams, params: PlantParams):
         self.reference = LoadReference(task)
@@ -405,6 +409,7 @@ class ClosedChainPlant(Plant):
     IK."""
 
     model = "closed_chain"
+    compiled = True
 
     def reset(self) -> PlantState:
         self._p = None  # (px, py, vx, vy) while grasped
@@ -532,17 +537,3 @@ class ClosedChainPlant(Plant):
                 "energy_loss_J": float(ke_before - ke_after),
             },
         )
-
-
-def make_plant(robot: RobotParams, task: TaskParams, params: PlantParams) -> Plant:
-    """The plant of ``params.model``: "paper" -> PaperPlant, "closed_chain" -> ClosedChainPlant,
-    "mujoco" -> :class:`dualarm_sim.mujoco_plant.MujocoPlant` (imports mujoco)."""
-    if params.model == "paper":
-        return PaperPlant(robot, task, params)
-    if params.model == "closed_chain":
-        return ClosedChainPlant(robot, task, params)
-    if params.model == "mujoco":
-        from .mujoco_plant import MujocoPlant
-
-        return MujocoPlant(robot, task, params)
-    raise ValueError(f"plant model {params.model!r}: must be one of paper, closed_chain, mujoco")

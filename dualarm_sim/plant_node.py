@@ -80,7 +80,7 @@ from dualarm_msgs_util.timing import stamp_ns, step_time
 from dualarm_model.scene import FRAME_ID, SceneBuilder, marker_every
 
 from .params import PLANT_NODE_SCHEMA, PlantParams
-from .plant import make_plant
+from .plants import make_plant
 from .sensing import TIP_FRAMES, TipWrenchSensor
 
 #: Names of the sources the plant waits for in lockstep: the four joints and the disturbance.

@@ -50,7 +50,7 @@ OUR_PROGRAMS = (
     "dualarm-run",
     "dualarm_bringup.collector",
     "dualarm_bringup.composed",
-    "dualarm_bringup.record_node",
+    "dualarm_recording.record_node",
     "dualarm_sim.plant_node",
     "dualarm_sim.disturbance_node",
     "dualarm_trajectory.trajectory_node",
@@ -248,7 +248,7 @@ PROCESS_MODULES = {
 def pytest_sessionstart(session):
     """The compiled core's machine code on disk before any test: node processes that a test starts
     in parallel then load it instead of each compiling it (a minute each on a busy machine)."""
-    from dualarm_bringup.engine import warm_up
+    from dualarm_engine.inprocess import warm_up
 
     warm_up()
 

@@ -8,7 +8,8 @@ import dataclasses
 import numpy as np
 
 from dualarm_sim.params import PlantParams
-from dualarm_sim.plant import PlantState, make_plant
+from dualarm_sim.plant import PlantState
+from dualarm_sim.plants import make_plant
 
 
 def held_plant(robot, task, load_pos=(0.3, 0.8), load_vel=(0.0, 0.0)):

@@ -14,5 +14,9 @@ PACKAGES = (
     "dualarm_trajectory",
     "dualarm_fuzzy_control",
     "dualarm_hardware",
+    "dualarm_engine",
+    "dualarm_recording",
+    "dualarm_reporting",
+    "dualarm_studies",
     "dualarm_bringup",
 )

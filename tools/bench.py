@@ -48,8 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-from dualarm_bringup.timeseries import joint_columns
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+from dualarm_engine.timeseries import joint_columns
 from dualarm_msgs_util.names import JOINT_NAMES, PLANT_MODELS
 from dualarm_msgs_util.param_files import default_param_files, params_dir
 
@@ -92,7 +92,7 @@ def plant_cost(
     """Wall time (us) per control step of ``model``'s plant, ``interaction`` + ``step``, replaying
     the torques of an in-process run of the paper scenario (optionally with another
     ``grip_safety_factor``). Best and mean over ``repeat`` replays."""
-    from dualarm_sim.plant import make_plant
+    from dualarm_sim.plants import make_plant
 
     ov = node_overrides(model, controller)
     if grip_safety_factor is not None:

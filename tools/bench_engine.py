@@ -41,11 +41,15 @@ SWEEP_TARGET_S = 120.0
 _CHILD = r"""
 import json, sys, time
 import numpy as np
-import dualarm_bringup
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+try:
+    import dualarm_engine as pkg
+    from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+except ImportError:  # the baseline commit's layout
+    import dualarm_bringup as pkg
+    from dualarm_bringup.engine import Components, node_overrides, run_inprocess
 from dualarm_msgs_util.param_files import default_param_files
 out, repeat, cases = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3])
-res = {"module": dualarm_bringup.__file__, "walls": {}, "totals": {}}
+res = {"module": pkg.__file__, "walls": {}, "totals": {}}
 arrays = {}
 for plant, ctl in cases:
     walls, totals = [], []
@@ -113,7 +117,7 @@ axes:
 
 
 def bench_sweep(n_runs: int, workers: int) -> dict:
-    from dualarm_bringup.sweep.cli import main as sweep_main
+    from dualarm_studies.sweep.cli import main as sweep_main
 
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "spec.yaml"

@@ -20,14 +20,14 @@ import sys
 
 import numpy as np
 
-from dualarm_bringup.engine import (
+from dualarm_engine.inprocess import (
     Components,
     add_cli_overrides,
     node_overrides,
     run_inprocess,
     stepwise,
 )
-from dualarm_bringup.metrics import run_metrics
+from dualarm_engine.metrics import run_metrics
 from dualarm_msgs_util.param_files import default_param_files
 
 KAPPAS = (0.0, 0.3, 0.6, 0.8, 0.9, 1.0)

@@ -5,7 +5,7 @@ applies each command N updates late, for ``paper_1khz`` and ``paper_1khz_robot``
                                 [--plants paper closed_chain] [--controller pi_pd]
                                 [--no-disturbances] [--out results/delay_study]
 
-Each run is the scenario's full task in process (``dualarm_bringup.engine.run_delayed``, the
+Each run is the scenario's full task in process (``dualarm_engine.inprocess.run_delayed``, the
 cores of the engine in ``dualarm_hardware.free_running.delayed_loop``; delay 0 is the lockstep
 engine's run, bit for bit), noise and elastic element on unless ``--no-disturbances``. Per run:
 the max abs(e) over the joints in the approach (t < t_grasp) and the transport, the largest
@@ -23,8 +23,8 @@ import sys
 import time
 from pathlib import Path
 
-from dualarm_bringup.engine import Components, node_overrides, run_delayed
-from dualarm_bringup.margins import (
+from dualarm_engine.inprocess import Components, node_overrides, run_delayed
+from dualarm_studies.margins import (
     delay_margin,
     delayed_loop_matrix,
     gain_margin,
@@ -32,7 +32,7 @@ from dualarm_bringup.margins import (
     linear_gains,
     spectral_radius,
 )
-from dualarm_bringup.metrics import run_metrics
+from dualarm_engine.metrics import run_metrics
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
 

@@ -19,7 +19,7 @@ import numpy as np
 from dualarm_model.kinematics import ik, jacobian
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_sim.params import PlantParams
-from dualarm_sim.plant import make_plant
+from dualarm_sim.plants import make_plant
 
 MUJOCO_DEFAULT_CONTACT = {
     "mujoco_solref": (0.02, 1.0),

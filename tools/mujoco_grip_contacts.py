@@ -27,7 +27,7 @@ import sys
 
 import numpy as np
 
-from dualarm_bringup.engine import Components, add_cli_overrides, node_overrides, stepwise
+from dualarm_engine.inprocess import Components, add_cli_overrides, node_overrides, stepwise
 
 from dualarm_msgs_util.param_files import default_param_files
 

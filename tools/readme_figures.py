@@ -42,7 +42,7 @@ def copy_figures(run_dir: str | Path, dest: str | Path) -> list[Path]:
 
 
 def _inprocess(ov: dict, grip: bool):
-    from dualarm_bringup.engine import Components, run_inprocess
+    from dualarm_engine.inprocess import Components, run_inprocess
     from dualarm_msgs_util.param_files import default_param_files
 
     plant = ov.get("plant", {}).get("model")  # its grasp file too, as dualarm-run reads it
@@ -55,7 +55,7 @@ def _inprocess_animation(
 ) -> Path:
     """``dest/<name>``: the animation of an in-process PI+PD run of the default scenario with
     node overrides ``ov`` (or of ``run``, (components, result), already made)."""
-    from dualarm_bringup.animation import write_animation
+    from dualarm_reporting.animation import write_animation
 
     comp, res = _inprocess(ov, grip) if run is None else run
     return write_animation(
@@ -73,7 +73,7 @@ def _inprocess_animation(
 def release_animation(dest: str | Path) -> Path:
     """``dest/closed_chain_release_animation.gif``: the closed-chain model, PI+PD, with the plant
     letting the load go at the first slip (``slip_policy: release``), in-process."""
-    from dualarm_bringup.engine import node_overrides
+    from dualarm_engine.inprocess import node_overrides
 
     ov = node_overrides("closed_chain", "pi_pd", None)
     ov.setdefault("plant", {})["slip_policy"] = "release"
@@ -85,9 +85,9 @@ def grip_figures(run_dir: str | Path, dest: str | Path, plant: str) -> list[Path
     """``dest/<plant>_grip_animation.gif`` and ``dest/<plant>_fig_grip_control.png``: ``plant``,
     PI+PD, with grip-force control, in-process (the default scenario, as the rest of the README's
     figures), the figure against the run without it (``RUN_DIR/<plant>/timeseries_pi_pd.csv``)."""
-    from dualarm_bringup.engine import node_overrides
-    from dualarm_bringup.grip_figures import save_grip_figure
-    from dualarm_bringup.timeseries import read_csv
+    from dualarm_engine.inprocess import node_overrides
+    from dualarm_reporting.grip_figures import save_grip_figure
+    from dualarm_engine.timeseries import read_csv
 
     ov = node_overrides(plant, "pi_pd", None, grip=True)
     comp, res = _inprocess(ov, True)

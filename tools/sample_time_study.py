@@ -20,8 +20,8 @@ from dualarm_msgs_util.names import CONTROLLER_TYPES
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.params import WILDCARD
 
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-from dualarm_bringup.metrics import run_metrics
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+from dualarm_engine.metrics import run_metrics
 
 DEFAULT_DTS = (0.001, 0.0005, 0.00025, 0.000125)
 #: The study's plant models (issue 9: the paper's and the closed chain; mujoco is studied apart).

@@ -385,9 +385,9 @@ def test_imports_point_down_only():
         "dualarm_fuzzy_control/fuzzy.py",
         "dualarm_hardware/effort_bridge.py",
         "dualarm_hardware/stamp_relay.py",
-        "dualarm_bringup/engine.py",
-        "dualarm_bringup/bag.py",
-        "dualarm_bringup/metrics.py",
+        "dualarm_engine/inprocess.py",
+        "dualarm_recording/bag.py",
+        "dualarm_engine/metrics.py",
         "dualarm_bringup/orchestrator.py",
     ):
         files = [ROOT / rel] if rel.endswith(".py") else sorted((ROOT / rel).rglob("*.py"))

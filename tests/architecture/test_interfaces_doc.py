@@ -7,7 +7,7 @@
 * the labelled layouts are listed with the labels of ``layouts.py``, in order;
 * every parameter of every node in ``graph_schemas()`` is in that node's section with the schema's
   type, default, range and description (the markdown tables are parsed, not compared as text);
-* the documented command ``python -m dualarm_bringup.schemas --markdown`` prints exactly the
+* the documented command ``python -m dualarm_engine.schemas --markdown`` prints exactly the
   tables that are in the doc;
 * the rejection reasons and exit codes in the doc are those of the code.
 """
@@ -26,8 +26,8 @@ import yaml
 from dualarm_msgs_util import layouts, names
 from dualarm_msgs_util.names import JOINT_NAMES
 from layout import PACKAGES
-from dualarm_bringup import schemas as schemas_mod
-from dualarm_bringup.schemas import (
+from dualarm_engine import schemas as schemas_mod
+from dualarm_engine.schemas import (
     graph_schemas,
     markdown_blocks,
     markdown_tables,
@@ -353,7 +353,7 @@ def test_publishers_and_subscribers_are_documented():
 def test_recorder_topics_are_documented():
     """dualarm-record subscribes to every topic of the graph with the publishers' reliability and
     durability."""
-    from dualarm_bringup import bag as record_node
+    from dualarm_recording import bag as record_node
 
     rows = by_topic(table_with(doc_text(), TOPIC_HEADER))
     doc = doc_qos()
@@ -517,11 +517,11 @@ def test_doc_tables_equal_the_generated_ones():
     gen = markdown_blocks()
     assert list(blocks) == list(gen), (
         "blocks differ or are out of order; run "
-        "python -m dualarm_bringup.schemas --update docs/interfaces.md"
+        "python -m dualarm_engine.schemas --update docs/interfaces.md"
     )
     for k in gen:
         assert blocks[k] == gen[k], (
-            f"block {k} is out of date; run python -m dualarm_bringup.schemas "
+            f"block {k} is out of date; run python -m dualarm_engine.schemas "
             "--update docs/interfaces.md"
         )
     assert update_markdown(doc_text()) == doc_text()
@@ -530,9 +530,9 @@ def test_doc_tables_equal_the_generated_ones():
 def test_regenerate_command_prints_the_doc_tables():
     """The command the doc names prints exactly the doc's blocks."""
     text = doc_text()
-    assert "python -m dualarm_bringup.schemas --markdown" in text
+    assert "python -m dualarm_engine.schemas --markdown" in text
     out = subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.schemas", "--markdown"],
+        [sys.executable, "-m", "dualarm_engine.schemas", "--markdown"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -551,7 +551,7 @@ def test_check_and_update_commands(tmp_path):
     begin = f"<!-- BEGIN GENERATED parameters: {first} -->"
     stale.write_text(text.replace(begin, begin + "\n| stale |", 1))
     run = lambda *a: subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.schemas", *a],
+        [sys.executable, "-m", "dualarm_engine.schemas", *a],
         cwd=ROOT,  # noqa: E731
         capture_output=True,
         text=True,

@@ -20,7 +20,7 @@ def documented() -> dict[str, dict[str, list[str]]]:
     section = text.split("## Public API", 1)[1].split("\n## ", 1)[0]
     out: dict[str, dict[str, list[str]]] = {}
     for line in section.splitlines():
-        m = re.match(r"\| `(\w+)` \| `(\w+)` \| (.*) \|$", line)
+        m = re.match(r"\| `(\w+)` \| `([\w.]+)` \| (.*) \|$", line)
         if m:
             out.setdefault(m[1], {})[m[2]] = re.findall(r"`(\w+)`", m[3])
     return out

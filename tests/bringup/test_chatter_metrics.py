@@ -16,7 +16,7 @@ import pytest
 
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.robot import TaskParams
-from dualarm_bringup.metrics import chatter_metrics, limit_cycle_criterion
+from dualarm_engine.metrics import chatter_metrics, limit_cycle_criterion
 
 BIN = Path(sys.executable).parent
 

@@ -21,7 +21,7 @@ from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
 from dualarm_msgs_util.timing import stamp_ns, step_time
-from dualarm_bringup.engine import node_overrides
+from dualarm_engine.inprocess import node_overrides
 from dualarm_bringup.orchestrator import run_overrides
 
 T_END_S = 0.005  # 6 rows at dt = 1 ms

@@ -13,16 +13,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from dualarm_bringup import tune_rate
-from dualarm_bringup.engine import Components, _build, node_overrides, run_delayed, run_inprocess
-from dualarm_bringup.margins import (
+from dualarm_studies import tune_rate
+from dualarm_engine.inprocess import Components, _build, node_overrides, run_delayed, run_inprocess
+from dualarm_studies.margins import (
     delay_margin,
     delayed_loop_matrix,
     linear_gains,
     spectral_radius,
 )
-from dualarm_bringup.metrics import run_metrics
-from dualarm_bringup.schemas import graph_schemas
+from dualarm_engine.metrics import run_metrics
+from dualarm_engine.schemas import graph_schemas
 from dualarm_fuzzy_control.params import ControllerParams
 from dualarm_hardware.free_running import delayed_loop
 from dualarm_msgs_util.names import CONTROLLER_NODES
@@ -133,7 +133,7 @@ def test_delay_zero_is_todays_tuning_and_the_cli_writes_the_same_search(tmp_path
         assert md[k] == m[k], k
     out = tmp_path / "t"
     r = subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.tune_rate", "--dt", "0.001", "--sf-de", "0.2"]
+        [sys.executable, "-m", "dualarm_studies.tune_rate", "--dt", "0.001", "--sf-de", "0.2"]
         + ["--sf-u", "3000", "--sf-du", "40", "--delay-updates", "0", "--out", str(out)],
         capture_output=True,
         text=True,
@@ -172,7 +172,7 @@ def test_the_search_with_a_delay_rejects_what_limit_cycles_there():
 )
 def test_cli_rejects_a_negative_delay(tmp_path, args, needle):
     r = subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.tune_rate", "--dt", "0.001", *args]
+        [sys.executable, "-m", "dualarm_studies.tune_rate", "--dt", "0.001", *args]
         + ["--out", str(tmp_path / "t")],
         capture_output=True,
         text=True,
@@ -256,7 +256,7 @@ def test_the_margins_loop_matrix_is_the_recursion_with_z_to_the_minus_n(delay):
 def test_margins_cli_with_a_delay():
     def run(*args):
         r = subprocess.run(
-            [sys.executable, "-m", "dualarm_bringup.margins", *args],
+            [sys.executable, "-m", "dualarm_studies.margins", *args],
             capture_output=True,
             text=True,
             timeout=60,

@@ -331,7 +331,7 @@ def _paused_collector_run(tmp_path, ros_domain, window: int | None, **kw):
     SIGSTOPped for 3 s once sim time runs; ``window``: the plant's collector_window_steps (None:
     what dualarm-run sets)."""
     from dualarm_msgs_util.param_files import default_param_files
-    from dualarm_bringup.engine import node_overrides
+    from dualarm_engine.inprocess import node_overrides
     from dualarm_bringup.orchestrator import run_ros_graph
 
     paused = {}
@@ -374,7 +374,7 @@ def test_a_collector_that_falls_behind_holds_the_plant_and_nothing_is_lost(
     (collector_window_steps) instead of running on past the data topics' 1000-sample history,
     and the run ends bit-identical to the in-process engine. (Without the window the collector
     lost a step's messages and the run failed: the next test.)"""
-    from dualarm_bringup.timeseries import read_csv
+    from dualarm_engine.timeseries import read_csv
 
     res = _paused_collector_run(tmp_path, ros_domain, None)
     ref = read_csv(_inprocess_csv_path(tmp_path, "pd", "2.0"))
@@ -456,9 +456,9 @@ def test_two_graphs_that_meet_on_a_domain_fail_naming_the_foreign_node_or_stay_e
     therefore ends with a failure naming the foreign node, or exit 0 with results bit-identical to
     the in-process engine; never a wrong exit 0. At least one of them fails: they met."""
     from dualarm_msgs_util.param_files import default_param_files
-    from dualarm_bringup.engine import node_overrides
+    from dualarm_engine.inprocess import node_overrides
     from dualarm_bringup.orchestrator import GraphError, run_ros_graph
-    from dualarm_bringup.timeseries import read_csv
+    from dualarm_engine.timeseries import read_csv
 
     a = Run(
         procs,

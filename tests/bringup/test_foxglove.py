@@ -11,8 +11,8 @@ import sys
 
 from rosbags.typesys import Stores, get_typestore
 
-from dualarm_bringup.bag import graph_topics
-from dualarm_bringup.foxglove import layout, layout_text
+from dualarm_recording.bag import graph_topics
+from dualarm_recording.foxglove import layout, layout_text
 from layout import ROOT
 
 DOC = ROOT / "docs" / "foxglove" / "dualarm.json"
@@ -37,7 +37,7 @@ def message_paths(doc: dict) -> list[str]:
 def test_the_committed_layout_is_the_generated_one():
     assert DOC.read_text() == layout_text()
     run = lambda *a: subprocess.run(  # noqa: E731
-        [sys.executable, "-m", "dualarm_bringup.foxglove", *a], capture_output=True, text=True
+        [sys.executable, "-m", "dualarm_recording.foxglove", *a], capture_output=True, text=True
     )
     assert run("--check", str(DOC)).returncode == 0
 
@@ -46,7 +46,7 @@ def test_check_refuses_a_stale_layout(tmp_path):
     stale = tmp_path / "dualarm.json"
     stale.write_text(DOC.read_text().replace('"speed": 0.2', '"speed": 1.0'))
     r = subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.foxglove", "--check", str(stale)],
+        [sys.executable, "-m", "dualarm_recording.foxglove", "--check", str(stale)],
         capture_output=True,
         text=True,
     )

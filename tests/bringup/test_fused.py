@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualarm_bringup.engine import (
+from dualarm_engine.inprocess import (
     Components,
     fused_supported,
     node_overrides,

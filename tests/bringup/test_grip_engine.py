@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-from dualarm_bringup.metrics import run_metrics
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+from dualarm_engine.metrics import run_metrics
 from dualarm_bringup.run import grip_variants
-from dualarm_bringup.timeseries import GRIP_COLUMNS, read_csv, write_csv
+from dualarm_engine.timeseries import GRIP_COLUMNS, read_csv, write_csv
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files, grasp_param_file
 
@@ -119,7 +119,7 @@ def test_grip_outside_lockstep_is_refused_before_anything_starts(tmp_path, extra
 
 def test_grip_figure_and_report(held, tmp_path):
     """The report of a run with a grip run draws the grip figure (squeeze, shear, margin)."""
-    from dualarm_bringup.grip_figures import GRIP_FIGURE, grip_runs, save_grip_figure
+    from dualarm_reporting.grip_figures import GRIP_FIGURE, grip_runs, save_grip_figure
 
     comp, res, _ = held
     runs = {"pi_pd_grip": res.series, "pd": res.series}
@@ -168,7 +168,7 @@ def test_mujoco_grip_run_meets_every_criterion_of_the_grip_issue():
 
 
 def test_study_tool_overrides_are_parsed_as_yaml_and_bad_ones_named():
-    from dualarm_bringup.engine import add_cli_overrides
+    from dualarm_engine.inprocess import add_cli_overrides
 
     ov = add_cli_overrides(
         {"plant": {"model": "mujoco"}},

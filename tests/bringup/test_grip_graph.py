@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-from dualarm_bringup.timeseries import GRIP_COLUMNS
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+from dualarm_engine.timeseries import GRIP_COLUMNS
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
 

@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
 from dualarm_bringup.orchestrator import run_ros_graph
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
@@ -55,7 +55,7 @@ def test_lockstep_separate_processes_with_the_manager_equal_the_engine_and_are_r
     assert plain(res.events) == plain(ref.events) and any(e["kind"] == "slip" for e in ref.events)
     assert res.info["ros"]["bag_lost_messages"] == {}
     assert res.info["ros"]["rejected_messages"] == {}
-    from dualarm_bringup.bag import bag_counts
+    from dualarm_recording.bag import bag_counts
 
     counts = bag_counts(tmp_path / "bag" / "pi_pd")
     n = len(ref.series["t_s"])

@@ -15,8 +15,8 @@ import pytest
 from dualarm_fuzzy_control.controller import FuzzyJointController
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.params import WILDCARD
-from dualarm_bringup.engine import Components
-from dualarm_bringup.margins import joint_margins, linear_gains, rate_loop_pole, surface_slopes
+from dualarm_engine.inprocess import Components
+from dualarm_studies.margins import joint_margins, linear_gains, rate_loop_pole, surface_slopes
 
 BIN = Path(sys.executable).parent
 

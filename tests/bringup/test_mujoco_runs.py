@@ -14,8 +14,8 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess  # noqa: E402
-from dualarm_bringup.metrics import run_metrics  # noqa: E402
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess  # noqa: E402
+from dualarm_engine.metrics import run_metrics  # noqa: E402
 from dualarm_msgs_util.param_files import default_param_files  # noqa: E402
 
 FILES = default_param_files("paper")
@@ -85,8 +85,8 @@ def test_composed_mujoco_run_equals_the_inprocess_engine_and_records_the_tip_wre
     from rosbags.typesys import Stores, get_typestore
 
     from dualarm_bringup.orchestrator import run_ros_graph
-    from dualarm_bringup.timeseries import joint_columns
-    from dualarm_sim.plant import make_plant
+    from dualarm_engine.timeseries import joint_columns
+    from dualarm_sim.plants import make_plant
 
     from test_ros_graph import assert_series_equal
 
@@ -154,7 +154,7 @@ def test_load_drop_and_grasp_held_in_the_metrics():
     task = comp.task.__class__(**{**comp.task.__dict__, "t_end": 4.0})
     t = np.arange(4001) * 0.001
     z = np.where(t > 2.5, -0.5 * 3.0 * (t - 2.5) ** 2, -1e-5)
-    from dualarm_bringup.timeseries import COLUMNS
+    from dualarm_engine.timeseries import COLUMNS
 
     series = {c: np.zeros_like(t) for c in COLUMNS}
     series["t_s"], series["load_z_m"] = t, z

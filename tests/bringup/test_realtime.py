@@ -19,8 +19,8 @@ import pytest
 
 from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
-from dualarm_bringup.engine import node_overrides
-from dualarm_bringup.metrics import run_metrics
+from dualarm_engine.inprocess import node_overrides
+from dualarm_engine.metrics import run_metrics
 from dualarm_msgs_util.robot import TaskParams
 from dualarm_bringup.orchestrator import run_ros_graph
 

@@ -3,7 +3,7 @@
 The publisher side runs in a separate process (this file run as a script: ``python test_record.py
 publish ...``) and publishes, for each step k, one message on every topic of the graph with values
 that are closed-form functions of k. The recorder runs as the real console entry point
-(``python -m dualarm_bringup.record_node``). The bag is read back with two readers that share no
+(``python -m dualarm_recording.record_node``). The bag is read back with two readers that share no
 code with the writer: the ``mcap`` package (raw records) and ``rosbags.highlevel.AnyReader``
 (deserialized messages).
 """
@@ -69,7 +69,7 @@ def publisher_main(argv) -> int:
     from std_msgs.msg import Empty, Float64MultiArray, String
     from visualization_msgs.msg import Marker, MarkerArray
 
-    from dualarm_bringup.bag import graph_topics
+    from dualarm_recording.bag import graph_topics
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=100)
@@ -190,7 +190,7 @@ PY = sys.executable
 
 def start_recorder(procs, env, bag: Path, *extra: str) -> subprocess.Popen:
     p = subprocess.Popen(
-        [PY, "-m", "dualarm_bringup.record_node", "--out", str(bag), *extra],
+        [PY, "-m", "dualarm_recording.record_node", "--out", str(bag), *extra],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -342,7 +342,7 @@ def _metadata_topic_counts(bag: Path) -> dict:
 @pytest.mark.ros
 def test_round_trip_sim_time(tmp_path, ros_env, procs):
     """Every message sent arrives in the bag with its values; log times are sim times."""
-    from dualarm_bringup.bag import graph_topics
+    from dualarm_recording.bag import graph_topics
 
     bag = tmp_path / "bag"
     steps = 300
@@ -437,7 +437,7 @@ def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path,
     50) cannot hold for it. The bag says so: per reliable topic, recorded + lost = sent exactly,
     and
     the steps absent from the bag are as many as it reports lost."""
-    from dualarm_bringup.bag import bag_lost
+    from dualarm_recording.bag import bag_lost
 
     bag = tmp_path / "bag"
     rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1")
@@ -489,7 +489,7 @@ def test_sigkill_keeps_last_checkpoint(tmp_path, ros_env, procs):
     rec = start_recorder(procs, ros_env, bag2, "--checkpoint-period-s", "0.2")
     pub = start_publisher(procs, ros_env, "--steps", "200", "--hang")
     sent = wait_sent(pub)
-    from dualarm_bringup.bag import wait_for_counts
+    from dualarm_recording.bag import wait_for_counts
 
     want = {t: c for t, c in sent.items() if t != "/clock"}
     got = wait_for_counts(
@@ -513,7 +513,7 @@ def test_cli_errors(tmp_path):
         [
             PY,
             "-m",
-            "dualarm_bringup.record_node",
+            "dualarm_recording.record_node",
             "--out",
             str(tmp_path / "b"),
             "--topics",
@@ -527,7 +527,7 @@ def test_cli_errors(tmp_path):
     assert r.returncode == 2 and "/nope" in r.stderr and not (tmp_path / "b").exists()
     (tmp_path / "exists").mkdir()
     r = subprocess.run(
-        [PY, "-m", "dualarm_bringup.record_node", "--out", str(tmp_path / "exists")],
+        [PY, "-m", "dualarm_recording.record_node", "--out", str(tmp_path / "exists")],
         env=env,
         capture_output=True,
         text=True,
@@ -541,7 +541,7 @@ def test_cli_errors(tmp_path):
 
 _KILL_SCRIPT = r"""
 import os, signal, sys
-from dualarm_bringup.bag import BagWriter, select_topics
+from dualarm_recording.bag import BagWriter, select_topics
 from rosbags.typesys import Stores, get_typestore
 ts = get_typestore(Stores.ROS2_JAZZY)
 S = ts.types["std_msgs/msg/String"]
@@ -577,7 +577,7 @@ def test_writer_killed_after_checkpoint(tmp_path, n_ckpt, n_after):
 
 
 def test_select_topics():
-    from dualarm_bringup.bag import graph_topics, select_topics
+    from dualarm_recording.bag import graph_topics, select_topics
 
     allt = graph_topics()
     assert len(allt) == 24 and len({t.name for t in allt}) == 24

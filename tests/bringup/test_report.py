@@ -25,7 +25,7 @@ import pytest
 from dualarm_msgs_util import layouts
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from dualarm_bringup.timeseries import COLUMNS, write_csv, write_events
+from dualarm_engine.timeseries import COLUMNS, write_csv, write_events
 
 DT = 0.01
 T_END = 4.0
@@ -175,7 +175,7 @@ def write_bag(path: Path, s: dict, events: list[dict], lost: dict | None = None)
     never received ({topic: n})."""
     from rosbags.typesys import Stores, get_typestore
 
-    from dualarm_bringup.bag import BagWriter, graph_topics
+    from dualarm_recording.bag import BagWriter, graph_topics
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
@@ -423,7 +423,7 @@ def check_animation(d: Path, report: Path):
 def test_closed_form_metrics_agree_with_metrics_module():
     """The closed-form metrics are what the project's metrics code computes from the same series
     (so a report that computes metrics from a bag must show the closed-form values)."""
-    from dualarm_bringup.metrics import compare_metrics, run_metrics
+    from dualarm_engine.metrics import compare_metrics, run_metrics
 
     task = TaskParams.default()
     import dataclasses
@@ -437,7 +437,7 @@ def test_closed_form_metrics_agree_with_metrics_module():
 
 
 def test_report_both_controllers(tmp_path):
-    from dualarm_bringup.report import main
+    from dualarm_reporting.report import main
 
     d = tmp_path / "run"
     doc = make_run(d)
@@ -454,7 +454,7 @@ def test_report_both_controllers(tmp_path):
 def test_report_one_controller_and_parent(tmp_path):
     """A run with only PI+PD, inside a parent that also has a paper-model run: both reports, and a
     parent report.md whose links resolve."""
-    from dualarm_bringup.report import build_report
+    from dualarm_reporting.report import build_report
 
     doc_cc = make_run(tmp_path / "closed_chain", controllers=("pi_pd",))
     doc_p = make_run(tmp_path / "paper", model="paper")
@@ -473,7 +473,8 @@ def test_report_one_controller_and_parent(tmp_path):
 def test_report_from_bags_only(tmp_path):
     """No CSV, no metrics.json: the series are decoded from the bags (equal to the CSV columns),
     the metrics computed from them equal the closed form, and the table shows them."""
-    from dualarm_bringup.report import build_report, series_from_bag
+    from dualarm_recording.reader import series_from_bag
+    from dualarm_reporting.report import build_report
 
     d = tmp_path / "run"
     doc = make_run(d, csv=False, metrics=False, bag=True)
@@ -496,8 +497,8 @@ def test_report_from_bags_only(tmp_path):
 
 
 def test_report_says_per_bag_whether_the_recorder_missed_messages(tmp_path):
-    from dualarm_bringup.bag import bag_lost
-    from dualarm_bringup.report import build_report
+    from dualarm_recording.bag import bag_lost
+    from dualarm_reporting.report import build_report
 
     d = tmp_path / "run"
     make_run(d, bag=True, lost={"pd": {"/joint_states": 7, "/plant/interaction": 2}})
@@ -521,7 +522,7 @@ def test_report_says_per_bag_whether_the_recorder_missed_messages(tmp_path):
 
 def test_report_cli_errors(tmp_path):
     r = subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.report", str(tmp_path)],
+        [sys.executable, "-m", "dualarm_reporting.report", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -529,7 +530,7 @@ def test_report_cli_errors(tmp_path):
     assert r.returncode == 2 and str(tmp_path) in r.stderr and "nothing to report" not in r.stdout
     (tmp_path / "metrics.json").write_text(json.dumps({"runs": {}}))
     r = subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.report", str(tmp_path)],
+        [sys.executable, "-m", "dualarm_reporting.report", str(tmp_path)],
         capture_output=True,
         text=True,
         timeout=60,
@@ -538,7 +539,7 @@ def test_report_cli_errors(tmp_path):
 
 
 def test_report_without_animation(tmp_path):
-    from dualarm_bringup.report import main
+    from dualarm_reporting.report import main
 
     d = tmp_path / "run"
     make_run(d, controllers=("pd",))
@@ -548,7 +549,7 @@ def test_report_without_animation(tmp_path):
 
 
 def _ffmpeg():
-    from dualarm_bringup.animation import find_ffmpeg
+    from dualarm_reporting.animation import find_ffmpeg
 
     return find_ffmpeg()
 
@@ -557,7 +558,7 @@ def _ffmpeg():
 def test_animation_mp4_where_ffmpeg_exists(tmp_path):
     """With ffmpeg the same frames also go into animation.mp4: an ISO media file whose H.264
     stream ffmpeg itself reads back as 101 frames of 800 x 400 at 25 frames/s."""
-    from dualarm_bringup.report import load_run, write_run_animation
+    from dualarm_reporting.report import load_run, write_run_animation
 
     d = tmp_path / "run"
     make_run(d, controllers=("pi_pd",))

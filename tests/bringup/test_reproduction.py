@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from dualarm_msgs_util.param_files import default_param_files
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-from dualarm_bringup.metrics import run_metrics
-from dualarm_bringup.timeseries import joint_columns
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+from dualarm_engine.metrics import run_metrics
+from dualarm_engine.timeseries import joint_columns
 
 #: Every claim below is asserted in each of these scenarios.
 SCENARIOS = ("paper", "paper_1khz")

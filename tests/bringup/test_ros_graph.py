@@ -25,9 +25,9 @@ import numpy as np
 import pytest
 
 from dualarm_msgs_util.param_files import default_param_files
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-from dualarm_bringup.metrics import build_metrics, compare_metrics, run_metrics
-from dualarm_bringup.timeseries import COLUMNS, read_csv
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+from dualarm_engine.metrics import build_metrics, compare_metrics, run_metrics
+from dualarm_engine.timeseries import COLUMNS, read_csv
 
 BIN = Path(sys.executable).parent
 # The 1 kHz scenario: the same step count as before the default went to 0.5 ms (issue 9), so the
@@ -273,7 +273,7 @@ def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path
     # what it holds is what the recorder got: no sequence gap on any topic. (Counts across topics
     # are not compared: the graph is stopped at once after a failure, and the tail a lagging
     # recorder had not received yet goes with the publishers.)
-    from dualarm_bringup.bag import bag_lost
+    from dualarm_recording.bag import bag_lost
 
     assert bag_lost(bag) == {}
     # every stamped topic from step 0 on, without a hole (a state may come twice: a resend)
@@ -392,7 +392,7 @@ def test_a_recorded_run_bag_holds_every_step_with_the_time_series_values(tmp_pat
 
     from dualarm_msgs_util.names import JOINT_NAMES
     from dualarm_bringup.orchestrator import recorded_counts, run_ros_graph
-    from dualarm_bringup.bag import bag_lost
+    from dualarm_recording.bag import bag_lost
 
     res = run_ros_graph(
         FILES,
@@ -445,9 +445,9 @@ def test_a_namespaced_run_equals_the_inprocess_engine_and_its_bag_holds_namespac
     /diagnostics, global by ROS convention); the report reads it back."""
     from mcap.reader import make_reader
 
-    from dualarm_bringup.bag import graph_topics
+    from dualarm_recording.bag import graph_topics
     from dualarm_bringup.orchestrator import run_ros_graph
-    from dualarm_bringup.report import series_from_bag
+    from dualarm_recording.reader import series_from_bag
 
     ov = node_overrides("closed_chain", "pi_pd", 0.25)
     comp = Components.from_files(FILES, ov)

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pytest
 
-from dualarm_bringup.timeseries import read_csv
+from dualarm_engine.timeseries import read_csv
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.robot import TaskParams
-from dualarm_bringup.sweep.results import ResultsStore, columns
-from dualarm_bringup.sweep.runner import METRIC_COLUMNS, flat_metrics
-from dualarm_bringup.sweep.cli import main
+from dualarm_studies.sweep.results import ResultsStore, columns
+from dualarm_studies.sweep.runner import METRIC_COLUMNS, flat_metrics
+from dualarm_studies.sweep.cli import main
 
 VENV_BIN = Path(sys.executable).parent
 T_END = 2.2  # past the grasp (2 s): friction margins, slips and the elastic element's onset exist

@@ -11,13 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from dualarm_bringup.schemas import graph_schemas
-from dualarm_bringup.sweep.cli import main
-from dualarm_bringup.sweep.optimize import objective_value, parse_objective
-from dualarm_bringup.sweep.results import ResultsStore, columns
-from dualarm_bringup.sweep.runner import flat_metrics
-from dualarm_bringup.sweep.spec import SpecError
-from dualarm_bringup.timeseries import read_csv
+from dualarm_engine.schemas import graph_schemas
+from dualarm_studies.sweep.cli import main
+from dualarm_studies.sweep.optimize import objective_value, parse_objective
+from dualarm_studies.sweep.results import ResultsStore, columns
+from dualarm_studies.sweep.runner import flat_metrics
+from dualarm_studies.sweep.spec import SpecError
+from dualarm_engine.timeseries import read_csv
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.params import check_files
 from dualarm_msgs_util.robot import TaskParams

@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from dualarm_msgs_util.params import check_files, read_params_file, resolve_node_params
-from dualarm_bringup.sweep.spec import design, load_spec, params_yaml, run_params_doc
-from dualarm_bringup.sweep.cli import main
+from dualarm_studies.sweep.spec import design, load_spec, params_yaml, run_params_doc
+from dualarm_studies.sweep.cli import main
 
 GOOD = """
 base: {scenario: paper, plant: closed_chain, controller: pi_pd}
@@ -171,7 +171,7 @@ def test_run_params_file_gives_each_node_the_values(tmp_path):
             ),
         )
     )
-    from dualarm_bringup.schemas import graph_schemas
+    from dualarm_engine.schemas import graph_schemas
 
     values = design(spec)[3]
     f = tmp_path / "run.yaml"
@@ -199,9 +199,10 @@ def test_a_grip_run_is_exactly_dualarm_run_with_grip_on(tmp_path):
     import subprocess
     import sys
 
-    from dualarm_bringup.sweep.cli import make_payload, rerun_command
-    from dualarm_bringup.sweep.runner import METRIC_COLUMNS, flat_metrics, run_payload
-    from dualarm_bringup.timeseries import read_csv
+    from dualarm_studies.sweep.cli import rerun_command
+    from dualarm_studies.sweep.payload import make_payload
+    from dualarm_studies.sweep.runner import METRIC_COLUMNS, flat_metrics, run_payload
+    from dualarm_engine.timeseries import read_csv
     from dualarm_msgs_util.param_files import default_param_files, grasp_param_file
     from dualarm_msgs_util.robot import TaskParams
 

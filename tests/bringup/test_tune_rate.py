@@ -14,8 +14,8 @@ from dualarm_msgs_util.names import CONTROLLER_NODES
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.params import check_files, read_params_file
 from dualarm_msgs_util.robot import TaskParams
-from dualarm_bringup import tune_rate
-from dualarm_bringup.schemas import graph_schemas
+from dualarm_studies import tune_rate
+from dualarm_engine.schemas import graph_schemas
 
 BIN = Path(sys.executable).parent
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_bringup.engine import Components, run_inprocess
+from dualarm_engine.inprocess import Components, run_inprocess
 from dualarm_hardware.controller_manager import (
     ControllerManager,
     ManagerSetup,
@@ -21,7 +21,7 @@ from dualarm_msgs_util.param_files import default_param_files, params_dir
 from dualarm_msgs_util.params import ParamError
 from dualarm_msgs_util.timing import stamp_ns
 from dualarm_sim.disturbances import DisturbanceGenerator
-from dualarm_sim.plant import make_plant
+from dualarm_sim.plants import make_plant
 
 T_END = 1.0
 FILES = default_param_files("paper_1khz", "paper")

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
 from dualarm_hardware.free_running import (
     FreeRunningRobot,
     command_ages,
@@ -18,7 +18,7 @@ from dualarm_hardware.free_running import (
 )
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
-from dualarm_sim.plant import make_plant
+from dualarm_sim.plants import make_plant
 
 T_END = 0.2
 

@@ -281,7 +281,7 @@ def _wait_connected(
 def _engine_run():
     """The swap's scenario in process, disturbances off (the hardware setup starts no disturbance
     node)."""
-    from dualarm_bringup.engine import Components, node_overrides, run_inprocess
+    from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
 
     ov = node_overrides(t_end=T_END)
     ov["disturbance"] = {"noise_enabled": False, "elastic_enabled": False}

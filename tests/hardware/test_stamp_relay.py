@@ -192,7 +192,7 @@ def test_parameters_schema_and_files(tmp_path):
     )
     assert v["period_tolerance_s"] > 0
     from dualarm_msgs_util.param_files import default_param_files
-    from dualarm_bringup.schemas import graph_schemas
+    from dualarm_engine.schemas import graph_schemas
 
     check_files(default_param_files("paper") + [ROOT / "params/hardware.yaml"], graph_schemas())
     assert {s.name for s in graph_schemas()[RELAY_NODE]} >= {

@@ -97,7 +97,7 @@ def stop_node(p: subprocess.Popen, timeout: float = 10.0) -> tuple[int, str]:
 @pytest.fixture(scope="module")
 def comp():
     """The core components of the paper scenario (the nodes' values come from the same files)."""
-    from dualarm_bringup.engine import Components
+    from dualarm_engine.inprocess import Components
 
     return Components.from_files(default_param_files("paper_1khz"))
 
@@ -353,7 +353,7 @@ def test_plant_node_publishes_t0_on_the_trigger_and_steps_on_the_answers(ros_env
     """Lockstep: after /plant/start it publishes /clock and /joint_states at t = 0 (the initial
     posture at rest), waits; the four commands and the disturbance stamped 0 give row 0's
     interaction and the state at t = dt, both exactly the core plant's."""
-    from dualarm_sim.plant import make_plant
+    from dualarm_sim.plants import make_plant
 
     cmd_topics = [f"/fuzzy/{j}/command" for j in JOINT_NAMES]
     probe = Probe(

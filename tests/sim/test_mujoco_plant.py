@@ -21,7 +21,8 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams  # noqa: E402
 from dualarm_sim.dynamics import bias, mass_matrix  # noqa: E402
 from dualarm_sim.mujoco_plant import MujocoPlant, build_mjcf  # noqa: E402
 from dualarm_sim.params import PlantParams  # noqa: E402
-from dualarm_sim.plant import PlantState, make_plant  # noqa: E402
+from dualarm_sim.plant import PlantState  # noqa: E402
+from dualarm_sim.plants import make_plant  # noqa: E402
 from dualarm_sim.sensing import TipWrenchSensor, sensor_to_world  # noqa: E402
 from dualarm_model.kinematics import fk, ik, jacobian  # noqa: E402
 

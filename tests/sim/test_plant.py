@@ -18,7 +18,8 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.param_files import params_dir
 from dualarm_sim.dynamics import bias, damping, forward_dynamics, kinetic_energy, mass_matrix
 from dualarm_sim.params import PLANT_SCHEMA, PlantParams
-from dualarm_sim.plant import ClosedChainPlant, Event, PaperPlant, PlantState, make_plant
+from dualarm_sim.plant import ClosedChainPlant, Event, PaperPlant, PlantState
+from dualarm_sim.plants import make_plant
 from dualarm_model.kinematics import fk, ik, jacobian, jacobian_dot
 from dualarm_model.load_reference import LoadReference
 

@@ -31,7 +31,7 @@ METRIC_COLUMNS = (
     "final_F1_N",
     "final_F2_N",  # contact normal forces at t_end
     "max_abs_torque_N_m",  # max over joints and time of |u|
-    # chatter (dualarm_bringup.metrics.chatter_metrics, flattened over the joints):
+    # chatter (dualarm_engine.metrics.chatter_metrics, flattened over the joints):
     "max_torque_step_N_m",  # max of max_abs_torque_step_Nm: max |u(k+1) - u(k)|
     "max_torque_step_checked_N_m",  # max of max_abs_torque_step_checked_Nm
     "torque_tv_N_m_per_s",  # sum of torque_total_variation_Nm_per_s
@@ -39,7 +39,7 @@ METRIC_COLUMNS = (
     "limit_cycle",  # the limit-cycle flag
     "max_grasp_mismatch_m",
     "load_drop_m",  # the load's sag below its first grasped height (mujoco; 0 in planar models)
-    # grip-force control (base.grip on; empty otherwise), dualarm_bringup.metrics.grip_metrics:
+    # grip-force control (base.grip on; empty otherwise), dualarm_engine.metrics.grip_metrics:
     "squeeze_rel_rms_error",  # RMS of (squeeze - F_des) / F_des from t_grasp + 0.3 s
     "shear_rms_N",  # RMS of the internal shear from t_grasp + 0.3 s
     "max_abs_grip_torque_N_m",
@@ -48,8 +48,8 @@ METRIC_COLUMNS = (
 
 def flat_metrics(series: Mapping[str, np.ndarray], events, task) -> dict[str, Any]:
     """The metric columns of one run from its time series and events (run_metrics, flattened)."""
-    from dualarm_bringup.metrics import run_metrics
-    from dualarm_bringup.timeseries import joint_columns
+    from dualarm_engine.metrics import run_metrics
+    from dualarm_engine.timeseries import joint_columns
 
     m = run_metrics(series, events, task)
     e = np.column_stack([series[c] for c in joint_columns("e")])
@@ -95,8 +95,8 @@ def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
     """
     from dualarm_msgs_util.params import check_files
     from dualarm_msgs_util.param_files import default_param_files
-    from dualarm_bringup.engine import Components, node_overrides, run_inprocess
-    from dualarm_bringup.schemas import graph_schemas
+    from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+    from dualarm_engine.schemas import graph_schemas
 
     row: dict[str, Any] = {"run_id": payload["run_id"], **payload["values"]}
     t0, c0 = time.perf_counter(), time.process_time()

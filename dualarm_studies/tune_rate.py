@@ -54,8 +54,8 @@ from dualarm_msgs_util.params import (
 )
 from dualarm_msgs_util.robot import TASK_SCHEMA
 
-from .engine import Components, run_delayed, run_inprocess
-from .metrics import LIMIT_CYCLE_MAX_STEP_N_M, run_metrics
+from dualarm_engine.inprocess import Components, run_delayed, run_inprocess
+from dualarm_engine.metrics import LIMIT_CYCLE_MAX_STEP_N_M, run_metrics
 
 #: The order a candidate's runs are made in: the run most likely to fail first.
 RUN_ORDER = (
@@ -310,7 +310,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     a = parse_args(argv)
-    from .run import graph_schemas
+    from dualarm_engine.schemas import graph_schemas
 
     files = default_param_files(a.scenario) + list(a.params)
     try:

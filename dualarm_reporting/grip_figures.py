@@ -17,12 +17,11 @@ import numpy as np
 from dualarm_fuzzy_control.grip_control import required_squeeze
 from dualarm_fuzzy_control.params import GripParams
 from dualarm_model.load_reference import LoadReference
+from dualarm_msgs_util.names import GRIP_SUFFIX
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
 from .figures import plt
 
-#: Suffix of the run name of a run with grip-force control (``dualarm-run --grip``).
-GRIP_SUFFIX = "_grip"
 #: Figure name and caption (``figures/<name>.png``).
 GRIP_FIGURE = "fig_grip_control"
 GRIP_CAPTION = (

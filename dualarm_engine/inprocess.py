@@ -23,7 +23,7 @@ from dualarm_msgs_util.robot import RobotParams, TaskParams, TASK_SCHEMA
 from dualarm_msgs_util.timing import step_time
 from dualarm_sim.disturbances import DisturbanceGenerator, DisturbanceParams
 from dualarm_sim.params import PlantParams
-from dualarm_sim.plant import make_plant
+from dualarm_sim.plants import make_plant
 from dualarm_trajectory.params import TrajectoryParams
 from dualarm_trajectory.reference import TrajectoryGenerator
 

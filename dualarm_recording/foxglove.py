@@ -1,8 +1,8 @@
 """The Foxglove layout of a dualarm bag (``docs/foxglove/dualarm.json``), from the code's names.
 
-    python -m dualarm_bringup.foxglove --write docs/foxglove/dualarm.json   # (re)write it
-    python -m dualarm_bringup.foxglove --check docs/foxglove/dualarm.json   # exit 1 when stale
-    python -m dualarm_bringup.foxglove --namespace /cell1 --write my.json   # a namespaced graph
+    python -m dualarm_recording.foxglove --write docs/foxglove/dualarm.json   # (re)write it
+    python -m dualarm_recording.foxglove --check docs/foxglove/dualarm.json   # exit 1 when stale
+    python -m dualarm_recording.foxglove --namespace /cell1 --write my.json   # a namespaced graph
 
 Panels: a 3D panel on ``visualization/markers`` (frame ``world``, seen from above), plots of the
 joint errors e = q_ref - q (``fuzzy/<joint>/terms`` field ``e_rad``), the control torques
@@ -152,7 +152,7 @@ def layout_text(namespace: str = "/") -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m dualarm_bringup.foxglove", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m dualarm_recording.foxglove", description=__doc__)
     p.add_argument("--namespace", default="/", help="the graph's ROS namespace (default /)")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--write", type=Path, metavar="FILE", help="write the layout to FILE")
@@ -165,7 +165,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(a.write)
         return 0
     if not a.check.is_file() or a.check.read_text() != text:
-        print(f"{a.check}: out of date; run python -m dualarm_bringup.foxglove --write {a.check}")
+        print(
+            f"{a.check}: out of date; run python -m dualarm_recording.foxglove --write {a.check}"
+        )
         return 1
     return 0
 

@@ -126,7 +126,7 @@ def load_spec(path: str | Path, schemas: Mapping | None = None, optimize: bool =
     Raises SpecError naming the file, key and value."""
     path = Path(path)
     if schemas is None:
-        from dualarm_bringup.schemas import graph_schemas
+        from dualarm_engine.schemas import graph_schemas
 
         schemas = graph_schemas()
     try:

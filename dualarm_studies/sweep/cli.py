@@ -21,47 +21,14 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
+
+from dualarm_msgs_util.progress import Bar
 
 from .results import ResultsStore, columns
+from .payload import payloads
 from .runner import run_payload
-from .spec import Spec, SpecError, design, load_spec, params_yaml, run_id, run_params_doc
-
-
-def _shipped_inputs(spec: Spec):
-    scenario: Any = spec.scenario
-    if Path(scenario).suffix in (".yaml", ".yml"):
-        scenario = (Path(scenario).name, Path(scenario).read_text())
-    return scenario, [(p.name, p.read_text()) for p in spec.params]
-
-
-def make_payload(spec: Spec, rid: str, values: dict[str, Any], shipped=None) -> dict[str, Any]:
-    """run_payload's input for run ``rid`` with axis ``values``."""
-    scenario, extra = shipped or _shipped_inputs(spec)
-    text = params_yaml(
-        run_params_doc(spec, values),
-        header=f"dualarm-sweep {spec.path.name}, run {rid}: base.overrides and the axis values",
-    )
-    return {
-        "run_id": rid,
-        "values": values,
-        "params_text": text,
-        "scenario": scenario,
-        "extra_files": extra,
-        "plant": spec.plant,
-        "controller": spec.controller,
-        "t_end": spec.t_end,
-        "grip": spec.grip,
-    }
-
-
-def payloads(spec: Spec) -> list[dict[str, Any]]:
-    """One payload per run of the design, in run-id order."""
-    rows = design(spec)
-    shipped = _shipped_inputs(spec)
-    return [
-        make_payload(spec, run_id(i, len(rows)), values, shipped) for i, values in enumerate(rows)
-    ]
+from .spec import Spec, SpecError, load_spec
 
 
 def spec_fingerprint(spec: Spec, pl: Sequence[dict]) -> str:
@@ -162,36 +129,6 @@ def make_client(scheduler: str | None, workers: int | None):
     return Client(cluster), cluster
 
 
-class _Progress:
-    def __init__(self, total: int, done: int, enabled: bool, desc: str = "sweep"):
-        self.failures = 0
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(
-                total=total,
-                initial=done,
-                desc=desc,
-                unit="run",
-                mininterval=0.5,
-                smoothing=0.05,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} runs "
-                "[{elapsed}<{remaining}, {rate_fmt}]{postfix}",
-            )
-            self.bar.set_postfix_str("failures 0")
-
-    def update(self, failed: bool) -> None:
-        self.failures += bool(failed)
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix_str(f"failures {self.failures}", refresh=False)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
 def run_sweep(spec: Spec, out: Path, client, progress: bool = True) -> list[dict]:
     """Run every unfinished run of ``spec`` on ``client``; rows go to DIR/results.csv as they
     finish. Returns the final rows (sorted by run id)."""
@@ -202,7 +139,7 @@ def run_sweep(spec: Spec, out: Path, client, progress: bool = True) -> list[dict
     store = ResultsStore(out / "results.csv", columns([a.key for a in spec.axes]), _kinds(spec))
     done = store.finished()
     todo = [p for p in pl if p["run_id"] not in done]
-    bar = _Progress(len(pl), len(pl) - len(todo), progress)
+    bar = Bar(len(pl), "sweep", runs=True, enabled=progress, initial=len(pl) - len(todo))
     fp = spec_fingerprint(spec, pl)
     futures = client.map(
         run_payload, todo, key=[f"dualarm-run-{fp}-{p['run_id']}" for p in todo], pure=False
@@ -221,7 +158,7 @@ def run_sweep(spec: Spec, out: Path, client, progress: bool = True) -> list[dict
                     "error": f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500],
                 }
             store.append(row)
-            bar.update(row["status"] != "ok")
+            bar.advance(row["status"] != "ok")
             fut.release()
     except BaseException:
         client.cancel(futures)

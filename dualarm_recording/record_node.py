@@ -1,7 +1,7 @@
 """``dualarm-record``: record the topics of the dualarm graph into a rosbag2 bag in MCAP storage.
 
 The recorder node takes every message of the graph's topics with its message info and writes its
-raw CDR bytes, unchanged, into a :class:`dualarm_bringup.bag.BagWriter` (the rclpy-free core:
+raw CDR bytes, unchanged, into a :class:`dualarm_recording.bag.BagWriter` (the rclpy-free core:
 format, crash safety and the lost-message count are described there).
 """
 

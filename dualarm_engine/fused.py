@@ -42,7 +42,7 @@ from dualarm_trajectory.kernels import O_DQ, O_FF, O_N, O_Q, traj_sample
 P_MODEL, P_SUB, P_H, P_TOL, P_REL, P_KG = range(6)
 #: Plant flags: grasped, released, engaged, holding.
 F_GR, F_REL, F_ENG, F_HOLD = range(4)
-#: Columns of a row (dualarm_bringup.timeseries.COLUMNS).
+#: Columns of a row (dualarm_engine.timeseries.COLUMNS).
 NCOL = 68
 EXIT_DONE, EXIT_ENGAGE, EXIT_EVENTS, EXIT_WORKSPACE, EXIT_CHUNK = 0, 1, 2, 3, 4
 EV_SLIP, EV_SLIP_END, EV_RELEASE = 1.0, 2.0, 3.0

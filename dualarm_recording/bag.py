@@ -24,7 +24,7 @@ is counted per topic from the gaps in the publication sequence numbers, logged, 
 and stored in ``metadata.yaml`` under ``custom_data["dualarm.lost_messages"]`` (JSON).
 
 This module imports without rclpy (the orchestrator and the report use it); the node that feeds
-a :class:`BagWriter` is :class:`dualarm_bringup.record_node.Recorder`.
+a :class:`BagWriter` is :class:`dualarm_recording.record_node.Recorder`.
 """
 
 from __future__ import annotations

@@ -336,8 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     a = p.parse_args(argv)
     from dualarm_trajectory.reference import TrajectoryGenerator
 
-    from .engine import Components, node_overrides
-    from .schemas import graph_schemas
+    from dualarm_engine.inprocess import Components, node_overrides
+    from dualarm_engine.schemas import graph_schemas
 
     files = default_param_files(a.scenario) + list(a.params)
     try:

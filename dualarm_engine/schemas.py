@@ -48,7 +48,7 @@ def graph_schemas() -> dict:
 
 # --- Markdown parameter tables of docs/interfaces.md
 # -------------------------------------------------
-# ``python -m dualarm_bringup.schemas --markdown`` prints them; ``--update docs/interfaces.md``
+# ``python -m dualarm_engine.schemas --markdown`` prints them; ``--update docs/interfaces.md``
 # rewrites the generated blocks of the doc in place; tests/architecture/test_interfaces_doc.py
 # keeps them equal.
 
@@ -168,7 +168,7 @@ def main(argv=None) -> int:
     from pathlib import Path
 
     p = argparse.ArgumentParser(
-        prog="python -m dualarm_bringup.schemas",
+        prog="python -m dualarm_engine.schemas",
         description="Parameter tables of docs/interfaces.md, from graph_schemas().",
     )
     g = p.add_mutually_exclusive_group(required=True)
@@ -200,7 +200,7 @@ def main(argv=None) -> int:
         if new != text:
             print(
                 f"{path}: parameter tables are out of date; run "
-                f"python -m dualarm_bringup.schemas --update {path}",
+                f"python -m dualarm_engine.schemas --update {path}",
                 file=sys.stderr,
             )
             return 1

@@ -19,7 +19,10 @@ import re
 from pathlib import Path
 from typing import Any, Sequence
 
+from dualarm_msgs_util.progress import Bar
+
 from .results import BOOL_COLUMNS, ResultsStore, columns
+from .payload import make_payload
 from .runner import METRIC_COLUMNS, run_payload
 from .spec import Spec, SpecError, params_yaml, run_params_doc
 
@@ -99,8 +102,6 @@ def optimize(
     import optuna
     from dask.distributed import as_completed
 
-    from .cli import _Progress, make_payload
-
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     out.mkdir(parents=True, exist_ok=True)
     dists = distributions(spec)
@@ -144,7 +145,7 @@ def optimize(
         )
     n_next = len(done)
     parallel = max(1, sum(client.nthreads().values()))
-    bar = _Progress(trials, min(len(done), trials), progress, desc="optimize")
+    bar = Bar(trials, "optimize", runs=True, enabled=progress, initial=min(len(done), trials))
     running: dict = {}
     ac = as_completed()
 
@@ -179,7 +180,7 @@ def optimize(
                 study.tell(trial, state=optuna.trial.TrialState.FAIL)
             else:
                 study.tell(trial, value)
-            bar.update(value is None)
+            bar.advance(value is None)
             fut.release()
             if n_next < trials:
                 submit()
