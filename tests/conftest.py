@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import itertools
 import os
 import signal
 import subprocess
@@ -67,17 +66,54 @@ OUR_PROGRAMS = (
 
 # ---- domain ids
 # --------------------------------------------------------------------------------------
-#: Domains 1..99 (the orchestrator's default range is 100..199, other test files use 150..200).
+#: Domains 1..99 (the orchestrator's default range is 100..199). Under pytest-xdist the workers
+#: take disjoint stripes (worker w of n: the ids with (id - 1) % n == w), and a lock file per id
+#: (held until the process exits) keeps two sessions on one machine (a developer's and CI's, say)
+#: off each other's ids.
 _DOMAIN_LO, _DOMAIN_N = 1, 99
-_domains = itertools.count()
+_LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp")) / "dualarm-test-domains"
+_held: dict[int, object] = {}  # id -> open lock file, for the life of this process
+_used: list[int] = []  # ids handed out, oldest first
+
+
+def _stripe() -> list[int]:
+    w = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    n = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    i = int(w[2:]) if w[2:].isdigit() else 0
+    ids = [d for d in range(_DOMAIN_LO, _DOMAIN_LO + _DOMAIN_N) if (d - _DOMAIN_LO) % n == i]
+    k = (os.getpid() * 7) % len(ids)  # sessions that share no lock dir still rarely collide
+    return ids[k:] + ids[:k]
+
+
+def _lock(d: int) -> bool:
+    import fcntl
+
+    if d in _held:
+        return True
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    fh = open(_LOCK_DIR / f"{d}.lock", "a")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        return False
+    _held[d] = fh
+    return True
 
 
 def next_domain_id() -> int:
-    """A domain id not used before in this session (for up to 99 tests), offset by the pid."""
-    i = next(_domains)
-    if i >= _DOMAIN_N:
-        raise RuntimeError("more than 99 DDS domains requested in one session")
-    return _DOMAIN_LO + (os.getpid() * 7 + i) % _DOMAIN_N
+    """A domain id of this worker's stripe that no other session holds, new to this process while
+    there are new ones (then the one handed out longest ago: its test has stopped its graph)."""
+    fresh = [d for d in _stripe() if d not in _used]
+    for d in fresh + list(_used):
+        if _lock(d):
+            if d in _used:
+                _used.remove(d)
+            _used.append(d)
+            return d
+    raise RuntimeError(
+        f"every DDS domain id of this worker is held by another session ({_LOCK_DIR})"
+    )
 
 
 @pytest.fixture

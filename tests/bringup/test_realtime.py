@@ -29,17 +29,13 @@ pytestmark = pytest.mark.ros
 RTF = 0.25
 
 
-def _domain(offset: int) -> int:
-    return 201 + (os.getpid() + offset) % 30
-
-
 def _overrides(t_end=None, **plant):
     ov = node_overrides("paper", "pi_pd", t_end)
     ov.setdefault("plant", {}).update({"real_time_factor": RTF, "watchdog_periods": 50, **plant})
     return ov
 
 
-def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path):
+def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path, ros_domain):
     files = default_param_files("paper_1khz")  # realtime at 1 kHz: the hardware rate
     res = run_ros_graph(
         files,
@@ -47,7 +43,7 @@ def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path):
         "pi_pd",
         tmp_path,
         overrides=_overrides(),
-        domain_id=_domain(0),
+        domain_id=ros_domain,
         timing_mode="realtime",
         record=False,
         progress=False,
@@ -72,7 +68,7 @@ def test_realtime_paper_run_completes_with_the_watchdog_quiet(tmp_path):
     assert np.all(np.isfinite(np.column_stack([res.series[f"u_{j}"] for j in JOINT_NAMES])))
 
 
-def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
+def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path, ros_domain):
     """SIGSTOP one controller for 1 s of wall time: its torque is zeroed and reported, then it
     comes back; the other joints' watchdogs stay quiet."""
     files = default_param_files("paper_1khz")  # realtime at 1 kHz: the hardware rate
@@ -94,7 +90,7 @@ def test_watchdog_zeroes_a_silent_controller_and_recovers(tmp_path):
         "pi_pd",
         tmp_path,
         overrides=_overrides(t_end=2.0),
-        domain_id=_domain(1),
+        domain_id=ros_domain,
         timing_mode="realtime",
         record=False,
         progress=False,
