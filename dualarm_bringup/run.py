@@ -282,6 +282,11 @@ def run_one(
 
 
 def summary_lines(doc: dict) -> list[str]:
+    """The run's summary for the terminal: one line per controller, its numbers as report.md
+    shows them (``dualarm_reporting.markdown``: 4 significant digits, a value below what the
+    model resolves as 0, a load that left the grasp as when it dropped)."""
+    from dualarm_reporting.markdown import fmt, load_drop
+
     lines = [
         f"{doc['plant_model']} model ({doc['engine']}), t_end {doc['t_end']:g} s, dt "
         f"{doc['dt']:g} s, "
@@ -289,15 +294,15 @@ def summary_lines(doc: dict) -> list[str]:
     ]
     lines.append(
         f"  {'controller':<10} {'max |e(t_end)| rad':>18} {'F1(t_end) N':>12} {'F2(t_end) N':>12} "
-        f"{'min margin N':>13} {'grasp held':>10} {'slips':>6} {'drop m':>8}"
+        f"{'min margin N':>13} {'grasp held':>10} {'slips':>6}  load drop"
     )
     for c, m in doc["runs"].items():
-        margin = m["min_friction_margin_N"]
         lines.append(
-            f"  {c:<10} {max(m['final_abs_error_rad']):>18.3e} {m['final_forces_N']['F1']:>12.2f} "
-            f"{m['final_forces_N']['F2']:>12.2f} "
-            f"{('%.2f' % margin) if margin is not None else '-':>13} "
-            f"{str(m['grasp_held']):>10} {m['slip_events']:>6} {m.get('load_drop_m', 0.0):>8.3g}"
+            f"  {c:<10} {fmt(max(m['final_abs_error_rad']), 'rad'):>18} "
+            f"{fmt(m['final_forces_N']['F1'], 'N'):>12} "
+            f"{fmt(m['final_forces_N']['F2'], 'N'):>12} "
+            f"{fmt(m['min_friction_margin_N'], 'N'):>13} "
+            f"{fmt(m['grasp_held']):>10} {fmt(m['slip_events']):>6}  {load_drop(m, ' m')}"
         )
     return lines
 

@@ -1,7 +1,10 @@
 """dualarm_reporting: what a reader sees of a run: ``report`` (``dualarm-report``: the run
 directory's report.md), ``figures`` and ``grip_figures`` (the paper's figures and the grip
-figure), ``animation`` (the GIF), ``hardware_report`` and ``markdown`` (the one table helper).
-The only package that imports matplotlib (and only in figures and animation). No rclpy.
+figure), ``animation`` (the GIF), ``hardware_report``, ``sweep_figures`` (a sweep's figures),
+``surface_figures`` (``dualarm-fuzzy-surface``) and ``markdown`` (the one table helper).
+The only package that imports matplotlib (figures, animation, hardware_report, sweep_figures and
+surface_figures; tests/architecture/test_rooms.py); the last four import it on first use. No
+rclpy.
 
 The public API, as docs/architecture.md ("Public API") lists it.
 """

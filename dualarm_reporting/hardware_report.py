@@ -12,6 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping
 
+from .markdown import table
+
 
 def _f(x, scale: float = 1.0, fmt: str = ".3g") -> str:
     return "–" if x is None else format(x * scale, fmt)
@@ -63,65 +65,99 @@ def write_hardware_report(out: Path, doc: Mapping) -> Path:
         r, b = m.get("relay") or {}, m.get("bridge") or {}
         lines += [f"## {c} ({'composed' if m.get('composed') else 'separate processes'})", ""]
         if m.get("max_abs_error_rad"):
+            e = m["max_abs_error_rad"]
+            lines += table(
+                [""] + [f"joint {i + 1}" for i in range(4)],
+                [
+                    ["max |e| approach (rad)"] + [_f(x) for x in e["approach"]],
+                    ["max |e| transport (rad)"] + [_f(x) for x in e["transport"]],
+                    ["|e(t_end)| (rad)"] + [_f(x) for x in m["final_abs_error_rad"]],
+                    ["max |u| (N m)"] + [_f(x) for x in m["max_abs_torque_Nm"]],
+                ],
+            )
             lines += [
-                "| | " + " | ".join(f"joint {i + 1}" for i in range(4)) + " |",
-                "| --- |" + " --- |" * 4,
-                "| max \\|e\\| approach (rad) | "
-                + " | ".join(_f(x) for x in m["max_abs_error_rad"]["approach"])
-                + " |",
-                "| max \\|e\\| transport (rad) | "
-                + " | ".join(_f(x) for x in m["max_abs_error_rad"]["transport"])
-                + " |",
-                "| \\|e(t_end)\\| (rad) | "
-                + " | ".join(_f(x) for x in m["final_abs_error_rad"])
-                + " |",
-                "| max \\|u\\| (N m) | "
-                + " | ".join(_f(x) for x in m["max_abs_torque_Nm"])
-                + " |",
                 "",
                 f"States in the bag: {m['rows']} of {m['steps']}; answered by all four "
                 "controllers: "
                 f"{100 * m['answered_fraction']:.1f} %.",
                 "",
             ]
+        lines += ["Relay (the robot's rate, measured on its stamps):", ""]
+        lines += table(
+            (
+                "accepted",
+                "forwarded",
+                "not forwarded",
+                "period mean / jitter / max (ms)",
+                "outside tolerance",
+                "drift (s)",
+                "vectors per state",
+            ),
+            [
+                (
+                    r.get("accepted"),
+                    r.get("published"),
+                    r.get("not_forwarded"),
+                    f"{_f(r.get('period_mean_s'), 1e3, '.4f')} / "
+                    f"{_f(r.get('period_jitter_s'), 1e3, '.4f')} / "
+                    f"{_f(r.get('period_max_s'), 1e3, '.3f')}",
+                    r.get("periods_outside_tolerance"),
+                    _f(r.get("drift_s"), 1, ".4f"),
+                    _f(r.get("vectors_per_state"), 1, ".3f"),
+                )
+            ],
+        )
         lines += [
-            "Relay (the robot's rate, measured on its stamps):",
-            "",
-            "| accepted | forwarded | not forwarded | period mean / jitter / max (ms) | outside "
-            "tolerance | drift (s) | vectors per state |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
-            f"| {r.get('accepted')} | {r.get('published')} | {r.get('not_forwarded')} | "
-            f"{_f(r.get('period_mean_s'), 1e3, '.4f')} / "
-            f"{_f(r.get('period_jitter_s'), 1e3, '.4f')} / "
-            f"{_f(r.get('period_max_s'), 1e3, '.3f')} | {r.get('periods_outside_tolerance')} | "
-            f"{_f(r.get('drift_s'), 1, '.4f')} | {_f(r.get('vectors_per_state'), 1, '.3f')} |",
             "",
             "Bridge (command latency: the state's arrival at the bridge -> its vector sent):",
             "",
-            "| vectors | complete / filled | dropped (expired, superseded) | latency p50 / p99 / "
-            "max (ms) | lag p99 (steps) | watchdog trips | safe commands |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
-            f"| {b.get('sent')} | {b.get('complete')} / {b.get('filled')} | "
-            f"{b.get('expired_dropped')}, "
-            f"{b.get('superseded')} | {_f(b.get('latency_p50_s'), 1e3, '.3f')} / "
-            f"{_f(b.get('latency_p99_s'), 1e3, '.3f')} / {_f(b.get('latency_max_s'), 1e3, '.3f')} "
-            "| "
-            f"{b.get('lag_p99_steps')} | {b.get('watchdog_trips')} | {b.get('safe_sent')} |",
-            "",
         ]
+        lines += table(
+            (
+                "vectors",
+                "complete / filled",
+                "dropped (expired, superseded)",
+                "latency p50 / p99 / max (ms)",
+                "lag p99 (steps)",
+                "watchdog trips",
+                "safe commands",
+            ),
+            [
+                (
+                    b.get("sent"),
+                    f"{b.get('complete')} / {b.get('filled')}",
+                    f"{b.get('expired_dropped')}, {b.get('superseded')}",
+                    f"{_f(b.get('latency_p50_s'), 1e3, '.3f')} / "
+                    f"{_f(b.get('latency_p99_s'), 1e3, '.3f')} / "
+                    f"{_f(b.get('latency_max_s'), 1e3, '.3f')}",
+                    b.get("lag_p99_steps"),
+                    b.get("watchdog_trips"),
+                    b.get("safe_sent"),
+                )
+            ],
+        )
+        lines.append("")
         ctrl = m.get("controllers") or {}
         if ctrl:
-            lines += [
-                "| controller | answered | states dropped | saturated samples | anti-windup held "
-                "|",
-                "| --- | --- | --- | --- | --- |",
-            ]
-            lines += [
-                f"| {n} | {d.get('answered')} | {d.get('dropped_states')} | "
-                f"{d.get('saturated_samples')} | "
-                f"{d.get('windup_held_samples')} |"
-                for n, d in ctrl.items()
-            ]
+            lines += table(
+                (
+                    "controller",
+                    "answered",
+                    "states dropped",
+                    "saturated samples",
+                    "anti-windup held",
+                ),
+                [
+                    (
+                        n,
+                        d.get("answered"),
+                        d.get("dropped_states"),
+                        d.get("saturated_samples"),
+                        d.get("windup_held_samples"),
+                    )
+                    for n, d in ctrl.items()
+                ],
+            )
             lines.append("")
         fig = latency_figure(
             b.get("latency_histogram") or {},

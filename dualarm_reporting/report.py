@@ -25,7 +25,7 @@ from typing import Mapping, Sequence
 from dualarm_msgs_util.names import CONTROLLER_TYPES, JOINT_NAMES, PLANT_MODELS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 
-from .markdown import fmt
+from .markdown import RESOLUTION, fmt, load_drop, table
 from .animation import FPS, FRAME_PERIOD_S, Animation, write_animation
 from .figures import FIGURES, LABEL, save_all
 from .grip_figures import GRIP_CAPTION, save_grip_figure
@@ -209,12 +209,8 @@ def metrics_table(
     """Markdown table lines: one row per quantity (and joint), one column per controller, and the
     key of each number in ``metrics_file`` (under ``runs.<controller>``)."""
     runs = metrics["runs"]
-    head = (
-        "| quantity | unit | joint | "
-        + " | ".join(LABEL.get(c, c) for c in controllers)
-        + f" | key in `{metrics_file}` |"
-    )
-    lines = [head, "|" + " --- |" * (4 + len(controllers))]
+    header = ["quantity", "unit", "joint"] + [LABEL.get(c, c) for c in controllers]
+    rows = []
     for name, unit, key, per_joint in TABLE_ROWS:
         if not any(
             _get(runs[c], key.split(".")[0]) is not None or key.split(".")[0] in runs[c]
@@ -223,11 +219,26 @@ def metrics_table(
             continue
         for i, j in enumerate(JOINT_NAMES if per_joint else [None]):
             k = f"{key}[{i}]" if per_joint else key
-            cells = [fmt(_get(runs[c], k)) for c in controllers]
-            lines.append(
-                f"| {name} | {unit} | {j or ''} | " + " | ".join(cells) + f" | `runs.<c>.{k}` |"
-            )
-    return lines
+            cells = [_cell(runs[c], k, unit) for c in controllers]
+            rows.append([name, unit, j or ""] + cells + [f"`runs.<c>.{k}`"])
+    return table(header + [f"key in `{metrics_file}`"], rows)
+
+
+def _resolution_text() -> str:
+    """'values below 1e-09 N, ... in magnitude', from :data:`markdown.RESOLUTION`."""
+    by: dict[float, list[str]] = {}
+    for unit, r in RESOLUTION.items():
+        by.setdefault(r, []).append(unit)
+    parts = [f"{r:g} {' / '.join(us)}" for r, us in by.items()]
+    return "magnitudes below " + ", ".join(parts)
+
+
+def _cell(run: Mapping, key: str, unit: str) -> str:
+    """One metric of one run as table text; the load drop of a load that left the grasp as
+    when it did (:func:`dualarm_reporting.markdown.load_drop`)."""
+    if key == "load_drop_m":
+        return load_drop(run)
+    return fmt(_get(run, key), unit)
 
 
 def _events_lines(events: Mapping) -> list[str]:
@@ -349,8 +360,10 @@ def write_run_report(run: RunData, animation: bool = True) -> Path:
     lines += _recording_lines(d, ctrls)
     lines += ["", "## Metrics", ""]
     lines.append(
-        f"Every number is `{run.metrics_file}` rounded to 4 significant digits; the last column "
-        "gives its key (`<c>` = the controller)."
+        f"Every number is `{run.metrics_file}` rounded to 4 significant digits and to what the "
+        f"model resolves ({_resolution_text()} show as 0); a load that left the grasp shows "
+        "when it dropped instead of how far. The last column gives its key (`<c>` = the "
+        "controller)."
     )
     lines.append("")
     lines += metrics_table(m, ctrls, run.metrics_file)
@@ -398,18 +411,35 @@ def write_parent_report(
         "",
         "## Summary",
         "",
-        "| plant model | controller | max abs(e(t_end)) (rad) | F1(t_end) (N) | F2(t_end) (N) | "
-        "min friction margin (N) | grasp held | slip events | load drop (m) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for model, run in runs.items():
-        for c, r in run.metrics["runs"].items():
-            lines.append(
-                f"| {model} | {LABEL.get(c, c)} | {fmt(max(r['final_abs_error_rad']))} | "
-                f"{fmt(r['final_forces_N']['F1'])} | {fmt(r['final_forces_N']['F2'])} | "
-                f"{fmt(r.get('min_friction_margin_N'))} | {fmt(r.get('grasp_held'))} | "
-                f"{fmt(r.get('slip_events'))} | {fmt(r.get('load_drop_m'))} |"
+    lines += table(
+        (
+            "plant model",
+            "controller",
+            "max abs(e(t_end)) (rad)",
+            "F1(t_end) (N)",
+            "F2(t_end) (N)",
+            "min friction margin (N)",
+            "grasp held",
+            "slip events",
+            "load drop",
+        ),
+        [
+            (
+                model,
+                LABEL.get(c, c),
+                fmt(max(r["final_abs_error_rad"]), "rad"),
+                fmt(r["final_forces_N"]["F1"], "N"),
+                fmt(r["final_forces_N"]["F2"], "N"),
+                fmt(r.get("min_friction_margin_N"), "N"),
+                r.get("grasp_held"),
+                r.get("slip_events"),
+                load_drop(r, " m"),
             )
+            for model, run in runs.items()
+            for c, r in run.metrics["runs"].items()
+        ],
+    )
     anims = [(m, r) for m, r in reports.items() if (r.parent / ANIMATION).exists()]
     if anims:
         lines += ["", "## Animations", ""]

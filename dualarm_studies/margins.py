@@ -46,6 +46,7 @@ import numpy as np
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_msgs_util.params import WILDCARD, ParamError, check_files
 from dualarm_sim.dynamics import mass_matrix
+from dualarm_reporting.markdown import table
 
 
 def surface_slopes(fuzzy, half_width: float = 0.01, points: int = 21) -> tuple[float, float]:
@@ -235,10 +236,8 @@ def delay_table(comp, delay: int, trajectory=None) -> list[str]:
         f"The whole linearised loop of each joint (free inertia) with the command applied {delay} "
         f"{upd} late:",
         "",
-        f"| joint | spectral radius, lockstep | spectral radius, {delay} {upd} "
-        f"| gain margin, {delay} {upd} | delay margin (updates) |",
-        "| --- | --- | --- | --- | --- |",
     ]
+    rows = []
     worst = None
     for j, (p, m) in enumerate(zip(params, margins)):
         g = linear_gains(p, (g0.s_e, g0.s_de))
@@ -250,9 +249,17 @@ def delay_table(comp, delay: int, trajectory=None) -> list[str]:
         if worst is None or (gm, -rn) < (worst[2], -worst[1]):
             worst = (m.joint, rn, gm, dm)
         gms = "none (unstable)" if rn >= 1.0 else f"{gm:.2f}"
-        lines.append(
-            f"| {m.joint} | {r0:.4f} | {rn:.4f} | {gms} | {'> 50' if dm is None else dm} |"
-        )
+        rows.append((m.joint, f"{r0:.4f}", f"{rn:.4f}", gms, "> 50" if dm is None else dm))
+    lines += table(
+        (
+            "joint",
+            "spectral radius, lockstep",
+            f"spectral radius, {delay} {upd}",
+            f"gain margin, {delay} {upd}",
+            "delay margin (updates)",
+        ),
+        rows,
+    )
     joint, rn, gm, dm = worst
     dms = "> 50 updates" if dm is None else f"{dm} update" + ("" if dm == 1 else "s")
     lines += [
@@ -281,20 +288,39 @@ def margin_table(comp, trajectory=None) -> list[str]:
         f"dt = {dt * 1e3:g} ms, controller `{params[0].controller_type}`; surface slopes at the "
         f"origin s_e = {g.s_e:.4f}, s_de = {g.s_de:.4f}.",
         "",
-        "| joint | K_P (N m/rad) | K_D (N m s/rad) | K_I (N m/(rad s)) | K_PI (N m/rad) "
-        "| M_jj (kg m²) | 1/(M⁻¹)_jj (kg m²) | K_D dt/M_jj | K_D dt/(1/(M⁻¹)_jj) "
-        "| rate-loop pole |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    rows = []
     for p, m in zip(params, margins):
         gj = linear_gains(p, (g.s_e, g.s_de))
-        lines.append(
-            f"| {m.joint} | {gj.kp_pd_N_m_rad:.0f} | {gj.kd_pd_N_m_s_rad:.0f} "
-            f"| {gj.ki_pi_N_m_rad_s:.3g} | {gj.kp_pi_N_m_rad:.0f} | {m.inertia_held_kg_m2:.3f} "
-            f"| {m.inertia_free_kg_m2:.3f} | {m.kd_dt_over_m_held:.2f} "
-            f"| {m.kd_dt_over_m_free:.2f} "
-            f"| {m.pole_free:+.2f} |"
+        rows.append(
+            (
+                m.joint,
+                f"{gj.kp_pd_N_m_rad:.0f}",
+                f"{gj.kd_pd_N_m_s_rad:.0f}",
+                f"{gj.ki_pi_N_m_rad_s:.3g}",
+                f"{gj.kp_pi_N_m_rad:.0f}",
+                f"{m.inertia_held_kg_m2:.3f}",
+                f"{m.inertia_free_kg_m2:.3f}",
+                f"{m.kd_dt_over_m_held:.2f}",
+                f"{m.kd_dt_over_m_free:.2f}",
+                f"{m.pole_free:+.2f}",
+            )
         )
+    lines += table(
+        (
+            "joint",
+            "K_P (N m/rad)",
+            "K_D (N m s/rad)",
+            "K_I (N m/(rad s))",
+            "K_PI (N m/rad)",
+            "M_jj (kg m²)",
+            "1/(M⁻¹)_jj (kg m²)",
+            "K_D dt/M_jj",
+            "K_D dt/(1/(M⁻¹)_jj)",
+            "rate-loop pole",
+        ),
+        rows,
+    )
     worst = min(margins, key=lambda m: m.pole_free)
     verdict = (
         "unstable: the loop limit-cycles at the sample rate"

@@ -52,6 +52,7 @@ from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
 from dualarm_engine.timeseries import joint_columns
 from dualarm_msgs_util.names import JOINT_NAMES, PLANT_MODELS
 from dualarm_msgs_util.param_files import default_param_files, params_dir
+from dualarm_reporting.markdown import table
 
 TARGETS = {
     "manager_separate_steps_per_s": 1500.0,
@@ -444,22 +445,31 @@ def markdown(doc: dict) -> str:
             f"Lockstep, {ls['steps']} steps of dt = 1 ms ({doc['scenario']}), best of "
             f"{doc['repeat']}:",
             "",
-            "| engine | steps/s | x in-process | x no-compute probe "
-            "| max \\|diff\\| vs in-process |",
-            "| --- | --- | --- | --- | --- |",
         ]
+        rows = []
         for eng in ENGINES:
             r = s[eng]
             over_in = r.get("over_inprocess", 1.0 if eng == "inprocess" else None)
             over_probe = r.get("over_probe")
-            cells = [
-                eng,
-                f"{r['steps_per_s']:.0f}",
-                "-" if over_in is None else f"{over_in:.2f}",
-                "-" if over_probe is None else f"{over_probe:.2f}",
-                f"{r['max_diff']:.1e}" if eng.split()[0] != "probe" else "-",
-            ]
-            L.append("| " + " | ".join(cells) + " |")
+            rows.append(
+                (
+                    eng,
+                    f"{r['steps_per_s']:.0f}",
+                    "-" if over_in is None else f"{over_in:.2f}",
+                    "-" if over_probe is None else f"{over_probe:.2f}",
+                    f"{r['max_diff']:.1e}" if eng.split()[0] != "probe" else "-",
+                )
+            )
+        L += table(
+            (
+                "engine",
+                "steps/s",
+                "x in-process",
+                "x no-compute probe",
+                "max |diff| vs in-process",
+            ),
+            rows,
+        )
         L.append("")
     for rt in doc.get("realtime") or ():
         L += [
@@ -475,11 +485,8 @@ def markdown(doc: dict) -> str:
         L += [
             "Against the free-running stand-in robot (SCHED_FIFO 10), approach (0-2 s):",
             "",
-            "| controller side | fresh commands | age p50 / p99 / max (updates) "
-            "| max \\|e\\| approach (rad) | x one-update-delay ideal | latency p50 / p99 (ms) "
-            "| max \\|u\\| / torque step max, p99 (N m) | load |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
+        rows = []
         for r in hw:
             ideal = doc["ideal"][r["scenario"]]
             sm = r["summary"] or {}
@@ -490,22 +497,35 @@ def markdown(doc: dict) -> str:
                 "-" if b.get(k) is None else f"{b[k] * 1e3:.2f}"
                 for k in ("latency_p50_s", "latency_p99_s")
             )
-            side = r["label"]
             ages = f"{sm.get('age_p50')} / {sm.get('age_p99')} / {sm.get('age_max')}"
-            cells = [
-                side,
-                f"{100 * (sm.get('fresh_fraction') or 0):.1f} %",
-                ages,
-                f"{max(err):.2e}",
-                f"{ratio:.2f}",
-                lat,
-                f"{r['max_abs_torque_N_m']:.0f} / {r['max_torque_step_N_m']:.1f}, "
-                f"{r['p99_torque_step_N_m']:.1f}",
-                str(r["load"]),
-            ]
-            L.append("| " + " | ".join(cells) + " |")
+            rows.append(
+                (
+                    r["label"],
+                    f"{100 * (sm.get('fresh_fraction') or 0):.1f} %",
+                    ages,
+                    f"{max(err):.2e}",
+                    f"{ratio:.2f}",
+                    lat,
+                    f"{r['max_abs_torque_N_m']:.0f} / {r['max_torque_step_N_m']:.1f}, "
+                    f"{r['p99_torque_step_N_m']:.1f}",
+                    str(r["load"]),
+                )
+            )
         for f in doc.get("hardware_failed") or ():
-            L.append(f"| {f['label']} | failed: {f['error'][:200]} | | | | | | {f['load']} |")
+            rows.append((f["label"], f"failed: {f['error'][:200]}", "", "", "", "", "", f["load"]))
+        L += table(
+            (
+                "controller side",
+                "fresh commands",
+                "age p50 / p99 / max (updates)",
+                "max |e| approach (rad)",
+                "x one-update-delay ideal",
+                "latency p50 / p99 (ms)",
+                "max |u| / torque step max, p99 (N m)",
+                "load",
+            ),
+            rows,
+        )
         L.append("")
         for sc, ideal in doc["ideal"].items():
             L += [

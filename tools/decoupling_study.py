@@ -28,6 +28,7 @@ from dualarm_engine.inprocess import (
     stepwise,
 )
 from dualarm_engine.metrics import run_metrics
+from dualarm_reporting.markdown import table
 from dualarm_msgs_util.param_files import default_param_files
 
 KAPPAS = (0.0, 0.3, 0.6, 0.8, 0.9, 1.0)
@@ -95,8 +96,8 @@ def main(argv=None) -> int:
     except ValueError as e:
         ap.error(str(e))
     cols = ["held", "slips", "margin_N", "squeeze_rms", "shear_rms_N", "max_e_rad", "chatter"]
-    print("| plant | kappa | " + " | ".join(cols) + " | largest load yaw (mrad, at s) |")
-    print("|" + " --- |" * (len(cols) + 3))
+    header = ["plant", "kappa"] + cols + ["largest load yaw (mrad, at s)"]
+    print("\n".join(table(header, [])), flush=True)
     for model in ("closed_chain", "mujoco"):
         for kappa in a.kappa:
             r = study(kappa, model, a.p)
@@ -105,8 +106,8 @@ def main(argv=None) -> int:
                 if "yaw_rad" in r
                 else "0 (rigid)"
             )
-            cells = " | ".join(_fmt(r[c]) for c in cols)
-            print(f"| {model} | {kappa:g} | {cells} | {yaw} |", flush=True)
+            row = [model, f"{kappa:g}"] + [_fmt(r[c]) for c in cols] + [yaw]
+            print(table(header, [row])[-1], flush=True)  # one row per study, as it ends
     return 0
 
 

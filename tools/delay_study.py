@@ -35,6 +35,7 @@ from dualarm_studies.margins import (
 from dualarm_engine.metrics import run_metrics
 from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.param_files import default_param_files
+from dualarm_reporting.markdown import table
 
 
 def run_one(scenario: str, plant: str, controller: str, delay: int, disturbances: bool) -> dict:
@@ -79,38 +80,57 @@ def margins_of(scenario: str, controller: str, delay: int) -> dict:
     return out
 
 
-def table(rows: list[dict], margins: dict, base: float) -> list[str]:
-    lines = [
-        "| scenario | plant | delay (updates) | max abs(e) approach (rad) "
-        "| x lockstep `paper_1khz` | max abs(e) transport (rad) "
-        "| largest checked torque step (N m) | limit cycle "
-        "| max abs(e(4 s)) (rad) | peak abs(u) (N m) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for r in rows:
-        ea = max(r["approach_max_abs_error_rad"])
-        lines.append(
-            f"| `{r['scenario']}` | {r['plant']} | {r['delay_updates']} | {ea:.3g} "
-            f"| {ea / base:.2f} | {max(r['transport_max_abs_error_rad']):.3g} "
-            f"| {max(r['max_abs_torque_step_checked_Nm']):.1f} "
-            f"| {'yes' if r['limit_cycle'] else 'no'} | {max(r['final_abs_error_rad']):.2g} "
-            f"| {max(r['max_abs_torque_Nm']):.0f} |"
-        )
-    lines += [
-        "",
-        "| scenario | delay (updates) | worst joint | spectral radius | gain margin "
-        "| delay margin (updates, that joint) |",
-        "| --- | --- | --- | --- | --- | --- |",
-    ]
+def tables(rows: list[dict], margins: dict, base: float) -> list[str]:
+    lines = table(
+        (
+            "scenario",
+            "plant",
+            "delay (updates)",
+            "max abs(e) approach (rad)",
+            "x lockstep `paper_1khz`",
+            "max abs(e) transport (rad)",
+            "largest checked torque step (N m)",
+            "limit cycle",
+            "max abs(e(4 s)) (rad)",
+            "peak abs(u) (N m)",
+        ),
+        [
+            (
+                f"`{r['scenario']}`",
+                r["plant"],
+                r["delay_updates"],
+                f"{max(r['approach_max_abs_error_rad']):.3g}",
+                f"{max(r['approach_max_abs_error_rad']) / base:.2f}",
+                f"{max(r['transport_max_abs_error_rad']):.3g}",
+                f"{max(r['max_abs_torque_step_checked_Nm']):.1f}",
+                bool(r["limit_cycle"]),
+                f"{max(r['final_abs_error_rad']):.2g}",
+                f"{max(r['max_abs_torque_Nm']):.0f}",
+            )
+            for r in rows
+        ],
+    )
+    worst_rows = []
     for (sc, d), per in margins.items():
         j = min(per, key=lambda k: (per[k]["gain_margin"], -per[k]["spectral_radius"]))
         w = per[j]
         dm = w["delay_margin_updates"]
         gm = "none (unstable)" if w["spectral_radius"] >= 1.0 else f"{w['gain_margin']:.2f}"
-        lines.append(
-            f"| `{sc}` | {d} | {j} | {w['spectral_radius']:.4f} | {gm} "
-            f"| {'> 50' if dm is None else dm} |"
+        worst_rows.append(
+            (f"`{sc}`", d, j, f"{w['spectral_radius']:.4f}", gm, "> 50" if dm is None else dm)
         )
+    lines += [""]
+    lines += table(
+        (
+            "scenario",
+            "delay (updates)",
+            "worst joint",
+            "spectral radius",
+            "gain margin",
+            "delay margin (updates, that joint)",
+        ),
+        worst_rows,
+    )
     return lines
 
 
@@ -136,7 +156,7 @@ def main(argv=None) -> int:
     # the reference of the targets: paper_1khz's lockstep max approach error, paper model
     base_row = run_one("paper_1khz", "paper", a.controller, 0, not a.no_disturbances)
     base = max(base_row["approach_max_abs_error_rad"])
-    lines = table(rows, margins, base)
+    lines = tables(rows, margins, base)
     lines += [
         "",
         f"Lockstep `paper_1khz`, paper model: max abs(e) approach {base:.4g} rad "

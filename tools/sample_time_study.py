@@ -22,6 +22,7 @@ from dualarm_msgs_util.params import WILDCARD
 
 from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
 from dualarm_engine.metrics import run_metrics
+from dualarm_reporting.markdown import table
 
 DEFAULT_DTS = (0.001, 0.0005, 0.00025, 0.000125)
 #: The study's plant models (issue 9: the paper's and the closed chain; mujoco is studied apart).
@@ -53,28 +54,44 @@ def _f(xs, digits=0) -> str:
     return ", ".join(f"{x:.{digits}f}" for x in xs)
 
 
-def table(doc: dict) -> str:
+def study_table(doc: dict) -> str:
     """The study as a markdown table (one row per dt, plant model and controller)."""
-    lines = [
-        "| dt (ms) | plant | controller | max abs(e(4 s)) (rad) | max abs(e), transport (rad) "
-        "| peak abs(u) (N m) | max abs(Δu), checked (N m) | total variation (10³ N m/s) "
-        "| sign reversals | limit cycle | min friction margin (N) | wall (s) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
+    rows = []
     for key, m in doc.items():
         dt, plant, c = key.split("/")
         rev = m["torque_sign_reversal_fraction"]
         margin = m["min_friction_margin_N"]
-        lines.append(
-            f"| {float(dt) * 1e3:g} | {plant} | {c} | {max(m['final_abs_error_rad']):.1e} "
-            f"| {_f(m['max_abs_error_rad']['transport'], 4)} | {_f(m['max_abs_torque_Nm'])} "
-            f"| {_f(m['max_abs_torque_step_checked_Nm'], 1)} "
-            f"| {_f([x / 1e3 for x in m['torque_total_variation_Nm_per_s']], 1)} "
-            f"| {min(rev):.2f}–{max(rev):.2f} | {'yes' if m['limit_cycle'] else 'no'} "
-            f"| {'0 (by construction)' if plant == 'paper' else f'{margin:.1f}'} "
-            f"| {m['wall_s']:.1f} |"
+        rows.append(
+            (
+                f"{float(dt) * 1e3:g}",
+                plant,
+                c,
+                f"{max(m['final_abs_error_rad']):.1e}",
+                _f(m["max_abs_error_rad"]["transport"], 4),
+                _f(m["max_abs_torque_Nm"]),
+                _f(m["max_abs_torque_step_checked_Nm"], 1),
+                _f([x / 1e3 for x in m["torque_total_variation_Nm_per_s"]], 1),
+                f"{min(rev):.2f}–{max(rev):.2f}",
+                bool(m["limit_cycle"]),
+                "0 (by construction)" if plant == "paper" else f"{margin:.1f}",
+                f"{m['wall_s']:.1f}",
+            )
         )
-    return "\n".join(lines) + "\n"
+    header = (
+        "dt (ms)",
+        "plant",
+        "controller",
+        "max abs(e(4 s)) (rad)",
+        "max abs(e), transport (rad)",
+        "peak abs(u) (N m)",
+        "max abs(Δu), checked (N m)",
+        "total variation (10³ N m/s)",
+        "sign reversals",
+        "limit cycle",
+        "min friction margin (N)",
+        "wall (s)",
+    )
+    return "\n".join(table(header, rows)) + "\n"
 
 
 def main(argv=None) -> int:
@@ -86,7 +103,7 @@ def main(argv=None) -> int:
     doc = study(a.scenario, a.dt)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "study.json").write_text(json.dumps(doc, indent=1) + "\n")
-    (a.out / "study.md").write_text(table(doc))
+    (a.out / "study.md").write_text(study_table(doc))
     print(f"wrote {a.out / 'study.json'}, {a.out / 'study.md'}")
     return 0
 

@@ -11,6 +11,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from dualarm_reporting.markdown import fmt, table
+from dualarm_reporting.sweep_figures import (
+    distributions_figure,
+    held_fraction_figure,
+    scatter_figure,
+)
+
 from .results import ResultsStore, columns
 
 #: Metrics plotted against every axis.
@@ -47,21 +54,13 @@ def axis_bins(values: Sequence[Any], n_bins: int = N_BINS) -> tuple[list[str], n
     ], idx
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
+def _axis_value(v) -> str:
+    """An axis value as the bins label it."""
+    return f"{v:g}" if isinstance(v, float) else fmt(v)
 
 
 def build_summary(out: str | Path) -> Path:
     """Write DIR/summary.md and DIR/figures/*.png from DIR/results.csv; returns summary.md."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out)
     meta = json.loads((out / "sweep.json").read_text())
     axes = list(meta["axes"])
@@ -73,6 +72,21 @@ def build_summary(out: str | Path) -> Path:
     failed = [r for r in rows if r["status"] != "ok"]
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
+    lines = _head_lines(meta, rows, ok, failed)
+    if ok:
+        held = np.array([bool(r["grasp_held"]) for r in ok])
+        lines += _held_fraction_section(ok, held, axes, figdir)
+        lines += _distribution_section(ok, figdir)
+        lines += _worst_runs_sections(ok, axes)
+        lines += _scatter_section(ok, held, axes, figdir)
+    lines += _failed_section(failed)
+    path = out / "summary.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _head_lines(meta: dict, rows: list, ok: list, failed: list) -> list[str]:
+    """Title, what ran, and how many runs held their grasp."""
     lines = [
         f"# Sweep summary: {Path(meta['spec']).name}",
         "",
@@ -82,151 +96,127 @@ def build_summary(out: str | Path) -> Path:
         f"Raw table: [results.csv](results.csv); each run's params file: `params/<run_id>.yaml`.",
         "",
     ]
-    held = np.array([bool(r["grasp_held"]) for r in ok])
-    if len(ok):
+    if ok:
+        held = np.array([bool(r["grasp_held"]) for r in ok])
         lines += [
             f"**Grasp held in {held.sum()} of {len(ok)} runs ({100.0 * held.mean():.1f} %).** "
             "Held: grasped at t_end with no slip or release event on the way.",
             "",
         ]
+    return lines
 
-    # held fraction per axis bin
-    if ok:
-        fig, axs = plt.subplots(1, len(axes), figsize=(3.6 * len(axes), 3.2), squeeze=False)
-        lines += [
-            "## Held fraction per axis bin",
-            "",
-            "![held fraction](figures/held_fraction.png)",
-            "",
-        ]
-        for ax, key in zip(axs[0], axes):
-            labels, idx = axis_bins([r[key] for r in ok])
-            frac = [
-                held[idx == i].mean() if np.any(idx == i) else np.nan for i in range(len(labels))
+
+def _held_fraction_section(ok: list, held: np.ndarray, axes: list, figdir: Path) -> list[str]:
+    """The held fraction per bin of every axis: one line per axis and the bar figure."""
+    lines = [
+        "## Held fraction per axis bin",
+        "",
+        "![held fraction](figures/held_fraction.png)",
+        "",
+    ]
+    bins = []
+    for key in axes:
+        labels, idx = axis_bins([r[key] for r in ok])
+        frac = [held[idx == i].mean() if np.any(idx == i) else np.nan for i in range(len(labels))]
+        cnt = [int(np.sum(idx == i)) for i in range(len(labels))]
+        bins.append((key, labels, frac, cnt))
+        lines.append(
+            f"- `{key}`: "
+            + ", ".join(
+                f"{lab}: {f * 100:.0f} % of {c}" if c else f"{lab}: –"
+                for lab, f, c in zip(labels, frac, cnt)
+            )
+        )
+    lines.append("")
+    held_fraction_figure(figdir / "held_fraction.png", bins)
+    return lines
+
+
+def _distribution_section(ok: list, figdir: Path) -> list[str]:
+    """Minimum, median and maximum of the margin and of the final error, and their histograms."""
+    lines, panels = [], []
+    for key, unit in (("min_friction_margin_N", "N"), ("max_final_abs_error_rad", "rad")):
+        v = _numbers(ok, key)
+        v = v[np.isfinite(v)]
+        panels.append((key, unit, v))
+        if not len(v):
+            continue
+        line = (
+            f"- `{key}`: min {fmt(v.min(), unit)}, median {fmt(np.median(v), unit)}, "
+            f"max {fmt(v.max(), unit)} {unit}"
+        )
+        if key == "min_friction_margin_N":
+            line += f"; negative (the grasp cannot hold) in {int(np.sum(v < 0))} runs"
+        lines.append(line)
+    distributions_figure(figdir / "distributions.png", panels)
+    return lines + ["", "![distributions](figures/distributions.png)", ""]
+
+
+def _worst_runs_sections(ok: list, axes: list) -> list[str]:
+    """The runs of the smallest minimum friction margin and of the largest final error, with
+    their axis values."""
+    margin = _numbers(ok, "min_friction_margin_N")
+    by_margin = np.argsort(np.where(np.isfinite(margin), margin, np.inf))[:N_WORST]
+    err = _numbers(ok, "max_final_abs_error_rad")
+    by_error = np.argsort(-np.where(np.isfinite(err), err, -np.inf))[:N_WORST]
+    head = ["run"] + [f"`{a}`" for a in axes]
+
+    def values(r: dict) -> list:
+        return [r["run_id"]] + [_axis_value(r[a]) for a in axes]
+
+    lines = ["## Worst runs (smallest minimum friction margin)", ""]
+    lines += table(
+        head + ["min margin N", "max final error rad", "held", "first slip s"],
+        [
+            values(r)
+            + [
+                fmt(r["min_friction_margin_N"], "N"),
+                fmt(r["max_final_abs_error_rad"], "rad"),
+                r["grasp_held"],
+                r["first_slip_t_s"],
             ]
-            cnt = [int(np.sum(idx == i)) for i in range(len(labels))]
-            ax.bar(range(len(labels)), frac, color="tab:green")
-            for i, (fr, c) in enumerate(zip(frac, cnt)):  # held / runs, readable at 0 % too
-                held_n = int(round(fr * c)) if c else 0
-                y = 0.85 if c and fr >= 0.9 else 0.02
-                ax.text(i, y, f"{held_n}/{c}", ha="center", fontsize=7)
-            ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=7)
-            ax.set_ylim(0, 1)
-            ax.set_title(key, fontsize=8)
-            ax.set_ylabel("held fraction")
-            lines += [
-                f"- `{key}`: "
-                + ", ".join(
-                    f"{lab}: {f * 100:.0f} % of {c}" if c else f"{lab}: –"
-                    for lab, f, c in zip(labels, frac, cnt)
-                )
+            for r in (ok[int(i)] for i in by_margin)
+        ],
+    )
+    lines += ["", "## Worst runs (largest final error)", ""]
+    lines += table(
+        head + ["max final error rad", "min margin N", "held"],
+        [
+            values(r)
+            + [
+                fmt(r["max_final_abs_error_rad"], "rad"),
+                fmt(r["min_friction_margin_N"], "N"),
+                r["grasp_held"],
             ]
-        lines.append("")
-        fig.tight_layout()
-        fig.savefig(figdir / "held_fraction.png", dpi=110)
-        plt.close(fig)
+            for r in (ok[int(i)] for i in by_error)
+        ],
+    )
+    return lines + [""]
 
-        # distributions
-        fig, axs = plt.subplots(1, 2, figsize=(9, 3.2))
-        for ax, key, unit in (
-            (axs[0], "min_friction_margin_N", "N"),
-            (axs[1], "max_final_abs_error_rad", "rad"),
-        ):
-            v = _numbers(ok, key)
-            v = v[np.isfinite(v)]
-            if len(v):
-                ax.hist(v, bins=min(40, max(5, len(v) // 5)), color="tab:blue")
-            if key == "min_friction_margin_N":
-                ax.axvline(0.0, color="k", lw=0.8)
-            ax.set_xlabel(f"{key} ({unit})")
-            ax.set_ylabel("runs")
-            if len(v):
-                lines_key = (
-                    f"- `{key}`: min {v.min():.4g}, median {np.median(v):.4g}, "
-                    f"max {v.max():.4g} {unit}"
-                    + (
-                        f"; negative (the grasp cannot hold) in {int(np.sum(v < 0))} runs"
-                        if key == "min_friction_margin_N"
-                        else ""
-                    )
-                )
-                lines.append(lines_key)
-        fig.tight_layout()
-        fig.savefig(figdir / "distributions.png", dpi=110)
-        plt.close(fig)
-        lines += ["", "![distributions](figures/distributions.png)", ""]
 
-        # worst runs
-        margin = _numbers(ok, "min_friction_margin_N")
-        order = np.argsort(np.where(np.isfinite(margin), margin, np.inf))[:N_WORST]
-        lines += [
-            "## Worst runs (smallest minimum friction margin)",
-            "",
-            "| run | "
-            + " | ".join(f"`{a}`" for a in axes)
-            + " | min margin N | max final error rad "
-            "| held | first slip s |",
-            "| --- " * (len(axes) + 5) + "|",
-        ]
-        for i in order:
-            r = ok[int(i)]
-            lines.append(
-                f"| {r['run_id']} | "
-                + " | ".join(_fmt(r[a]) for a in axes)
-                + f" | {_fmt(r['min_friction_margin_N'])} | {_fmt(r['max_final_abs_error_rad'])} "
-                f"| {r['grasp_held']} | {_fmt(r['first_slip_t_s'])} |"
-            )
-        err = _numbers(ok, "max_final_abs_error_rad")
-        order = np.argsort(-np.where(np.isfinite(err), err, -np.inf))[:N_WORST]
-        lines += [
-            "",
-            "## Worst runs (largest final error)",
-            "",
-            "| run | "
-            + " | ".join(f"`{a}`" for a in axes)
-            + " | max final error rad | min margin N "
-            "| held |",
-            "| --- " * (len(axes) + 4) + "|",
-        ]
-        for i in order:
-            r = ok[int(i)]
-            lines.append(
-                f"| {r['run_id']} | "
-                + " | ".join(_fmt(r[a]) for a in axes)
-                + f" | {_fmt(r['max_final_abs_error_rad'])} | {_fmt(r['min_friction_margin_N'])} "
-                f"| {r['grasp_held']} |"
-            )
-        lines.append("")
+def _scatter_section(ok: list, held: np.ndarray, axes: list, figdir: Path) -> list[str]:
+    """Each metric of :data:`SCATTER_METRICS` against each axis, a figure per metric."""
+    cols = []
+    for a in axes:
+        xs = [r[a] for r in ok]
+        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xs):
+            cols.append((a, np.asarray(xs, dtype=float), None))
+        else:
+            labels, x = axis_bins(xs)
+            cols.append((a, x, labels))
+    lines = ["## Metrics against axes", ""]
+    for key in SCATTER_METRICS:
+        scatter_figure(figdir / f"scatter_{key}.png", key, _numbers(ok, key), cols, held)
+        lines += [f"![{key}](figures/scatter_{key}.png)", ""]
+    return lines + ["Green: grasp held; red: not held.", ""]
 
-        # scatter: each metric against each axis
-        lines += ["## Metrics against axes", ""]
-        for key in SCATTER_METRICS:
-            y = _numbers(ok, key)
-            fig, axs = plt.subplots(
-                1, len(axes), figsize=(3.4 * len(axes), 3.0), squeeze=False, sharey=True
-            )
-            for ax, a in zip(axs[0], axes):
-                xs = [r[a] for r in ok]
-                if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xs):
-                    x = np.asarray(xs, dtype=float)
-                else:
-                    labels, x = axis_bins(xs)
-                    ax.set_xticks(range(len(labels)), labels, fontsize=7)
-                ax.scatter(x, y, s=6, c=np.where(held, "tab:green", "tab:red"), alpha=0.7, lw=0)
-                ax.set_xlabel(a, fontsize=8)
-            axs[0][0].set_ylabel(key, fontsize=8)
-            fig.tight_layout()
-            fig.savefig(figdir / f"scatter_{key}.png", dpi=100)
-            plt.close(fig)
-            lines += [f"![{key}](figures/scatter_{key}.png)", ""]
-        lines += ["Green: grasp held; red: not held.", ""]
-    if failed:
-        lines += ["## Failed runs", "", "| run | status | error |", "| --- | --- | --- |"]
-        for r in failed:
-            lines.append(
-                f"| {r['run_id']} | {r['status']} | {str(r['error']).replace('|', '/')} |"
-            )
-        lines.append("")
-    path = out / "summary.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+
+def _failed_section(failed: list) -> list[str]:
+    """The runs that did not finish, with their errors."""
+    if not failed:
+        return []
+    lines = ["## Failed runs", ""]
+    lines += table(
+        ("run", "status", "error"), [(r["run_id"], r["status"], str(r["error"])) for r in failed]
+    )
+    return lines + [""]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from dualarm_fuzzy_control import surface
+from dualarm_reporting import surface_figures
 
 PAPER_TABLE = ["NB NB NM NS Z", "NB NM NS Z PS", "NM NS Z PS PM", "NS Z PS PM PB", "Z PS PM PB PB"]
 IN = ["NB", "NS", "Z", "PS", "PB"]
@@ -68,7 +69,7 @@ def check_png(path: Path):
 def test_main_in_process_json_png(tmp_path, capsys):
     j, p = tmp_path / "pi.json", tmp_path / "sub" / "pi.png"
     assert (
-        surface.main(
+        surface_figures.main(
             ["--part", "pi", "--grid", "31", "--range", "1.5", "--json", str(j), "--png", str(p)]
         )
         == 0
@@ -102,7 +103,7 @@ def test_main_in_process_json_png(tmp_path, capsys):
 
 
 def test_main_out_writes_both_parts(tmp_path, capsys):
-    assert surface.main(["--out", str(tmp_path / "s"), "--grid", "11"]) == 0
+    assert surface_figures.main(["--out", str(tmp_path / "s"), "--grid", "11"]) == 0
     names = ["surface_pd.json", "surface_pd.png", "surface_pi.json", "surface_pi.png"]
     assert capsys.readouterr().out.split() == [str(tmp_path / "s" / n) for n in names]
     pd_, pi_ = (
@@ -127,7 +128,7 @@ def test_params_option_changes_the_system(tmp_path):
     j = tmp_path / "s.json"
     base = surface.default_params_files()
     assert (
-        surface.main(
+        surface_figures.main(
             ["--params", str(base[1]), "--params", str(f), "--grid", "5", "--json", str(j)]
         )
         == 0
@@ -138,13 +139,13 @@ def test_params_option_changes_the_system(tmp_path):
 
 def test_errors(tmp_path, capsys):
     with pytest.raises(SystemExit) as ei:
-        surface.main([])
+        surface_figures.main([])
     assert ei.value.code == 2
     with pytest.raises(SystemExit):
-        surface.main(["--grid", "1", "--json", str(tmp_path / "x.json")])
+        surface_figures.main(["--grid", "1", "--json", str(tmp_path / "x.json")])
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    universe_points: 2\n")
-    assert surface.main(["--params", str(bad), "--json", str(tmp_path / "x.json")]) == 2
+    assert surface_figures.main(["--params", str(bad), "--json", str(tmp_path / "x.json")]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "universe_points" in err and "= 2" in err
     assert not (tmp_path / "x.json").exists()
