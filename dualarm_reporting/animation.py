@@ -82,21 +82,52 @@ def render_frames(
     period_s: float = FRAME_PERIOD_S,
     dpi: int = DPI,
 ) -> list[np.ndarray]:
-    """The frames as (h, w, 3) uint8 RGB arrays."""
+    """The frames as (h, w, 3) uint8 RGB arrays: the still parts drawn once (the scene's view,
+    the friction margin and the normal forces over the whole run), then per frame the moving
+    parts blitted over them."""
     s = series
     t = np.asarray(s["t_s"], dtype=float)
     rows = frame_rows(t, period_s)
     q = np.column_stack([s[f"q_{j}"] for j in JOINT_NAMES])
     t_rel = release_time(events)
     slips = sorted(float(e["t_s"]) for e in events if e.get("kind") in ("slip", "release", "drop"))
-    pts = np.concatenate(
-        [sc.arm_points(builder.bases, builder.L, q[k]).reshape(-1, 2) for k in rows]
-    )
-    held = t <= t_rel  # a load let go (or dropped and flung) leaves the view rather than zoom it
-    load_xy = np.column_stack([s["load_x_m"], s["load_y_m"]])[held]
-    allp = np.concatenate([pts, load_xy, builder.reference])
-    lo, hi = allp.min(axis=0) - 0.12, allp.max(axis=0) + 0.12
+    fig, ax, axm, axf = _layout(title, dpi)
+    _draw_scene(ax, builder, *_view_limits(s, builder, q[rows], t <= t_rel))
+    _draw_margin(axm, t, s["friction_margin_N"], builder, slips)
+    _draw_forces(axf, t, s, mg_over_2mu_N)
+    for a in (ax, axm, axf):
+        a.grid(alpha=0.3)
+        a.tick_params(labelsize=7)
+    moving = _Moving(fig, ax, axm, axf, builder.load_width_m)
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    frames: list[np.ndarray] = []
+    builder.reset()
+    for k in rows:
+        markers = builder.frame(
+            t[k],
+            q[k],
+            (s["load_x_m"][k], s["load_y_m"][k]),
+            bool(s["grasped"][k]),
+            bool(t[k] >= t_rel),
+            s["F1_N"][k],
+            s["F2_N"][k],
+            s["Fs1y_N"][k],
+            s["Fs2y_N"][k],
+            s["friction_margin_N"][k],
+            float(s["load_z_m"][k]) if "load_z_m" in s else 0.0,
+        )
+        fig.canvas.restore_region(background)
+        moving.draw(t[k], {(x.ns, x.id): x for x in markers})
+        fig.canvas.blit(fig.bbox)
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
+    plt.close(fig)
+    return frames
 
+
+def _layout(title: str, dpi: int):
+    """The figure: the scene on the left, the friction margin and the normal forces on the
+    right (sharing the time axis)."""
     fig = plt.figure(figsize=FIGSIZE_IN, dpi=dpi)
     gs = fig.add_gridspec(
         2,
@@ -113,6 +144,23 @@ def render_frames(
     axm = fig.add_subplot(gs[0, 1])
     axf = fig.add_subplot(gs[1, 1], sharex=axm)
     fig.suptitle(title, fontsize=11)
+    return fig, ax, axm, axf
+
+
+def _view_limits(s: Mapping, builder: sc.SceneBuilder, q_frames: np.ndarray, held: np.ndarray):
+    """Lower-left and upper-right corner of the scene's view: every frame's arms, the load
+    while held (a load let go, or dropped and flung, leaves the view rather than zoom it) and
+    the load reference, with 0.12 m around."""
+    pts = np.concatenate(
+        [sc.arm_points(builder.bases, builder.L, qk).reshape(-1, 2) for qk in q_frames]
+    )
+    load_xy = np.column_stack([s["load_x_m"], s["load_y_m"]])[held]
+    allp = np.concatenate([pts, load_xy, builder.reference])
+    return allp.min(axis=0) - 0.12, allp.max(axis=0) + 0.12
+
+
+def _draw_scene(ax, builder: sc.SceneBuilder, lo: np.ndarray, hi: np.ndarray) -> None:
+    """The still parts of the scene: view, load reference, arm bases, legend."""
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
@@ -146,7 +194,11 @@ def render_frames(
         frameon=False,
     )
 
-    margin = np.where(np.isfinite(s["friction_margin_N"]), s["friction_margin_N"], np.nan)
+
+def _draw_margin(axm, t: np.ndarray, margin_N, builder: sc.SceneBuilder, slips) -> None:
+    """The friction margin over the run on bands of the friction states, the slip events
+    marked."""
+    margin = np.where(np.isfinite(margin_N), margin_N, np.nan)
     band, tol = builder.band_N, builder.slip_tolerance_N
     fin = margin[np.isfinite(margin)]
     mlo, mhi = min(fin.min(initial=0.0), -band), max(fin.max(initial=0.0), 2.0 * band)
@@ -169,6 +221,10 @@ def render_frames(
         axm.legend(loc="upper right", fontsize=6.5)
     axm.set_ylim(mlo, mhi)
     axm.set_ylabel("friction margin (N)", fontsize=8)
+
+
+def _draw_forces(axf, t: np.ndarray, s: Mapping, mg_over_2mu_N: float) -> None:
+    """The normal forces over the run and Mg/2mu."""
     axf.plot(t, s["F1_N"], color="tab:blue", lw=0.8, label="F1 (arm 1)")
     axf.plot(t, s["F2_N"], color="tab:red", lw=0.8, label="F2 (arm 2)")
     axf.axhline(
@@ -177,97 +233,82 @@ def render_frames(
     axf.set_ylabel("normal force (N)", fontsize=8)
     axf.set_xlabel("time t (s)", fontsize=8)
     axf.legend(loc="upper right", fontsize=6.5)
-    for a in (ax, axm, axf):
-        a.grid(alpha=0.3)
-        a.tick_params(labelsize=7)
 
-    arms = [
-        ax.plot(
-            [], [], "-", color=sc.ARM_COLOR[a][:3], lw=5, solid_capstyle="round", animated=True
-        )[0]
-        for a in (0, 1)
-    ]
-    joints = ax.plot([], [], "o", color=sc.JOINT_COLOR[:3], ms=6, animated=True)[0]
-    tips = ax.plot([], [], "o", color=sc.TIP_COLOR[:3], ms=4, animated=True)[0]
-    d1 = builder.load_width_m
-    box = ax.add_patch(Rectangle((0.0, 0.0), d1, d1, ec="k", lw=0.8, animated=True))
-    path = ax.plot([], [], "-", color=sc.PATH_COLOR[:3], lw=1.5, animated=True)[0]
-    text = ax.text(
-        0.02,
-        0.98,
-        "",
-        transform=ax.transAxes,
-        va="top",
-        fontsize=8.5,
-        family="monospace",
-        animated=True,
-        bbox=dict(fc="white", ec="0.7", alpha=0.85),
-    )
-    cursors = [a.axvline(0.0, color="k", lw=0.8, animated=True) for a in (axm, axf)]
-    fig.canvas.draw()
-    background = fig.canvas.copy_from_bbox(fig.bbox)
 
-    frames: list[np.ndarray] = []
-    arrows: list = []
-    builder.reset()
-    for k in rows:
-        markers = builder.frame(
-            t[k],
-            q[k],
-            (s["load_x_m"][k], s["load_y_m"][k]),
-            bool(s["grasped"][k]),
-            bool(t[k] >= t_rel),
-            s["F1_N"][k],
-            s["F2_N"][k],
-            s["Fs1y_N"][k],
-            s["Fs2y_N"][k],
-            s["friction_margin_N"][k],
-            float(s["load_z_m"][k]) if "load_z_m" in s else 0.0,
+class _Moving:
+    """The animated artists: arms, joints, tips, load, its path, the tip force arrows, the
+    status text and the time cursors; :meth:`draw` sets them from one frame's markers."""
+
+    def __init__(self, fig, ax, axm, axf, load_width_m: float):
+        self.ax, self.axm, self.axf, self.d1 = ax, axm, axf, load_width_m
+        self.arms = [
+            ax.plot(
+                [], [], "-", color=sc.ARM_COLOR[a][:3], lw=5, solid_capstyle="round", animated=True
+            )[0]
+            for a in (0, 1)
+        ]
+        self.joints = ax.plot([], [], "o", color=sc.JOINT_COLOR[:3], ms=6, animated=True)[0]
+        self.tips = ax.plot([], [], "o", color=sc.TIP_COLOR[:3], ms=4, animated=True)[0]
+        d1 = load_width_m
+        self.box = ax.add_patch(Rectangle((0.0, 0.0), d1, d1, ec="k", lw=0.8, animated=True))
+        self.path = ax.plot([], [], "-", color=sc.PATH_COLOR[:3], lw=1.5, animated=True)[0]
+        self.text = ax.text(
+            0.02,
+            0.98,
+            "",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=8.5,
+            family="monospace",
+            animated=True,
+            bbox=dict(fc="white", ec="0.7", alpha=0.85),
         )
-        m = {(x.ns, x.id): x for x in markers}
-        fig.canvas.restore_region(background)
+        self.cursors = [a.axvline(0.0, color="k", lw=0.8, animated=True) for a in (axm, axf)]
+        self.arrows: list = []
+
+    def draw(self, t: float, m: Mapping) -> None:
+        """Set every moving artist from the markers ``m`` ({(ns, id): Marker}) of time ``t``
+        and draw them."""
         for a in (0, 1):
-            arms[a].set_data(*np.array(m["links", a].points)[:, :2].T)
-        joints.set_data(*np.array(m["joints", 0].points)[:, :2].T)
-        tips.set_data(*np.array(m["fingertips", 0].points)[:, :2].T)
-        load = m["load", 0]
-        box.set_xy((load.position[0] - d1 / 2.0, load.position[1] - d1 / 2.0))
-        box.set_facecolor(load.color)
-        path.set_data(*np.array(m["load_path", 0].points)[:, :2].T)
-        for a in arrows:
+            self.arms[a].set_data(*np.array(m["links", a].points)[:, :2].T)
+        self.joints.set_data(*np.array(m["joints", 0].points)[:, :2].T)
+        self.tips.set_data(*np.array(m["fingertips", 0].points)[:, :2].T)
+        load, d1 = m["load", 0], self.d1
+        self.box.set_xy((load.position[0] - d1 / 2.0, load.position[1] - d1 / 2.0))
+        self.box.set_facecolor(load.color)
+        self.path.set_data(*np.array(m["load_path", 0].points)[:, :2].T)
+        for a in self.arrows:
             a.remove()
-        arrows = []
-        for i in (0, 1):
-            f = m["contact_forces", i]
-            if f.action == "add":
-                (x0, y0, _), (x1, y1, _) = f.points
-                arrows.append(
-                    ax.add_patch(
-                        FancyArrow(
-                            x0,
-                            y0,
-                            x1 - x0,
-                            y1 - y0,
-                            width=0.01,
-                            head_width=0.03,
-                            head_length=0.025,
-                            length_includes_head=True,
-                            color=f.color[:3],
-                            animated=True,
-                        )
-                    )
-                )
-        text.set_text(m["status", 0].text.replace("; ", "\n"))
-        for c in cursors:
-            c.set_xdata([t[k], t[k]])
-        for art in (path, box, *arms, joints, tips, *arrows, text):
-            ax.draw_artist(art)
-        axm.draw_artist(cursors[0])
-        axf.draw_artist(cursors[1])
-        fig.canvas.blit(fig.bbox)
-        frames.append(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
-    plt.close(fig)
-    return frames
+        self.arrows = [
+            self.ax.add_patch(_arrow(m["contact_forces", i]))
+            for i in (0, 1)
+            if m["contact_forces", i].action == "add"
+        ]
+        self.text.set_text(m["status", 0].text.replace("; ", "\n"))
+        for c in self.cursors:
+            c.set_xdata([t, t])
+        for art in (self.path, self.box, *self.arms, self.joints, self.tips, *self.arrows):
+            self.ax.draw_artist(art)
+        self.ax.draw_artist(self.text)
+        self.axm.draw_artist(self.cursors[0])
+        self.axf.draw_artist(self.cursors[1])
+
+
+def _arrow(f) -> FancyArrow:
+    """A tip force marker as an arrow."""
+    (x0, y0, _), (x1, y1, _) = f.points
+    return FancyArrow(
+        x0,
+        y0,
+        x1 - x0,
+        y1 - y0,
+        width=0.01,
+        head_width=0.03,
+        head_length=0.025,
+        length_includes_head=True,
+        color=f.color[:3],
+        animated=True,
+    )
 
 
 def write_gif(frames: Sequence[np.ndarray], path: Path, fps: int = FPS) -> Path:
