@@ -285,7 +285,18 @@ def fig11_forces(
             else ""
         )
     )
-    ax = axes[0]
+    _normal_forces_panel(axes[0], runs, mg_over_2mu, t_grasp, mujoco, weight_N)
+    if closed_chain:
+        _friction_margin_panel(axes[1], axes, runs, events, t_grasp, mujoco)
+    if mujoco:
+        _load_height_panel(axes[2], runs, events, t_grasp)
+    axes[-1].set_xlabel("time t (s)")
+    return fig
+
+
+def _normal_forces_panel(ax, runs, mg_over_2mu, t_grasp, mujoco, weight_N) -> None:
+    """Fig. 11's first panel: F1, F2 of every run and Mg/2mu; with ``mujoco`` also the vertical
+    friction Fs1z + Fs2z and the load's weight."""
     for c in _order(runs):
         s = runs[c]
         ls = STYLE.get(c, "-")
@@ -327,77 +338,80 @@ def fig11_forces(
     ax.set_ylabel("normal (squeeze) force (N)")
     ax.set_title("F1, F2: normal forces of the tips on the load")
     ax.legend(loc="best", ncol=2)
-    if closed_chain:
-        ax = axes[1]
-        for c in _order(runs):
-            s = runs[c]
-            m = np.where(np.isfinite(s["friction_margin_N"]), s["friction_margin_N"], np.nan)
-            ax.plot(
-                s["t_s"],
-                m,
-                STYLE.get(c, "-"),
-                color=COLOR.get(c),
-                lw=1.2,
-                label=f"friction margin, {LABEL.get(c, c)}",
-            )
-        ax.axhline(0.0, color="black", lw=0.8, label="0: the grasp slips below")
-        ylo, yhi = ax.get_ylim()
-        for c in _order(runs):
-            slips = [e for e in events.get(c, []) if e.get("kind") in SLIP_KINDS]
-            for i, e in enumerate(slips):
-                ax.axvline(
-                    float(e["t_s"]),
-                    color=COLOR.get(c, "k"),
-                    lw=1.0,
-                    alpha=0.7,
-                    ls=STYLE.get(c, "-"),
-                    label=f"slip events, {LABEL.get(c, c)} ({len(slips)})" if i == 0 else None,
-                )
-            for a in axes:
-                if slips:
-                    a.plot(
-                        [float(e["t_s"]) for e in slips],
-                        [0.0] * len(slips),
-                        "v",
-                        color=COLOR.get(c, "k"),
-                        ms=6,
-                    )
-        _mark_grasp(ax, t_grasp)
-        ax.set_ylabel("friction margin (N)")
-        ax.set_title(
-            "friction margin $\\mu F_i - |F_{t,i}|$ of the contact forces (worse tip)"
-            if mujoco
-            else "friction margin $\\mu F_i - \\sqrt{F_{s,iy}^2 + (Mg/2)^2}$ (worse tip)"
+
+
+def _friction_margin_panel(ax, axes, runs, events, t_grasp, mujoco) -> None:
+    """Fig. 11's friction margin panel, the slip events of every run marked on it (a line) and
+    on every panel of ``axes`` (a triangle at 0)."""
+    for c in _order(runs):
+        s = runs[c]
+        m = np.where(np.isfinite(s["friction_margin_N"]), s["friction_margin_N"], np.nan)
+        ax.plot(
+            s["t_s"],
+            m,
+            STYLE.get(c, "-"),
+            color=COLOR.get(c),
+            lw=1.2,
+            label=f"friction margin, {LABEL.get(c, c)}",
         )
-        ax.legend(loc="best")
-    if mujoco:
-        ax = axes[2]
-        for c in _order(runs):
-            s = runs[c]
-            z = s["load_z_m"] if "load_z_m" in s else np.zeros(len(s["t_s"]))
-            ax.plot(
-                s["t_s"],
-                1e3 * z,
-                STYLE.get(c, "-"),
-                color=COLOR.get(c),
-                lw=1.2,
-                label=f"load height z, {LABEL.get(c, c)}",
+    ax.axhline(0.0, color="black", lw=0.8, label="0: the grasp slips below")
+    ylo, yhi = ax.get_ylim()
+    for c in _order(runs):
+        slips = [e for e in events.get(c, []) if e.get("kind") in SLIP_KINDS]
+        for i, e in enumerate(slips):
+            ax.axvline(
+                float(e["t_s"]),
+                color=COLOR.get(c, "k"),
+                lw=1.0,
+                alpha=0.7,
+                ls=STYLE.get(c, "-"),
+                label=f"slip events, {LABEL.get(c, c)} ({len(slips)})" if i == 0 else None,
             )
-            for e in [e for e in events.get(c, []) if e.get("kind") == "drop"]:
-                ax.axvline(
-                    float(e["t_s"]),
+        for a in axes:
+            if slips:
+                a.plot(
+                    [float(e["t_s"]) for e in slips],
+                    [0.0] * len(slips),
+                    "v",
                     color=COLOR.get(c, "k"),
-                    lw=1.0,
-                    ls="--",
-                    label=f"drop at {float(e['t_s']):.3f} s, {LABEL.get(c, c)}",
+                    ms=6,
                 )
-        _mark_grasp(ax, t_grasp)
-        ax.set_yscale("symlog", linthresh=1e-3)
-        ax.set_ylabel("load height z (mm)")
-        ax.set_title("height of the load's centre above the arms' plane (linear below 1 µm)")
-        ax.legend(loc="best")
-    axes[-1].set_xlabel("time t (s)")
-    return fig
+    _mark_grasp(ax, t_grasp)
+    ax.set_ylabel("friction margin (N)")
+    ax.set_title(
+        "friction margin $\\mu F_i - |F_{t,i}|$ of the contact forces (worse tip)"
+        if mujoco
+        else "friction margin $\\mu F_i - \\sqrt{F_{s,iy}^2 + (Mg/2)^2}$ (worse tip)"
+    )
+    ax.legend(loc="best")
+
+
+def _load_height_panel(ax, runs, events, t_grasp) -> None:
+    """Fig. 11's third panel (mujoco model): the load's height and the drop events."""
+    for c in _order(runs):
+        s = runs[c]
+        z = s["load_z_m"] if "load_z_m" in s else np.zeros(len(s["t_s"]))
+        ax.plot(
+            s["t_s"],
+            1e3 * z,
+            STYLE.get(c, "-"),
+            color=COLOR.get(c),
+            lw=1.2,
+            label=f"load height z, {LABEL.get(c, c)}",
+        )
+        for e in [e for e in events.get(c, []) if e.get("kind") == "drop"]:
+            ax.axvline(
+                float(e["t_s"]),
+                color=COLOR.get(c, "k"),
+                lw=1.0,
+                ls="--",
+                label=f"drop at {float(e['t_s']):.3f} s, {LABEL.get(c, c)}",
+            )
+    _mark_grasp(ax, t_grasp)
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_ylabel("load height z (mm)")
+    ax.set_title("height of the load's centre above the arms' plane (linear below 1 µm)")
+    ax.legend(loc="best")
 
 
 def zoom_window(

@@ -95,6 +95,14 @@ class PlantNode(GraphNode):
     def __init__(self, ros_args=(), *, context=None):
         super().__init__(ros_args, context=context)
         v = self.values
+        plant_params = self._configure(v)
+        self._create_publishers(v, plant_params)
+        self._create_subscriptions(v)
+        self._reset_run_state()
+        self._announce_and_start(v)
+
+    def _configure(self, v: dict) -> PlantParams:
+        """The robot, task, plant and sensor of the parameters ``v`` and the run's timing."""
         self.robot = RobotParams.from_values(v)
         self.task = TaskParams.from_values(v)
         plant_params = PlantParams.from_values(v)
@@ -115,7 +123,10 @@ class PlantNode(GraphNode):
                 f"{self.get_name()}.grip_torques_enabled = true: needs timing_mode lockstep "
                 f"(timing_mode = {self.mode!r})"
             )
+        return plant_params
 
+    def _create_publishers(self, v: dict, plant_params: PlantParams) -> None:
+        """Clock, joint states, interaction, events, markers (and their scene), tip wrenches."""
         self._js = JointStateCodec(JOINT_NAMES)
         self._cmd_codecs = [JointStateCodec([j]) for j in JOINT_NAMES]
         self.pub_clock = self.create_publisher(ClockMsg, CLOCK_TOPIC, CLOCK_QOS)
@@ -133,6 +144,10 @@ class PlantNode(GraphNode):
         )
         self._wrench_msgs = [None, None]
         self._inter = LabelledCodec(INTERACTION_FIELDS)
+
+    def _create_subscriptions(self, v: dict) -> None:
+        """Commands of every joint, disturbance (and grip) torques, the start trigger and, in
+        lockstep with a collector window, the collector's progress."""
         self.subs = []
         for j, joint in enumerate(JOINT_NAMES):
             self.subs.append(
@@ -168,6 +183,8 @@ class PlantNode(GraphNode):
                 )
             )
 
+    def _reset_run_state(self) -> None:
+        """The state of a run not yet started: lockstep and realtime bookkeeping."""
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.k: int | None = None  # step whose state is published and being answered
         self.finished = False
@@ -195,6 +212,8 @@ class PlantNode(GraphNode):
         self._rt_timer = None
         self._rt_wait_timer = None
 
+    def _announce_and_start(self, v: dict) -> None:
+        """Log what runs; start now or on the trigger; the lockstep watchdog timer."""
         self.get_logger().info(
             f"plant model {self.plant.model}, {self.mode}, dt {self.dt:g} s, {self.n} steps; "
             + (
