@@ -13,8 +13,9 @@ answering the newest state only, the bridge's section).
 The run starts when the relay takes the robot's first state (the robot is started by the user,
 before or after), ends ``final_wait_s`` after the relay reported t_end (the bridge has then sent
 its
-safe command), and every process is stopped and reaped on success, failure and Ctrl-C, as in
-``run_ros_graph``. The result (:class:`EngineResult`): the time series rebuilt from the bag (one
+safe command), and every process is stopped and reaped on success, failure and Ctrl-C by the
+launch loop ``run_ros_graph`` uses too (:func:`dualarm_bringup.launch.launch_graph`).
+The result (:class:`EngineResult`): the time series rebuilt from the bag (one
 row per state the relay forwarded; commands NaN where a state was not answered), no events, and in
 ``info["hardware"]`` the relay's rate statistics, the bridge's command latency and counters, and
 each controller's counters (states dropped, saturated samples).
@@ -23,29 +24,30 @@ each controller's counters (states dropped, saturated samples).
 from __future__ import annotations
 
 import json
-import queue
 import shutil
-import sys
-import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from dualarm_msgs_util.dds import graph_env
-from dualarm_msgs_util.progress import DONE, FAILED, PROGRESS, STARTED, Bar, parse
+from dualarm_msgs_util.progress import Bar
 from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES, TRAJECTORY_NODE
 from dualarm_hardware.controller_manager import MANAGER_NODE
-from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params, yaml_text
+from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params
 
 from . import supervisor
 from dualarm_engine.inprocess import EngineResult
-from .orchestrator import (
-    GraphError,
-    _executable,
-    _Lines,
+from .launch import (
+    RECORDER_NODE,
+    LaunchOutcome,
+    Timeouts,
+    child_env,
     default_domain_id,
-    poll_children,
+    executable,
+    launch_graph,
+    overrides_yaml,
+    protocol_child,
+    recorder_child,
     ros_args,
 )
 from dualarm_engine.schemas import graph_schemas
@@ -53,7 +55,6 @@ from dualarm_engine.schemas import graph_schemas
 RELAY_NODE = "stamp_relay"
 BRIDGE_NODE = "effort_bridge"
 MONITOR = "hardware_monitor"
-RECORDER_NODE = "recorder"
 #: The controller side: node -> (role, console script, module).
 HARDWARE_NODES = {
     TRAJECTORY_NODE: ("trajectory", "trajectory_node", "dualarm_trajectory.trajectory_node"),
@@ -118,26 +119,10 @@ def run_hardware_graph(
     """
     if controllers not in CONTROLLER_SIDES:
         raise ValueError(f"controllers = {controllers!r}: expected one of {CONTROLLER_SIDES}")
-    files = [Path(f).resolve() for f in files]
-    hw = hardware_params_file().resolve()
-    if hw not in files:
-        files = files + [hw]
-    ov: dict[str, dict[str, Any]] = {k: dict(v) for k, v in (overrides or {}).items()}
-    for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
-        ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
+    files, ov = hardware_files(files, controller, overrides)
     schemas = graph_schemas()
     check_files(files, schemas)
-    out_dir = Path(out_dir)
-    log_dir = out_dir / "logs" / controller
-    log_dir.mkdir(parents=True, exist_ok=True)
-    result_path = log_dir / "hardware.json"
-    if result_path.exists():
-        result_path.unlink()
-    bag_dir = out_dir / "bag" / controller
-    if record:
-        if bag_dir.exists():
-            shutil.rmtree(bag_dir)
-        bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    log_dir, result_path, bag_dir = run_dirs(out_dir, controller, record)
     side = HardwareSide(files, ov, log_dir, result_path, robot_timeout_s, final_wait_s)
     if controllers == "manager":
         side.manager(fifo_priority, record)
@@ -145,47 +130,23 @@ def run_hardware_graph(
         side.per_joint(schemas, composed, fifo_priority, record)
     children = side.children
     if record:
-        children[RECORDER_NODE] = supervisor.Child(
-            RECORDER_NODE,
-            _executable("dualarm-record", "dualarm_recording.record_node")
-            + [
-                "--out",
-                str(bag_dir),
-                "--namespace",
-                "/",
-                "--ros-args",
-                "-r",
-                f"__node:={RECORDER_NODE}",
-                "-p",
-                "use_sim_time:=false",
-            ],
-            log_dir / f"{RECORDER_NODE}.log",
-        )
+        children[RECORDER_NODE] = recorder_child(bag_dir, log_dir, sim_time=False)
     domain = default_domain_id() if domain_id is None else int(domain_id)
-    env = graph_env(domain)
-    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
     task = side.task
     desc = f"hardware/{controller}" + (
         " (manager)" if controllers == "manager" else (" (composed)" if composed else "")
     )
-    t_launch = time.monotonic()
-    t_started, done_path, cpu, how, t_end_loop = _launch(
-        children, side.protocol, env, result_path, task, desc, progress, on_started
+    outcome = launch_graph(
+        children,
+        side.protocol,
+        child_env(domain),
+        result_path,
+        Bar(task.t_end, desc, enabled=progress, time_label="s step time"),
+        timeouts=Timeouts(t_end_s=10.0 * task.t_end + 60.0),
+        first=(RECORDER_NODE,),
+        on_started=on_started,
     )
-    diags = json.loads(done_path.read_text())["diagnostics"]
-    extra = dict(
-        composed=composed if controllers == "per_joint" else None,
-        controllers=controllers,
-        domain=domain,
-        cpu_s={n: (round(v, 3) if v is not None else None) for n, v in cpu.items()},
-        how=how,
-        startup_wall_s=(t_started - t_launch) if t_started else None,
-        total_wall_s=t_end_loop - t_launch,
-    )
-    if controllers == "manager":
-        info = manager_info(diags.get(MANAGER_NODE, {}), **extra)
-    else:
-        info = hardware_info(diags, **extra)
+    info = run_info(outcome, controllers, composed, domain)
     series = None
     if record:
         info["bag"] = str(bag_dir)
@@ -199,6 +160,56 @@ def run_hardware_graph(
         wall_s=float(info.get("loop_wall_s") or 0.0),
         info={"hardware": info},
     )
+
+
+def hardware_files(
+    files: Sequence[str | Path], controller: str, overrides: Mapping[str, Mapping[str, Any]] | None
+) -> tuple[list[Path], dict[str, dict[str, Any]]]:
+    """The run's params files (``params/hardware.yaml`` appended) and overrides (each
+    controller's type and joint)."""
+    files = [Path(f).resolve() for f in files]
+    hw = hardware_params_file().resolve()
+    if hw not in files:
+        files = files + [hw]
+    ov: dict[str, dict[str, Any]] = {k: dict(v) for k, v in (overrides or {}).items()}
+    for j, n in zip(JOINT_NAMES, CONTROLLER_NODES):
+        ov.setdefault(n, {}).update({"controller_type": controller, "joint": j})
+    return files, ov
+
+
+def run_dirs(out_dir: str | Path, controller: str, record: bool) -> tuple[Path, Path, Path]:
+    """The run's log directory (an old result removed), result file and bag directory (emptied
+    when recording)."""
+    out_dir = Path(out_dir)
+    log_dir = out_dir / "logs" / controller
+    log_dir.mkdir(parents=True, exist_ok=True)
+    result_path = log_dir / "hardware.json"
+    if result_path.exists():
+        result_path.unlink()
+    bag_dir = out_dir / "bag" / controller
+    if record:
+        if bag_dir.exists():
+            shutil.rmtree(bag_dir)
+        bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    return log_dir, result_path, bag_dir
+
+
+def run_info(outcome: LaunchOutcome, controllers: str, composed: bool, domain: int) -> dict:
+    """The monitor's result (the nodes' last diagnostics) and the launch's times, in the
+    report's terms."""
+    diags = json.loads(outcome.done_path.read_text())["diagnostics"]
+    extra = dict(
+        composed=composed if controllers == "per_joint" else None,
+        controllers=controllers,
+        domain=domain,
+        cpu_s=outcome.cpu_rounded(),
+        how=outcome.stopped,
+        startup_wall_s=outcome.startup_wall_s,
+        total_wall_s=outcome.total_wall_s,
+    )
+    if controllers == "manager":
+        return manager_info(diags.get(MANAGER_NODE, {}), **extra)
+    return hardware_info(diags, **extra)
 
 
 class HardwareSide:
@@ -219,11 +230,8 @@ class HardwareSide:
         self.monitor_cfg.update(cfg, dt_s=self.task.dt)
         cfg_path = self.log_dir / "monitor.json"
         cfg_path.write_text(json.dumps(self.monitor_cfg, indent=1))
-        self.children[MONITOR] = supervisor.Child(
-            MONITOR,
-            [sys.executable, "-m", "dualarm_bringup.hardware_monitor", str(cfg_path)],
-            self.log_dir / f"{MONITOR}.log",
-            stdout_pipe=True,
+        self.children[MONITOR] = protocol_child(
+            MONITOR, "dualarm_bringup.hardware_monitor", cfg_path, self.log_dir / f"{MONITOR}.log"
         )
 
     def manager(self, fifo_priority: int, record: bool) -> None:
@@ -238,7 +246,7 @@ class HardwareSide:
         files = self.files + [ov_file]
         setup = ManagerSetup.from_files(files)  # every value checked before anything starts
         self.task = setup.task
-        cmd = _executable("controller_manager_node", "dualarm_hardware.controller_manager_node")
+        cmd = executable("controller_manager_node", "dualarm_hardware.controller_manager_node")
         if fifo_priority > 0:
             cmd += ["--fifo-priority", str(int(fifo_priority))]
         self.children[MANAGER_NODE] = supervisor.Child(
@@ -268,7 +276,7 @@ class HardwareSide:
             self._monitor(relay=RELAY_NODE)
             for n, (_role, script, module) in HARDWARE_NODES.items():
                 self.children[n] = supervisor.Child(
-                    n, _executable(script, module) + node_args[n], self.log_dir / f"{n}.log"
+                    n, executable(script, module) + node_args[n], self.log_dir / f"{n}.log"
                 )
             return
         self.monitor_cfg.update(relay=RELAY_NODE, dt_s=self.task.dt)
@@ -286,90 +294,10 @@ class HardwareSide:
                 indent=1,
             )
         )
-        self.children["composed"] = supervisor.Child(
-            "composed",
-            [sys.executable, "-m", "dualarm_bringup.composed", str(cfg_path)],
-            self.log_dir / "composed.log",
-            stdout_pipe=True,
+        self.children["composed"] = protocol_child(
+            "composed", "dualarm_bringup.composed", cfg_path, self.log_dir / "composed.log"
         )
         self.protocol = "composed"
-
-
-def overrides_yaml(overrides: Mapping[str, Mapping[str, Any]]) -> str:
-    """The overrides the controller manager reads, as a ROS 2 params file: it takes the four
-    controllers' and the trajectory's sections from its files, so their overrides go in one --
-    the cores' keys of those sections (the per-joint nodes' own, e.g. ``state_policy``, are how
-    those nodes run), its own section and ``/**``."""
-    from dualarm_fuzzy_control.params import CONTROLLER_SCHEMA
-    from dualarm_hardware.controller_manager import CONTROLLER_MANAGER_NODE_SCHEMA
-    from dualarm_trajectory.params import TRAJECTORY_SCHEMA
-
-    keys = {n: {p.name for p in CONTROLLER_SCHEMA} for n in CONTROLLER_NODES}
-    keys[TRAJECTORY_NODE] = {p.name for p in TRAJECTORY_SCHEMA}
-    keys[MANAGER_NODE] = {p.name for p in CONTROLLER_MANAGER_NODE_SCHEMA}
-    lines = ["# dualarm-run's overrides of this run (written by dualarm_bringup.hardware)"]
-    for node, values in overrides.items():
-        if node != WILDCARD:
-            values = {k: v for k, v in values.items() if k in keys.get(node, ())}
-        if not values:
-            continue
-        lines += [f"{node}:" if node != WILDCARD else '"/**":', "  ros__parameters:"]
-        lines += [f"    {k}: {yaml_text(v)}" for k, v in values.items()]
-    return "\n".join(lines) + "\n"
-
-
-def _launch(children, protocol, env, result_path, task, desc, progress, on_started):
-    """Start ``children`` (the recorder first), follow the protocol child's ``@@`` lines until
-    ``@@done``, then stop and reap every child; GraphError on a failure, after the stop."""
-    bar = Bar(task.t_end, desc, enabled=progress, time_label="s step time")
-    lines: queue.Queue = queue.Queue()
-    t_started = None
-    done_path = None
-    failure: GraphError | None = None
-    try:
-        order = sorted(children, key=lambda n: n != RECORDER_NODE)
-        for n in order:
-            supervisor.start(children[n], env)
-        _Lines(children[protocol], lines).start()
-        while done_path is None:
-            try:
-                _name, line = lines.get(timeout=0.05)
-            except queue.Empty:
-                line = None
-            msg = parse(line) if line is not None else None
-            if msg is not None:
-                if msg.kind == PROGRESS:
-                    bar.update_to(msg.t_s)
-                elif msg.kind == STARTED:
-                    t_started = time.monotonic()
-                    if on_started is not None:
-                        on_started(children)
-                elif msg.kind == DONE:
-                    done_path = Path(msg.path)
-                    break
-                elif msg.kind == FAILED:
-                    raise GraphError(msg.who, msg.message)
-            done_path = poll_children(children, protocol, result_path)
-            if t_started is not None and time.monotonic() - t_started > 10.0 * task.t_end + 60.0:
-                raise GraphError(
-                    "orchestrator",
-                    f"the run did not reach t_end within {10 * task.t_end + 60:.0f} s",
-                )
-    except GraphError as exc:
-        failure = exc
-    finally:
-        t_end_loop = time.monotonic()
-        cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
-        graph = [c for n, c in children.items() if n != RECORDER_NODE]
-        how = supervisor.stop(graph)
-        if RECORDER_NODE in children:
-            how.update(
-                supervisor.stop([children[RECORDER_NODE]], int_timeout_s=20.0, term_timeout_s=5.0)
-            )
-        bar.close()
-    if failure is not None:
-        raise failure
-    return t_started, done_path, cpu, how, t_end_loop
 
 
 #: The robot's rate statistics both controller sides report (``stamp_relay.RelayStats``).

@@ -19,6 +19,8 @@ same :class:`~dualarm_engine.inprocess.EngineResult` as the in-process engine:
    SIGKILL, bounded, per process group). A node that exits before the end makes the run fail with a
    :class:`GraphError` naming it. Logs: ``<out_dir>/logs/<controller>/<node>.log``.
 
+Steps 3 and 4 are the launch loop both graphs share (:func:`dualarm_bringup.launch.launch_graph`).
+
 The orchestrator itself does not use rclpy: it only supervises processes.
 """
 
@@ -27,29 +29,16 @@ from __future__ import annotations
 import json
 import os
 import pickle
-import queue
 import shutil
-import sys
-import threading
-import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from dualarm_hardware.controller_manager import MANAGER_NODE
 from dualarm_msgs_util import lifeline
 from dualarm_model.scene import marker_every, marker_steps
-from dualarm_msgs_util.dds import graph_env
 from dualarm_msgs_util.guard import GRAPH_FILE_ENV
-from dualarm_msgs_util.progress import (
-    DONE,
-    FAILED,
-    PROGRESS,
-    STARTED,
-    Bar,
-    eof_line,
-    is_protocol,
-    parse,
-)
+from dualarm_msgs_util.progress import Bar
 from dualarm_msgs_util.names import (
     ARM1_TIP_WRENCH_TOPIC,
     ARM2_TIP_WRENCH_TOPIC,
@@ -86,10 +75,23 @@ from dualarm_msgs_util.params import (
     ParamError,
     check_files,
     resolve_node_params,
-    yaml_text,
 )
 
 from . import supervisor
+from .launch import GraphError as GraphError  # the package's public API (__init__)
+from .launch import (
+    RECORDER_NODE,
+    LaunchOutcome,
+    Timeouts,
+    child_env,
+    default_domain_id,
+    executable,
+    launch_graph,
+    overrides_yaml,
+    protocol_child,
+    recorder_child,
+    ros_args,
+)
 from dualarm_engine.inprocess import EngineResult
 from dualarm_recording.bag import bag_counts, bag_lost, graph_topics, wait_for_counts
 from dualarm_engine.schemas import graph_schemas
@@ -116,7 +118,6 @@ NODE_ROLES = {
     GRIP_NODE: "grip",
     MANAGER_NODE: "manager",
 }
-RECORDER_NODE = "recorder"
 #: Longest wait (s) at the end of a run for the recorder to hold every message of the run.
 RECORDER_CATCH_UP_S = 10.0
 #: Wall time without progress of sim time after which a started run is declared hung (s).
@@ -148,33 +149,6 @@ def manager_overrides(timing_mode: str) -> dict[str, Any]:
         "state_timeout_periods": 10**9,
         "autostart": True,
     }
-
-
-# : Default range of per-run domain ids (Fast DDS: 0..232; 0 is everyone's default, stay away from
-# it).
-DOMAIN_RANGE = (100, 200)
-
-
-class GraphError(RuntimeError):
-    """The ROS run failed. ``node`` names the node (or 'collector' / 'orchestrator')."""
-
-    def __init__(self, node: str, message: str):
-        super().__init__(f"node '{node}': {message}")
-        self.node = node
-
-
-def default_domain_id() -> int:
-    """A domain id for this run, derived from the pid (so parallel runs rarely collide)."""
-    lo, hi = DOMAIN_RANGE
-    return lo + os.getpid() % (hi - lo)
-
-
-def _executable(script: str, module: str) -> list[str]:
-    """The console script next to this interpreter, else ``python -m module``."""
-    exe = Path(sys.executable).parent / script
-    if exe.exists():
-        return [str(exe)]
-    return [sys.executable, "-m", module]
 
 
 def recorded_counts(
@@ -295,19 +269,6 @@ def node_params(
     return out
 
 
-def ros_args(
-    node: str, files: Sequence[Path], params: Mapping[str, Any], namespace: str = "/"
-) -> list[str]:
-    args = ["--ros-args", "-r", f"__node:={node}"]
-    if namespace != "/":
-        args += ["-r", f"__ns:={namespace}"]
-    for f in files:
-        args += ["--params-file", str(f)]
-    for k, v in params.items():
-        args += ["-p", f"{k}:={yaml_text(v)}"]
-    return args
-
-
 def run_overrides(
     plant_model: str,
     controller: str,
@@ -353,52 +314,30 @@ def check_run(
         resolve_node_params(files, node, schemas[node], node_params(node, overrides, schemas))
 
 
-class _Lines(threading.Thread):
-    """Reads protocol lines (``@@...``) of a child's stdout into a queue; other lines go to its
-    log."""
+@dataclass
+class SimRun:
+    """One simulated run, resolved before anything starts: its files and overrides, its nodes,
+    its task, its directories and what its bag must hold."""
 
-    def __init__(self, child: supervisor.Child, q: queue.Queue):
-        super().__init__(daemon=True)
-        self.child, self.q = child, q
-
-    def run(self):
-        for line in self.child.proc.stdout:
-            line = line.rstrip("\n")
-            if is_protocol(line):
-                self.q.put((self.child.name, line))
-            elif self.child.log is not None:
-                try:
-                    self.child.log.write(line + "\n")
-                except ValueError:
-                    break
-        self.q.put((self.child.name, eof_line()))
-
-
-def poll_children(
-    children: Mapping[str, supervisor.Child], protocol: str, result_path: Path
-) -> Path | None:
-    """The result file once the ``protocol`` child (collector or composed process) has exited 0
-    having written it; None while every child runs. Any other exit: GraphError naming the child,
-    its last error line and its log."""
-    for c in children.values():
-        code = c.poll()
-        if code is None:
-            continue
-        if c.name == protocol and code == 0 and result_path.exists():
-            return result_path
-        detail = c.error_line()
-        raise GraphError(
-            c.name,
-            f"exited with code {code} before the end of the run"
-            + (f": {detail}" if detail else "")
-            + f" (log: {c.log_path})",
-        )
-    return None
-
-
-def _hurried(count: int) -> None:
-    what = "killing what is left" if count > 1 else "stopping now, the recorder closes its bag"
-    print(f"dualarm-run: interrupted again: {what}", file=sys.stderr, flush=True)
+    files: list[Path]
+    ov: dict[str, dict[str, Any]]
+    plant_model: str
+    controller: str
+    timing_mode: str
+    controllers: str
+    namespace: str
+    grip: bool
+    nodes: tuple[str, ...]
+    task: Any
+    name: str
+    out_dir: Path
+    log_dir: Path
+    result_path: Path
+    bag_dir: Path
+    record: bool
+    recorded: Sequence[str]
+    expected: dict[str, int]
+    domain: int
 
 
 def run_ros_graph(
@@ -431,25 +370,75 @@ def run_ros_graph(
     ``out_dir/timeseries_<controller>.csv`` (``EngineResult.series_path``; ``load_series``: also
     read it back into ``EngineResult.series``, else that is None and memory stays flat).
     domain_id: ROS_DOMAIN_ID of the run (default :func:`default_domain_id`). composed: every node
-    in
-    one process on one executor. timing_mode: ``lockstep`` | ``realtime``. run_timeout_s: wall-time
-    limit of the whole run (default: none in lockstep -- the plant's own timeout ends a stalled
-    run --
-    and 10 x t_end + 60 s in realtime). stall_timeout_s: wall time without any progress of sim time
-    (once started) after which the run fails -- the plant's lockstep timeout names a missing answer
-    much sooner, so this catches a process that hangs outright; before stopping, every child is
-    asked to write the stacks of all its threads to its log (SIGUSR1). namespace: ROS namespace of
-    every
-    node (``-r __ns:=``), so the graph's relative topic names resolve under it. on_started: called
-    with the children once sim time started
-    (tests use it to kill a node). run_name: the run's name in ``out_dir`` (logs, bag, time series;
-    default ``controller``; ``dualarm-run --grip`` names a grip run ``<controller>_grip``).
-    controllers: ``per_joint`` (trajectory_node and four fuzzy_controller_node, the default) or
-    ``manager`` (controller_manager_node: the same cores in one node and one update loop).
+    in one process on one executor. timing_mode: ``lockstep`` | ``realtime``. run_timeout_s:
+    wall-time limit of the whole run (default: none in lockstep -- the plant's own timeout ends a
+    stalled run -- and 10 x t_end + 60 s in realtime). stall_timeout_s: wall time without any
+    progress of sim time (once started) after which the run fails -- the plant's lockstep timeout
+    names a missing answer much sooner, so this catches a process that hangs outright; before
+    stopping, every child is asked to write the stacks of all its threads to its log (SIGUSR1).
+    namespace: ROS namespace of every node (``-r __ns:=``), so the graph's relative topic names
+    resolve under it. on_started: called with the children once sim time started (tests use it
+    to kill a node). run_name: the run's name in ``out_dir`` (logs, bag, time series; default
+    ``controller``; ``dualarm-run --grip`` names a grip run ``<controller>_grip``). controllers:
+    ``per_joint`` (trajectory_node and four fuzzy_controller_node, the default) or ``manager``
+    (controller_manager_node: the same cores in one node and one update loop).
 
     Raises ParamError (bad parameters; nothing was started), GraphError (a node failed; every
     process stopped), KeyboardInterrupt (after stopping every process).
     """
+    run = resolve_run(
+        files,
+        plant_model,
+        controller,
+        out_dir,
+        overrides=overrides,
+        domain_id=domain_id,
+        timing_mode=timing_mode,
+        record=record,
+        namespace=namespace,
+        run_name=run_name,
+        controllers=controllers,
+    )
+    children, protocol = graph_children(run, composed, connect_timeout_s)
+    if run_timeout_s is None and timing_mode == "realtime":
+        run_timeout_s = 10.0 * run.task.t_end + 60.0
+    bar = Bar(
+        run.task.t_end,
+        f"{plant_model}/{run.name} (ros{', composed' if composed else ''})",
+        enabled=progress,
+    )
+    outcome = launch_graph(
+        children,
+        protocol,
+        graph_run_env(run),
+        run.result_path,
+        bar,
+        timeouts=Timeouts(
+            start_s=connect_timeout_s + 30.0, stall_s=stall_timeout_s, run_s=run_timeout_s
+        ),
+        on_started=on_started,
+        log_dir=run.log_dir,
+        catch_up=_recorder_catch_up(run) if record else None,
+    )
+    return collect_result(run, outcome, composed, load_series)
+
+
+def resolve_run(
+    files: Sequence[str | Path],
+    plant_model: str,
+    controller: str,
+    out_dir: str | Path,
+    *,
+    overrides: Mapping[str, Mapping[str, Any]] | None,
+    domain_id: int | None,
+    timing_mode: str,
+    record: bool,
+    namespace: str,
+    run_name: str | None,
+    controllers: str,
+) -> SimRun:
+    """Check the options and every parameter (ParamError; nothing started), then prepare the run
+    directory: the logs' (an old result removed) and, when recording, an empty bag's."""
     if timing_mode not in TIMING_MODES:
         raise ParamError(
             f"timing_mode = {timing_mode!r}: must be one of {', '.join(TIMING_MODES)}"
@@ -466,267 +455,164 @@ def run_ros_graph(
     grip = bool(plant_values(files, ov)["grip_torques_enabled"])
     if grip:
         check_run(files, ov, grip, controllers)
-    nodes = graph_nodes(grip, controllers)
-    schemas = graph_schemas()
     from .collector import robot_task
 
     _, task = robot_task(files, ov)
 
     out_dir = Path(out_dir)
-    run_name = run_name or controller
-    log_dir = out_dir / "logs" / run_name
+    name = run_name or controller
+    log_dir = out_dir / "logs" / name
     log_dir.mkdir(parents=True, exist_ok=True)
     result_path = log_dir / "result.pkl"
     if result_path.exists():
         result_path.unlink()
     domain = default_domain_id() if domain_id is None else int(domain_id)
-    env = graph_env(domain)
-    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"})
-    env[lifeline.PARENT_ENV] = str(os.getpid())  # every child dies with us (lifeline.install)
-
     recorded: Sequence[str] = ()
-    bag_dir = out_dir / "bag" / run_name
+    bag_dir = out_dir / "bag" / name
     if record:
         recorded = [t.name for t in graph_topics(namespace)]
         if bag_dir.exists():
             shutil.rmtree(bag_dir)
         bag_dir.parent.mkdir(parents=True, exist_ok=True)
-    collector_cfg = {
-        "files": [str(f) for f in files],
-        "overrides": ov,
-        "result": str(result_path),
-        "expect": expected_graph(record, recorded, namespace, grip, controllers),
-        "namespace": namespace,
+    expected = (
+        recorded_counts(timing_mode, task.n_steps, namespace, plant_marker_every(files, ov), grip)
+        if record
+        else {}
+    )
+    return SimRun(
+        files=files,
+        ov=ov,
+        plant_model=plant_model,
+        controller=controller,
+        timing_mode=timing_mode,
+        controllers=controllers,
+        namespace=namespace,
+        grip=grip,
+        nodes=graph_nodes(grip, controllers),
+        task=task,
+        name=name,
+        out_dir=out_dir,
+        log_dir=log_dir,
+        result_path=result_path,
+        bag_dir=bag_dir,
+        record=record,
+        recorded=recorded,
+        expected=expected,
+        domain=domain,
+    )
+
+
+def graph_run_env(run: SimRun) -> dict[str, str]:
+    """The children's environment: the run's domain; every child dies with us
+    (lifeline.install); only the graph's own publishers (guard.py; its graph file written
+    here)."""
+    env = child_env(run.domain)
+    env[lifeline.PARENT_ENV] = str(os.getpid())
+    graph_file = run.log_dir / "graph.json"
+    pubs = graph_publishers(run.record, run.recorded, run.namespace, run.grip, run.controllers)
+    graph_file.write_text(json.dumps(pubs, indent=1) + "\n")
+    env[GRAPH_FILE_ENV] = str(graph_file)
+    return env
+
+
+def collector_config(run: SimRun, connect_timeout_s: float) -> dict[str, Any]:
+    """The collector's configuration (its own process, or in the composed one)."""
+    return {
+        "files": [str(f) for f in run.files],
+        "overrides": run.ov,
+        "result": str(run.result_path),
+        "expect": expected_graph(
+            run.record, run.recorded, run.namespace, run.grip, run.controllers
+        ),
+        "namespace": run.namespace,
         "connect_timeout_s": connect_timeout_s,
         "final_wait_s": 2.0,
         "progress": True,
-        "diagnostics_from": list(nodes),
-        "grip": grip,
-        "timing_mode": timing_mode,
+        "diagnostics_from": list(run.nodes),
+        "grip": run.grip,
+        "timing_mode": run.timing_mode,
         # rows streamed to the run directory as they are assembled (flat memory)
-        "series_csv": str(out_dir / f"timeseries_{run_name}.csv"),
+        "series_csv": str(run.out_dir / f"timeseries_{run.name}.csv"),
     }
 
-    graph_file = log_dir / "graph.json"
-    graph_file.write_text(
-        json.dumps(graph_publishers(record, recorded, namespace, grip, controllers), indent=1)
-        + "\n"
-    )
-    env[GRAPH_FILE_ENV] = str(graph_file)  # only the graph's own publishers (guard.py)
 
-    children: dict[str, supervisor.Child] = {}
+def graph_node_args(run: SimRun) -> dict[str, list[str]]:
+    """Each node's ``--ros-args``; the manager reads the four controllers' and the trajectory's
+    sections: their overrides go in a params file of the run, after the others."""
+    schemas = graph_schemas()
     node_args = {
-        n: ros_args(n, files, node_params(n, ov, schemas), namespace)
-        for n in nodes
+        n: ros_args(n, run.files, node_params(n, run.ov, schemas), run.namespace)
+        for n in run.nodes
         if n != MANAGER_NODE
     }
-    if MANAGER_NODE in nodes:
-        # it reads the four controllers' and the trajectory's sections: their overrides go in a
-        # params file of the run, after the others
-        from .hardware import overrides_yaml
+    if MANAGER_NODE in run.nodes:
+        ov_file = run.log_dir / "overrides.yaml"
+        ov_file.write_text(overrides_yaml(run.ov))
+        node_args[MANAGER_NODE] = ros_args(MANAGER_NODE, run.files + [ov_file], {}, run.namespace)
+    return node_args
 
-        ov_file = log_dir / "overrides.yaml"
-        ov_file.write_text(overrides_yaml(ov))
-        node_args[MANAGER_NODE] = ros_args(MANAGER_NODE, files + [ov_file], {}, namespace)
+
+def graph_children(
+    run: SimRun, composed: bool, connect_timeout_s: float
+) -> tuple[dict[str, supervisor.Child], str]:
+    """The run's children (their configuration files written) and the protocol child's name: the
+    collector and one process per node, or the composed process; then the recorder."""
+    collector_cfg = collector_config(run, connect_timeout_s)
+    node_args = graph_node_args(run)
+    children: dict[str, supervisor.Child] = {}
+    log_dir = run.log_dir
     if composed:
         cfg_path = log_dir / "composed.json"
-        cfg_path.write_text(
-            json.dumps(
-                {
-                    "nodes": [
-                        {"name": n, "role": NODE_ROLES[n], "ros_args": node_args[n]} for n in nodes
-                    ],
-                    "collector": collector_cfg,
-                },
-                indent=1,
-            )
-        )
-        children["composed"] = supervisor.Child(
-            "composed",
-            [sys.executable, "-m", "dualarm_bringup.composed", str(cfg_path)],
-            log_dir / "composed.log",
-            stdout_pipe=True,
+        nodes = [{"name": n, "role": NODE_ROLES[n], "ros_args": node_args[n]} for n in run.nodes]
+        cfg_path.write_text(json.dumps({"nodes": nodes, "collector": collector_cfg}, indent=1))
+        children["composed"] = protocol_child(
+            "composed", "dualarm_bringup.composed", cfg_path, log_dir / "composed.log"
         )
         protocol = "composed"
     else:
         cfg_path = log_dir / "collector.json"
         cfg_path.write_text(json.dumps(collector_cfg, indent=1))
-        children[COLLECTOR_NODE] = supervisor.Child(
+        children[COLLECTOR_NODE] = protocol_child(
             COLLECTOR_NODE,
-            [sys.executable, "-m", "dualarm_bringup.collector", str(cfg_path)],
+            "dualarm_bringup.collector",
+            cfg_path,
             log_dir / f"{COLLECTOR_NODE}.log",
-            stdout_pipe=True,
         )
-        for n in nodes:
+        for n in run.nodes:
             children[n] = supervisor.Child(
-                n, _executable(*NODE_EXECUTABLES[n]) + node_args[n], log_dir / f"{n}.log"
+                n, executable(*NODE_EXECUTABLES[n]) + node_args[n], log_dir / f"{n}.log"
             )
         protocol = COLLECTOR_NODE
-    if record:
-        children[RECORDER_NODE] = supervisor.Child(
-            RECORDER_NODE,
-            _executable("dualarm-record", "dualarm_recording.record_node")
-            + [
-                "--out",
-                str(bag_dir),
-                "--namespace",
-                namespace,
-                "--ros-args",
-                "-r",
-                f"__node:={RECORDER_NODE}",
-                "-r",
-                f"__ns:={namespace}",
-                "-p",
-                "use_sim_time:=true",
-            ],
-            log_dir / f"{RECORDER_NODE}.log",
+    if run.record:
+        children[RECORDER_NODE] = recorder_child(
+            run.bag_dir, log_dir, sim_time=True, namespace=run.namespace
         )
+    return children, protocol
 
-    if run_timeout_s is None and timing_mode == "realtime":
-        run_timeout_s = 10.0 * task.t_end + 60.0
-    bar = Bar(
-        task.t_end,
-        f"{plant_model}/{run_name} (ros{', composed' if composed else ''})",
-        enabled=progress,
-    )
-    lines: queue.Queue = queue.Queue()
-    t_launch = time.monotonic()
-    t_started = None
-    t_moved = None  # wall time (monotonic) of the last start/progress line
-    t_sim_last = 0.0
-    done_path = None
-    failure: GraphError | None = None
-    how: dict[str, str] = {}
-    try:
-        for c in children.values():
-            supervisor.start(c, env)
-        _Lines(children[protocol], lines).start()
-        while done_path is None:
-            try:
-                _name, line = lines.get(timeout=0.05)
-            except queue.Empty:
-                line = None
-            msg = parse(line) if line is not None else None
-            if msg is not None:
-                if msg.kind == PROGRESS:
-                    t_moved = time.monotonic()
-                    t_sim_last = round(min(msg.t_s, task.t_end), 6)
-                    bar.update_to(t_sim_last)
-                elif msg.kind == STARTED:
-                    t_started = t_moved = time.monotonic()
-                    if on_started is not None:
-                        on_started(children)
-                elif msg.kind == DONE:
-                    done_path = Path(msg.path)
-                    break
-                elif msg.kind == FAILED:
-                    raise GraphError(msg.who, msg.message)
-            done_path = poll_children(children, protocol, result_path)
-            if t_started is None and time.monotonic() - t_launch > connect_timeout_s + 30.0:
-                raise GraphError(
-                    "orchestrator",
-                    f"the graph did not start within {connect_timeout_s + 30.0:.0f} s",
-                )
-            if t_moved is not None and time.monotonic() - t_moved > stall_timeout_s:
-                supervisor.dump_stacks(children.values())
-                raise GraphError(
-                    "orchestrator",
-                    f"no progress for {stall_timeout_s:.0f} s of wall time (sim time at "
-                    f"{t_sim_last:g} s); the stacks of every process are at the end of its log "
-                    f"({log_dir})",
-                )
-            if run_timeout_s is not None and time.monotonic() - t_launch > run_timeout_s:
-                raise GraphError(
-                    "orchestrator",
-                    f"the run did not finish within {run_timeout_s:.0f} s of wall time",
-                )
-    except GraphError as exc:
-        failure = exc
-    finally:
-        # A Ctrl-C (or SIGTERM/SIGHUP) from here on shortens the stop instead of cutting it off.
-        with supervisor.SignalCounter(_hurried) as sigs:
-            t_end_loop = time.monotonic()
-            cpu = {n: supervisor.cpu_seconds(c) for n, c in children.items()}
-            graph = [c for n, c in children.items() if n != RECORDER_NODE]
-            expected = (
-                recorded_counts(
-                    timing_mode, task.n_steps, namespace, plant_marker_every(files, ov), grip
-                )
-                if record
-                else {}
-            )
-            if (
-                expected
-                and failure is None
-                and done_path is not None
-                and children[RECORDER_NODE].poll() is None
-            ):
-                # The publishers' queues go with them: let a lagging recorder take the tail first.
-                wait_for_counts(bag_dir, expected, timeout_s=RECORDER_CATCH_UP_S, stop=sigs)
-            how = supervisor.stop(graph, hurry=sigs)
-            if RECORDER_NODE in children:
-                how.update(
-                    supervisor.stop(
-                        [children[RECORDER_NODE]],
-                        int_timeout_s=20.0,
-                        term_timeout_s=5.0,
-                        hurry=sigs,
-                    )
-                )
-            bar.close()
-        if sigs.count and failure is None:
-            raise KeyboardInterrupt
-    if failure is not None:
-        raise failure
-    with open(done_path, "rb") as fh:
+
+def _recorder_catch_up(run: SimRun) -> Callable[[supervisor.SignalCounter], None]:
+    """Wait (bounded) until the bag holds every message a complete run publishes."""
+
+    def catch_up(sigs: supervisor.SignalCounter) -> None:
+        wait_for_counts(run.bag_dir, run.expected, timeout_s=RECORDER_CATCH_UP_S, stop=sigs)
+
+    return catch_up
+
+
+def collect_result(
+    run: SimRun, outcome: LaunchOutcome, composed: bool, load_series: bool
+) -> EngineResult:
+    """The collector's result file, the launch's times and the bag's counts as an
+    :class:`EngineResult`."""
+    with open(outcome.done_path, "rb") as fh:
         res = pickle.load(fh)
     info_in = res["info"]
-    report = info_in.get("plant_report") or {}
-    ros_info = {
-        "engine": "ros",
-        "controllers": controllers,
-        "composed": composed,
-        "timing_mode": timing_mode,
-        "domain_id": domain,
-        "startup_wall_s": (t_started - t_launch) if t_started else None,
-        "loop_wall_s": info_in.get("loop_wall_s"),
-        "total_wall_s": t_end_loop - t_launch,
-        "rejected_messages": {n: r for n, r in info_in.get("rejected_messages", {}).items() if r},
-        "lockstep_resends": report.get("resends", 0),
-        # times the plant held a state because the collector was collector_window_steps behind
-        "lockstep_held_for_collector": report.get("held", 0),
-        "stopped": how,
-        "cpu_s": {n: (round(v, 3) if v is not None else None) for n, v in cpu.items()},
-    }
-    if timing_mode == "realtime":
-        ros_info["realtime"] = {
-            k: report.get(k)
-            for k in (
-                "period_target_s",
-                "period_mean_s",
-                "period_max_s",
-                "missed_deadlines",
-                "late_answers",
-                "watchdog_trips",
-                "sim_over_wall",
-            )
-        }
-        ros_info["realtime"]["incomplete_rows"] = info_in.get("incomplete_rows", 0)
-        # answering the newest state only, a controller drops a state it could not answer in
-        # time: that row has no command (NaN), the plant held the previous one
-        diags = info_in.get("diagnostics") or {}
-        ros_info["realtime"]["dropped_states"] = {
-            n: diags.get(n, {}).get("dropped_states") for n in CONTROLLER_NODES
-        }
-    if record:
-        ros_info["bag"] = str(bag_dir)
-        lost = dict(bag_lost(bag_dir) or {})
-        got = bag_counts(bag_dir)
-        for topic, n in expected.items():  # a tail that never arrived leaves no sequence gap
-            short = n - got.get(topic, 0) - lost.get(topic, 0)
-            if short > 0:
-                lost[topic] = lost.get(topic, 0) + short
-        ros_info["bag_lost_messages"] = lost
+    ros_info = _ros_info(run, outcome, info_in, composed)
+    if run.timing_mode == "realtime":
+        ros_info["realtime"] = _realtime_info(info_in)
+    if run.record:
+        ros_info["bag"] = str(run.bag_dir)
+        ros_info["bag_lost_messages"] = _bag_lost(run)
     series_path = Path(res["series_csv"]) if res.get("series_csv") else None
     series = res["series"]
     if series is None and load_series:
@@ -738,6 +624,60 @@ def run_ros_graph(
         wall_s=float(info_in.get("loop_wall_s") or 0.0),
         info={"ros": ros_info, "saturation": _saturation(info_in.get("diagnostics") or {})},
     )
+
+
+def _ros_info(run: SimRun, outcome: LaunchOutcome, info_in: Mapping, composed: bool) -> dict:
+    report = info_in.get("plant_report") or {}
+    return {
+        "engine": "ros",
+        "controllers": run.controllers,
+        "composed": composed,
+        "timing_mode": run.timing_mode,
+        "domain_id": run.domain,
+        "startup_wall_s": outcome.startup_wall_s,
+        "loop_wall_s": info_in.get("loop_wall_s"),
+        "total_wall_s": outcome.total_wall_s,
+        "rejected_messages": {n: r for n, r in info_in.get("rejected_messages", {}).items() if r},
+        "lockstep_resends": report.get("resends", 0),
+        # times the plant held a state because the collector was collector_window_steps behind
+        "lockstep_held_for_collector": report.get("held", 0),
+        "stopped": outcome.stopped,
+        "cpu_s": outcome.cpu_rounded(),
+    }
+
+
+def _realtime_info(info_in: Mapping) -> dict:
+    report = info_in.get("plant_report") or {}
+    out = {
+        k: report.get(k)
+        for k in (
+            "period_target_s",
+            "period_mean_s",
+            "period_max_s",
+            "missed_deadlines",
+            "late_answers",
+            "watchdog_trips",
+            "sim_over_wall",
+        )
+    }
+    out["incomplete_rows"] = info_in.get("incomplete_rows", 0)
+    # answering the newest state only, a controller drops a state it could not answer in
+    # time: that row has no command (NaN), the plant held the previous one
+    diags = info_in.get("diagnostics") or {}
+    out["dropped_states"] = {n: diags.get(n, {}).get("dropped_states") for n in CONTROLLER_NODES}
+    return out
+
+
+def _bag_lost(run: SimRun) -> dict[str, int]:
+    """Messages lost per topic: the bag's sequence gaps, and the tail short of the expected
+    counts."""
+    lost = dict(bag_lost(run.bag_dir) or {})
+    got = bag_counts(run.bag_dir)
+    for topic, n in run.expected.items():  # a tail that never arrived leaves no sequence gap
+        short = n - got.get(topic, 0) - lost.get(topic, 0)
+        if short > 0:
+            lost[topic] = lost.get(topic, 0) + short
+    return lost
 
 
 def _saturation(diagnostics: Mapping[str, dict]) -> dict:

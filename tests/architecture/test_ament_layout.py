@@ -389,6 +389,8 @@ def test_imports_point_down_only():
         "dualarm_recording/bag.py",
         "dualarm_engine/metrics.py",
         "dualarm_bringup/orchestrator.py",
+        "dualarm_bringup/launch.py",
+        "dualarm_bringup/hardware.py",
     ):
         files = [ROOT / rel] if rel.endswith(".py") else sorted((ROOT / rel).rglob("*.py"))
         for f in files:
