@@ -31,7 +31,6 @@ its own order and an extra joint might (reversed, ``gripper_joint`` in the middl
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -39,184 +38,199 @@ import time
 
 import numpy as np
 
+from dualarm_hardware.robot_process import RobotProcess
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument(
-        "--params-file",
-        action="append",
-        default=[],
-        help="ROS 2 params files (robot, task, plant)",
-    )
-    ap.add_argument("--t-end", type=float, default=None, help="override t_end_s (s)")
-    ap.add_argument("--out", required=True, help="JSON file for the integrated run")
-    ap.add_argument("--resend-s", type=float, default=0.2)
-    ap.add_argument(
-        "--wait-subscribers",
-        type=int,
-        default=0,
-        help="after the start line, wait until /joint_states has this many matched subscribers",
-    )
-    ap.add_argument("--step-timeout-s", type=float, default=20.0)
-    ap.add_argument(
-        "--wall-stamps",
-        action="store_true",
-        help="stamp states with the wall clock (+ --stamp-offset-s), no /clock, no resends",
-    )
-    ap.add_argument(
-        "--stamp-offset-s", type=float, default=0.0, help="added to wall-clock stamps (s)"
-    )
-    ap.add_argument(
-        "--state-topic", default=None, help="topic of the states (default /joint_states)"
-    )
-    ap.add_argument(
-        "--robot-names",
-        action="store_true",
-        help="joints reversed with an extra joint gripper_joint (NaN values) among them",
-    )
-    args = ap.parse_args(argv)
 
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
+class StandInRobot(RobotProcess):
+    """The lockstep stand-in; see the module doc."""
 
-    from dualarm_msgs_util.conversions import clock_msg, joint_state_msg
-    from dualarm_msgs_util.names import (
-        CLOCK_TOPIC,
-        EFFORT_COMMANDS_TOPIC,
-        JOINT_NAMES,
-        JOINT_STATES_TOPIC,
-    )
-    from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS
-    from dualarm_msgs_util.robot import RobotParams, TaskParams
-    from dualarm_msgs_util.timing import stamp_ns, step_time
-    from dualarm_sim.params import PlantParams
-    from dualarm_sim.plants import make_plant
+    NODE_NAME = "fake_hardware"
+    OUT_HELP = "JSON file for the integrated run"
 
-    files = args.params_file
-    robot = RobotParams.from_files(files, node="plant")
-    task = TaskParams.from_files(
-        files, node="plant", overrides=None if args.t_end is None else {"t_end_s": args.t_end}
-    )
-    plant = make_plant(robot, task, PlantParams.from_files(files, node="plant"))
-    plant.reset()
-    n = task.n_steps
+    @classmethod
+    def add_arguments(cls, ap) -> None:
+        ap.add_argument("--resend-s", type=float, default=0.2)
+        ap.add_argument(
+            "--wait-subscribers",
+            type=int,
+            default=0,
+            help="after the start line, wait until /joint_states has this many matched "
+            "subscribers",
+        )
+        ap.add_argument("--step-timeout-s", type=float, default=20.0)
+        ap.add_argument(
+            "--wall-stamps",
+            action="store_true",
+            help="stamp states with the wall clock (+ --stamp-offset-s), no /clock, no resends",
+        )
+        ap.add_argument(
+            "--stamp-offset-s", type=float, default=0.0, help="added to wall-clock stamps (s)"
+        )
+        ap.add_argument(
+            "--state-topic", default=None, help="topic of the states (default /joint_states)"
+        )
+        ap.add_argument(
+            "--robot-names",
+            action="store_true",
+            help="joints reversed with an extra joint gripper_joint (NaN values) among them",
+        )
 
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("fake_hardware")
-    clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
-    state_pub = node.create_publisher(JointState, args.state_topic or JOINT_STATES_TOPIC, DATA_QOS)
-    if args.robot_names:  # reversed, with a joint of the robot's own in the middle
-        names = list(reversed(JOINT_NAMES))
-        names.insert(2, "gripper_joint")
-        order = [JOINT_NAMES.index(n) if n in JOINT_NAMES else None for n in names]
-    else:
-        names, order = list(JOINT_NAMES), None
-    offset_ns = int(round(args.stamp_offset_s * 1e9))
-    resend_s = math.inf if args.wall_stamps else args.resend_s
-
-    def state_msg(k: int, s, applied) -> JointState:
-        ns = time.time_ns() + offset_ns if args.wall_stamps else stamp_ns(k, task.dt)
-        vals = [s.q, s.dq, applied]
-        if order is not None:
-            vals = [[math.nan if i is None else float(v[i]) for i in order] for v in vals]
-        return joint_state_msg(ns, names, position=vals[0], velocity=vals[1], effort=vals[2])
-
-    inbox: list[np.ndarray] = []
-    dropped = {"size": 0, "non_finite": 0}
-
-    def on_command(msg: Float64MultiArray) -> None:
-        data = np.array(msg.data, dtype=float)
-        if data.shape != (len(JOINT_NAMES),):
-            dropped["size"] += 1
-        elif not np.isfinite(data).all():
-            dropped["non_finite"] += 1
-        else:
-            inbox.append(data)
-
-    node.create_subscription(Float64MultiArray, EFFORT_COMMANDS_TOPIC, on_command, DATA_QOS)
-    print("fake_hardware: ready", flush=True)
-    sys.stdin.readline()  # the test says when the graph is connected
-    t0 = time.monotonic()
-    while (
-        state_pub.get_subscription_count() < args.wait_subscribers
-        or node.count_publishers(EFFORT_COMMANDS_TOPIC) < 1
-    ):
-        rclpy.spin_once(node, timeout_sec=0.05)
-        if time.monotonic() - t0 > args.step_timeout_s:
+    def run(self) -> int:
+        """Set up, wait for the start line and the graph, step to t_end, write the result."""
+        self.load_plant()
+        self.start_node()
+        print("fake_hardware: ready", flush=True)
+        try:
+            sys.stdin.readline()  # the test says when the graph is connected
+            code = self.wait_for_graph() or self.lockstep()
+            if code:
+                return code
+            self.write_result()
             print(
-                "fake_hardware: error: subscribers/command publisher not matched",
-                file=sys.stderr,
+                f"fake_hardware: done, {self.task.n_steps} steps, resends at steps {self.resends}",
                 flush=True,
             )
-            return 3
+            return 0
+        finally:
+            self.shutdown()
 
-    ts, qs, dqs, us, sent = [], [], [], [], []
-    applied = np.zeros(len(JOINT_NAMES))
-    zero = np.zeros(len(JOINT_NAMES))
-    resends: list[int] = []
-    try:
+    def start_node(self) -> None:
+        """The node: ``/clock``, the states, and the command vectors into :attr:`inbox`."""
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+
+        from dualarm_msgs_util.names import CLOCK_TOPIC, JOINT_STATES_TOPIC
+        from dualarm_msgs_util.qos import CLOCK_QOS, DATA_QOS
+
+        args = self.args
+        node = self.create_node()
+        self.clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
+        self.state_pub = node.create_publisher(
+            JointState, args.state_topic or JOINT_STATES_TOPIC, DATA_QOS
+        )
+        if args.robot_names:  # reversed, with a joint of the robot's own in the middle
+            self.use_robot_names()
+        self.offset_ns = int(round(args.stamp_offset_s * 1e9))
+        self.resend_s = math.inf if args.wall_stamps else args.resend_s
+        self.inbox: list[np.ndarray] = []
+        self.subscribe_commands(self.inbox.append)
+
+    def state_msg(self, k: int, s, applied):
+        from dualarm_msgs_util.conversions import joint_state_msg
+        from dualarm_msgs_util.timing import stamp_ns
+
+        if self.args.wall_stamps:
+            ns = time.time_ns() + self.offset_ns
+        else:
+            ns = stamp_ns(k, self.task.dt)
+        vals = self.robot_values([s.q, s.dq, applied])
+        return joint_state_msg(ns, self.names, position=vals[0], velocity=vals[1], effort=vals[2])
+
+    def wait_for_graph(self) -> int:
+        """Until the states have ``--wait-subscribers`` subscribers and the commands a
+        publisher: 0, or 3 after ``--step-timeout-s``."""
+        import rclpy
+
+        from dualarm_msgs_util.names import EFFORT_COMMANDS_TOPIC
+
+        t0 = time.monotonic()
+        while (
+            self.state_pub.get_subscription_count() < self.args.wait_subscribers
+            or self.node.count_publishers(EFFORT_COMMANDS_TOPIC) < 1
+        ):
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+            if time.monotonic() - t0 > self.args.step_timeout_s:
+                print(
+                    "fake_hardware: error: subscribers/command publisher not matched",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                return 3
+        return 0
+
+    def lockstep(self) -> int:
+        """Publish state k, wait for its vector, integrate dt with it held; k = 0..N. 0, or the
+        exit code of an error (3: no command in time, 4: more than one vector for a state)."""
+        from dualarm_msgs_util.conversions import clock_msg
+        from dualarm_msgs_util.names import JOINT_NAMES
+        from dualarm_msgs_util.timing import step_time
+
+        task, plant, n = self.task, self.plant, self.task.n_steps
+        self.ts, self.qs, self.dqs, self.us, self.sent = [], [], [], [], []
+        self.resends: list[int] = []
+        applied = np.zeros(len(JOINT_NAMES))
+        zero = np.zeros(len(JOINT_NAMES))
         for k in range(n + 1):
             s = plant.state
-            ts.append(step_time(k, task.dt))
-            qs.append(s.q.tolist())
-            dqs.append(s.dq.tolist())
-            msg = state_msg(k, s, applied)
+            self.ts.append(step_time(k, task.dt))
+            self.qs.append(s.q.tolist())
+            self.dqs.append(s.dq.tolist())
+            msg = self.state_msg(k, s, applied)
             ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            sent.append(ns)
-            if not args.wall_stamps:
-                clock_pub.publish(clock_msg(ns))
-            state_pub.publish(msg)
+            self.sent.append(ns)
+            if not self.args.wall_stamps:
+                self.clock_pub.publish(clock_msg(ns))
+            self.state_pub.publish(msg)
             if k == n:
                 break
-            t0 = last = time.monotonic()
-            while not inbox:
-                rclpy.spin_once(node, timeout_sec=0.05)
-                now = time.monotonic()
-                if now - t0 > args.step_timeout_s:
-                    print(
-                        f"fake_hardware: error: no command for step {k} (t = {ts[-1]:.6f} s) "
-                        f"within "
-                        f"{args.step_timeout_s} s",
-                        file=sys.stderr,
-                        flush=True,
-                    )
-                    return 3
-                if not inbox and now - last > resend_s:
-                    state_pub.publish(msg)
-                    resends.append(k)
-                    last = now
-            u = inbox.pop(0)
-            if inbox:  # one vector per state in lockstep; more means a state was answered twice
+            code = self.wait_for_command(k, msg)
+            if code:
+                return code
+            u = self.inbox.pop(0)
+            if self.inbox:  # one vector per state in lockstep; more: a state answered twice
                 print(
-                    f"fake_hardware: error: {len(inbox) + 1} command vectors for step {k}",
+                    f"fake_hardware: error: {len(self.inbox) + 1} command vectors for step {k}",
                     file=sys.stderr,
                 )
                 return 4
-            us.append(u.tolist())
+            self.us.append(u.tolist())
             plant.step(u, zero)
             applied = u
-        with open(args.out, "w") as f:
+        return 0
+
+    def wait_for_command(self, k: int, msg) -> int:
+        """Spin until a vector is in; the state again every ``--resend-s``; 3 after
+        ``--step-timeout-s``."""
+        import rclpy
+
+        t0 = last = time.monotonic()
+        while not self.inbox:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+            now = time.monotonic()
+            if now - t0 > self.args.step_timeout_s:
+                print(
+                    f"fake_hardware: error: no command for step {k} (t = {self.ts[-1]:.6f} s) "
+                    f"within "
+                    f"{self.args.step_timeout_s} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                return 3
+            if not self.inbox and now - last > self.resend_s:
+                self.state_pub.publish(msg)
+                self.resends.append(k)
+                last = now
+        return 0
+
+    def write_result(self) -> None:
+        with open(self.args.out, "w") as f:
             json.dump(
                 {
-                    "t": ts,
-                    "q": qs,
-                    "dq": dqs,
-                    "u": us,
-                    "stamps_ns": sent,
-                    "resends": resends,
-                    "dropped": dropped,
-                    "finite": all(math.isfinite(x) for row in qs for x in row),
+                    "t": self.ts,
+                    "q": self.qs,
+                    "dq": self.dqs,
+                    "u": self.us,
+                    "stamps_ns": self.sent,
+                    "resends": self.resends,
+                    "dropped": self.dropped,
+                    "finite": all(math.isfinite(x) for row in self.qs for x in row),
                 },
                 f,
             )
-        print(f"fake_hardware: done, {n} steps, resends at steps {resends}", flush=True)
-        return 0
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+
+def main(argv=None) -> int:
+    return StandInRobot.main(__doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":
