@@ -17,9 +17,9 @@ import numpy as np
 from dualarm_fuzzy_control.controller import FuzzyJointController
 from dualarm_fuzzy_control.grip_control import GripController, sensor_to_world
 from dualarm_fuzzy_control.params import ControllerParams, GripParams
-from dualarm_msgs_util.names import CONTROLLER_NODES, GRIP_NODE, JOINT_NAMES
-from dualarm_msgs_util.params import WILDCARD, resolve_node_params
-from dualarm_msgs_util.robot import RobotParams, TaskParams, TASK_SCHEMA
+from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES
+from dualarm_msgs_util.params import WILDCARD
+from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.timing import step_time
 from dualarm_sim.disturbances import DisturbanceGenerator, DisturbanceParams
 from dualarm_sim.params import PlantParams
@@ -28,6 +28,7 @@ from dualarm_trajectory.params import TrajectoryParams
 from dualarm_trajectory.reference import TrajectoryGenerator
 
 from . import fused
+from .config import RunConfig, overrides_for  # noqa: F401 - overrides_for: re-exported
 from .timeseries import COLUMNS, TimeSeriesBuilder
 
 
@@ -72,20 +73,9 @@ def add_cli_overrides(overrides: dict[str, dict[str, Any]], items) -> dict[str, 
     return overrides
 
 
-def overrides_for(node: str, overrides: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """The overrides that apply to ``node``: the wildcard ones, then its own."""
-    return {**overrides.get(WILDCARD, {}), **overrides.get(node, {})}
-
-
-def _own(node: str, schema, overrides) -> dict[str, Any]:
-    """Only the overrides that ``schema`` knows (wildcard keys belong to other nodes too)."""
-    names = {s.name for s in schema}
-    return {k: v for k, v in overrides_for(node, overrides).items() if k in names}
-
-
 @dataclass
 class Components:
-    """Everything one run is made of, built from parameter files."""
+    """Everything one run is made of: the typed values of a :class:`RunConfig`."""
 
     files: list[Path]
     robot: RobotParams
@@ -96,6 +86,23 @@ class Components:
     controller_params: list[ControllerParams]
     #: the grip-force controller's values; None: grip control off
     grip_params: GripParams | None = None
+    #: the run configuration these came from (None: built by hand)
+    config: RunConfig | None = None
+
+    @classmethod
+    def from_config(cls, config: RunConfig) -> "Components":
+        """The components of the run ``config`` resolved (nothing is read or parsed)."""
+        return cls(
+            files=list(config.files),
+            robot=config.robot,
+            task=config.task,
+            plant_params=config.plant,
+            trajectory_params=config.trajectory,
+            disturbance_params=config.disturbance,
+            controller_params=list(config.controllers),
+            grip_params=config.grip,
+            config=config,
+        )
 
     @classmethod
     def from_files(
@@ -105,48 +112,13 @@ class Components:
         grip: bool = False,
     ) -> "Components":
         """The components of a run from parameter ``files`` and per-node ``overrides``; with
-        ``grip``, the grip controller's values from its node section (``grip_controller``)."""
-        from dualarm_fuzzy_control.params import CONTROLLER_SCHEMA
-        from dualarm_sim.disturbances import DISTURBANCE_SCHEMA
-        from dualarm_sim.params import PLANT_SCHEMA
-        from dualarm_trajectory.params import TRAJECTORY_SCHEMA
-
-        ov = overrides or {}
-        files = [Path(f) for f in files]
-        task_values = resolve_node_params(
-            files, "plant", TASK_SCHEMA, _own("plant", TASK_SCHEMA, ov), partial=True
-        ).values
-        return cls(
-            files=files,
-            robot=RobotParams.from_files(files, node="plant"),
-            task=TaskParams.from_values(task_values),
-            plant_params=PlantParams.from_files(
-                files, node="plant", overrides=_own("plant", PLANT_SCHEMA, ov)
-            ),
-            trajectory_params=TrajectoryParams.from_files(
-                files, node="trajectory", overrides=_own("trajectory", TRAJECTORY_SCHEMA, ov)
-            ),
-            disturbance_params=DisturbanceParams.from_files(
-                files, node="disturbance", overrides=_own("disturbance", DISTURBANCE_SCHEMA, ov)
-            ),
-            controller_params=[
-                ControllerParams.from_files(
-                    files, node=n, overrides=_own(n, CONTROLLER_SCHEMA, ov)
-                )
-                for n in CONTROLLER_NODES
-            ],
-            grip_params=(
-                GripParams.from_files(files, node=GRIP_NODE, overrides=_own_grip(ov))
-                if grip
-                else None
-            ),
+        ``grip``, the grip controller's values from its node section (``grip_controller``).
+        A thin wrapper of :meth:`RunConfig.from_files` (each file read and parsed once; not
+        checked against the whole graph's schemas, as before: callers that want that check
+        build the RunConfig themselves)."""
+        return cls.from_config(
+            RunConfig.from_files([Path(f) for f in files], overrides, grip, check=False)
         )
-
-
-def _own_grip(ov) -> dict[str, Any]:
-    from dualarm_fuzzy_control.params import GRIP_SCHEMA
-
-    return _own(GRIP_NODE, GRIP_SCHEMA, ov)
 
 
 @dataclass

@@ -19,6 +19,7 @@ Errors are :class:`ParamError` and name the file, the key and the value.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -167,6 +168,13 @@ def read_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         text = path.read_text()
     except OSError as exc:
         raise ParamError(f"{path}: cannot read parameter file: {exc.strerror}") from None
+    return parse_params_text(text, str(path))
+
+
+def parse_params_text(text: str, name: str) -> dict[str, dict[str, Any]]:
+    """Parse the text of a ROS 2 parameter file (``name``: how errors name it) into ``{section:
+    {dotted_name: value}}``, as :func:`read_params_file`."""
+    path = name
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -193,6 +201,84 @@ def read_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     return sections
 
 
+@dataclass(frozen=True, eq=False)
+class ParamDocument:
+    """One parameter file, read and parsed once: ``name`` (the file as errors and origins name
+    it: the path as given), ``sections`` (``{section: {dotted_name: value}}``, as
+    :func:`read_params_file` gives; read-only by convention) and ``digest`` (SHA-256 of the text).
+
+    :func:`resolve_node_params` and :func:`check_files` take these in place of paths: a run's
+    files are parsed once (:func:`load_documents`) and every node resolved from the same
+    documents."""
+
+    name: str
+    sections: Mapping[str, Mapping[str, Any]]
+    digest: str = ""
+
+    def __str__(self) -> str:
+        return self.name
+
+    @property
+    def key(self) -> tuple[str, str]:
+        """(name, digest): what identifies the document's content under its name."""
+        return self.name, self.digest
+
+
+def _digest(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+#: Parsed documents of this process by (name, digest of the text): a file whose text did not
+#: change is parsed once per process (:func:`load_documents` with ``cache=True``).
+_PARSED: dict[tuple[str, str], ParamDocument] = {}
+_PARSED_MAX = 256
+
+
+def document_from_text(text: str, name: str, cache: bool = True) -> ParamDocument:
+    """The :class:`ParamDocument` of ``text`` (named ``name``); with ``cache``, parsed once per
+    process for each (name, text)."""
+    return _document(text, name, name, cache)
+
+
+def _document(text: str, name: str, parse_name: str, cache: bool) -> ParamDocument:
+    digest = _digest(text)
+    if not cache:
+        return ParamDocument(name, parse_params_text(text, parse_name), digest)
+    doc = _PARSED.get((name, digest))
+    if doc is None:
+        doc = ParamDocument(name, parse_params_text(text, parse_name), digest)
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.clear()
+        _PARSED[name, digest] = doc
+    return doc
+
+
+def load_documents(
+    files: Iterable[str | Path | ParamDocument], cache: bool = False
+) -> tuple[ParamDocument, ...]:
+    """Read and parse each of ``files`` once, in order; a :class:`ParamDocument` is taken as it
+    is. Errors (:class:`ParamError`) name the file, as :func:`read_params_file`'s do. ``cache``:
+    a file whose text this process parsed before is not parsed again (it is still read, so a
+    changed file is parsed anew)."""
+    return tuple(_documents(files, cache))
+
+
+def _documents(files, cache: bool = False):
+    """The documents of ``files`` one at a time (a path is read and parsed when its turn comes,
+    so errors come in file order)."""
+    for f in files:
+        if isinstance(f, ParamDocument):
+            yield f
+            continue
+        path = Path(f)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ParamError(f"{path}: cannot read parameter file: {exc.strerror}") from None
+        # value errors name the file as given, read and parse errors as a Path (as before)
+        yield _document(text, str(f), str(path), cache)
+
+
 @dataclass
 class ResolvedParams:
     """Parameter values of one node, with the origin of each (file or 'default' or 'override')."""
@@ -210,7 +296,7 @@ ROS_BUILTIN = ("use_sim_time",)
 
 
 def resolve_node_params(
-    files: Sequence[str | Path],
+    files: Sequence[str | Path | ParamDocument],
     node: str,
     schema: Sequence[ParamSpec],
     overrides: Mapping[str, Any] | None = None,
@@ -219,7 +305,9 @@ def resolve_node_params(
     """Values of ``node``'s parameters from ``files`` (in order, later wins; within a file the
     ``/**`` section first, then the node's own), then ``overrides``; defaults for the rest.
 
-    A key in the node's own section that the schema does not know is an error, unless ``partial``
+    ``files``: paths, or :class:`ParamDocument` (parsed once by :func:`load_documents`; each path
+    given is read and parsed here). A key in the node's own section that the schema does not know
+    is an error, unless ``partial``
     (the schema is only a part of the node's, e.g. the shared robot parameters). Keys in ``/**``
     that this node does not have are ignored here (other nodes have them; :func:`check_files`
     checks that some node does).
@@ -230,8 +318,8 @@ def resolve_node_params(
         for s in schema
     }
     origin = {s.name: "default" for s in schema}
-    for f in files:
-        sections = read_params_file(f)
+    for f in _documents(files):
+        sections = f.sections
         for section in (WILDCARD, node):
             for key, value in sections.get(section, {}).items():
                 if key in ROS_BUILTIN:
@@ -245,7 +333,7 @@ def resolve_node_params(
                         f"(known: {known})"
                     )
                 values[key] = check_value(specs[key], value, where=f"{f}: {section}.{key}")
-                origin[key] = str(f)
+                origin[key] = f.name
     for key, value in (overrides or {}).items():
         if key not in specs:
             raise ParamError(
@@ -268,20 +356,22 @@ def merge_schemas(*schemas: Sequence[ParamSpec]) -> tuple[ParamSpec, ...]:
     return tuple(out)
 
 
-def check_files(files: Sequence[str | Path], schemas: Mapping[str, Sequence[ParamSpec]]) -> None:
+def check_files(
+    files: Sequence[str | Path | ParamDocument], schemas: Mapping[str, Sequence[ParamSpec]]
+) -> None:
     """Check whole files against every node's schema before anything starts.
 
     ``schemas`` maps node name to schema. Every section must name a known node (or be ``/**``),
     every key of a node section must be in that node's schema, and every ``/**`` key must belong
     to at least one node (or be a ROS built-in such as ``use_sim_time``); all values are validated.
+    ``files``: paths or :class:`ParamDocument` (see :func:`resolve_node_params`).
     """
     all_specs: dict[str, list[ParamSpec]] = {}
     for schema in schemas.values():
         for s in schema:
             all_specs.setdefault(s.name, []).append(s)
-    for f in files:
-        sections = read_params_file(f)
-        for section, params in sections.items():
+    for f in _documents(files):
+        for section, params in f.sections.items():
             if section != WILDCARD and section not in schemas:
                 raise ParamError(
                     f"{f}: section '{section}' names no node of this graph "
@@ -307,6 +397,60 @@ def check_files(files: Sequence[str | Path], schemas: Mapping[str, Sequence[Para
                             f"'{section}'"
                         )
                     check_value(specs[key], value, where=f"{f}: {section}.{key}")
+
+
+def merge_overrides(
+    *layers: Mapping[str, Mapping[str, Any]] | None,
+) -> dict[str, dict[str, Any]]:
+    """Per-node overrides ``{node or '/**': {param: value}}`` applied one layer after the other,
+    as one mapping that gives every node what the layers in turn would (a node takes the
+    wildcard values, then its own): a later layer's wildcard value also replaces an earlier
+    layer's value of that key in a node section, as a later params file's ``/**`` section does."""
+    out: dict[str, dict[str, Any]] = {}
+    for layer in layers:
+        for section, params in (layer or {}).items():
+            if section == WILDCARD:
+                for node, own in out.items():
+                    if node != WILDCARD:
+                        for key in params:
+                            own.pop(key, None)
+            out.setdefault(section, {}).update(params)
+    return out
+
+
+def check_overrides(
+    overrides: Mapping[str, Mapping[str, Any]], schemas: Mapping[str, Sequence[ParamSpec]]
+) -> None:
+    """Check per-node overrides against every node's schema, as :func:`check_files` checks a
+    file: the node must be one of ``schemas`` (or ``/**``), the key one of its parameters (for
+    ``/**``: of some node's), the value valid. Errors name the override, the key and the value
+    (``override plant.dt_s = ...``)."""
+    all_specs: dict[str, list[ParamSpec]] = {}
+    for schema in schemas.values():
+        for s in schema:
+            all_specs.setdefault(s.name, []).append(s)
+    for section, params in overrides.items():
+        if section != WILDCARD and section not in schemas:
+            raise ParamError(
+                f"override {section}: names no node of this graph "
+                f"(nodes: {', '.join(sorted(schemas))})"
+            )
+        for key, value in params.items():
+            where = f"override {section}.{key}"
+            if key in ROS_BUILTIN:
+                if key == "use_sim_time" and not isinstance(value, bool):
+                    raise ParamError(f"{where} = {value!r}: expected bool")
+                continue
+            if section == WILDCARD:
+                if key not in all_specs:
+                    raise ParamError(f"{where} = {value!r}: no node has a parameter '{key}'")
+                for spec in all_specs[key]:
+                    check_value(spec, value, where=where)
+            else:
+                specs = {s.name: s for s in schemas[section]}
+                if key not in specs:
+                    raise ParamError(f"{where} = {value!r}: unknown parameter of node '{section}'")
+                check_value(specs[key], value, where=where)
 
 
 def params_files_from_args(args: Iterable[str]) -> list[str]:

@@ -26,7 +26,7 @@ from typing import Sequence
 from dualarm_msgs_util.progress import Bar
 
 from .results import ResultsStore, columns
-from .payload import payloads
+from .payload import params_text, payloads
 from .runner import run_payload
 from .spec import Spec, SpecError, load_spec
 
@@ -39,7 +39,7 @@ def spec_fingerprint(spec: Spec, pl: Sequence[dict]) -> str:
             json.dumps(
                 [
                     p["run_id"],
-                    p["params_text"],
+                    params_text(spec, p),
                     p["scenario"],
                     p["extra_files"],
                     p["plant"],
@@ -108,7 +108,7 @@ def prepare_out(spec: Spec, out: Path, pl: Sequence[dict]) -> None:
     for p in pl:
         f = pdir / f"{p['run_id']}.yaml"
         if not f.exists():
-            f.write_text(p["params_text"])
+            f.write_text(params_text(spec, p))
 
 
 def _kinds(spec: Spec) -> dict[str, str]:

@@ -1,10 +1,17 @@
-"""The payloads of a spec's runs: plain data (strings, numbers) that travel to a Dask worker and
-that :func:`.runner.run_payload` turns into one results row. No rclpy, no Dask."""
+"""The payloads of a spec's runs: plain data (strings, numbers, dicts of them) that travel to a
+Dask worker and that :func:`.runner.run_payload` turns into one results row. No rclpy, no Dask.
+
+A payload carries the run's parameters as data: ``overrides``, ``{node or '/**': {param:
+value}}`` (``base.overrides``, then the run's axis values), which the worker applies after the
+run's params files as one override layer (``dualarm_engine.config.RunConfig``) -- no YAML is
+written or parsed per run. The run's own params file (``DIR/params/rNNNN.yaml``, for rerunning one
+run with ``dualarm-run``) is rendered from the same dict on the client only
+(:func:`params_text`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from .spec import Spec, design, params_yaml, run_id, run_params_doc
 
@@ -17,16 +24,14 @@ def _shipped_inputs(spec: Spec):
 
 
 def make_payload(spec: Spec, rid: str, values: dict[str, Any], shipped=None) -> dict[str, Any]:
-    """run_payload's input for run ``rid`` with axis ``values``."""
+    """run_payload's input for run ``rid`` with axis ``values``: the run's overrides as a dict
+    (base.overrides, then the axis values), the spec's own files as (name, text) (the project's
+    default params files are the worker's install), the base options."""
     scenario, extra = shipped or _shipped_inputs(spec)
-    text = params_yaml(
-        run_params_doc(spec, values),
-        header=f"dualarm-sweep {spec.path.name}, run {rid}: base.overrides and the axis values",
-    )
     return {
         "run_id": rid,
         "values": values,
-        "params_text": text,
+        "overrides": run_params_doc(spec, values),
         "scenario": scenario,
         "extra_files": extra,
         "plant": spec.plant,
@@ -34,6 +39,19 @@ def make_payload(spec: Spec, rid: str, values: dict[str, Any], shipped=None) -> 
         "t_end": spec.t_end,
         "grip": spec.grip,
     }
+
+
+def params_text(spec: Spec, payload: Mapping[str, Any]) -> str:
+    """The run's own params file (``DIR/params/rNNNN.yaml``): its overrides as a ROS 2 params
+    file, which ``dualarm-run --params`` reads back to the same values (for the record and to
+    rerun one run; not shipped to the worker)."""
+    return params_yaml(
+        payload["overrides"],
+        header=(
+            f"dualarm-sweep {spec.path.name}, run {payload['run_id']}: base.overrides and the "
+            "axis values"
+        ),
+    )
 
 
 def payloads(spec: Spec) -> list[dict[str, Any]]:

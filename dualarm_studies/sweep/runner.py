@@ -1,14 +1,16 @@
 """One run of a sweep, as a Dask task: the payload in, one results row out. No rclpy, no Dask.
 
-The payload is plain data (strings, numbers), so that it can travel to a worker on another machine:
-the run's own params file goes as text and is written to a temporary file there; the project's
-default params files are the worker's own install (the same version as the client's).
+The payload is plain data (strings, numbers, dicts of them), so that it can travel to a worker on
+another machine: the run's parameters as an override dict, the spec's own params files as text;
+the project's default params files are the worker's own install (the same version as the
+client's). A worker process parses each file once (by name and content hash) and checks it once;
+a run then only resolves its nodes from those documents and its overrides
+(``dualarm_engine.config.RunConfig``): no temporary files, no YAML per run.
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -87,47 +89,56 @@ def flat_metrics(series: Mapping[str, np.ndarray], events, task) -> dict[str, An
     }
 
 
+def run_documents(payload: Mapping[str, Any]) -> tuple:
+    """The parsed params files of a payload's run, in dualarm-run's order: the worker's default
+    files (``default_param_files(scenario, plant)``: the node files, the plant model's grasp
+    file, the scenario), then the spec's ``base.params``. Shipped texts (a scenario file, the
+    extra files) are documents named by their file name. Each file is parsed once per process
+    (by name and content hash)."""
+    from dualarm_msgs_util.param_files import default_param_files
+    from dualarm_msgs_util.params import document_from_text, load_documents
+
+    scenario = payload["scenario"]
+    if isinstance(scenario, (list, tuple)):  # (file name, text): a scenario file
+        files: list = default_param_files(Path(scenario[0]), payload["plant"])[:-1]
+        files.append(document_from_text(scenario[1], scenario[0]))
+    else:
+        files = default_param_files(scenario, payload["plant"])
+    files += [document_from_text(text, name) for name, text in payload.get("extra_files", ())]
+    return load_documents(files, cache=True)
+
+
+def run_config(payload: Mapping[str, Any]):
+    """The :class:`~dualarm_engine.config.RunConfig` of a payload's run: its documents
+    (:func:`run_documents`), then its overrides (base.overrides and the axis values), then the
+    base options (plant, controller, t_end, grip) as ``dualarm-run`` sets them: what ``dualarm-run
+    --params DIR/params/rNNNN.yaml`` gives it."""
+    from dualarm_engine.config import RunConfig
+    from dualarm_engine.inprocess import node_overrides
+    from dualarm_msgs_util.params import merge_overrides
+
+    grip = bool(payload.get("grip", False))
+    ov = merge_overrides(
+        payload["overrides"],
+        node_overrides(payload["plant"], payload["controller"], payload.get("t_end"), grip=grip),
+    )
+    return RunConfig.from_documents(run_documents(payload), ov, grip)
+
+
 def run_payload(payload: Mapping[str, Any]) -> dict[str, Any]:
     """Run one sweep run in this process. Never raises for a failing run: the row has its error.
 
-    payload: {"run_id", "values" {axis: value}, "params_text" (the run's params file), "scenario",
-    "extra_files" [(name, text)], "plant", "controller", "t_end", "grip" (bool, optional)}.
+    payload: {"run_id", "values" {axis: value}, "overrides" {node or "/**": {param: value}},
+    "scenario" (a name, or (file name, text)), "extra_files" [(name, text)], "plant",
+    "controller", "t_end", "grip" (bool, optional)}.
     """
-    from dualarm_msgs_util.params import check_files
-    from dualarm_msgs_util.param_files import default_param_files
-    from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
-    from dualarm_engine.schemas import graph_schemas
+    from dualarm_engine.inprocess import Components, run_inprocess
 
     row: dict[str, Any] = {"run_id": payload["run_id"], **payload["values"]}
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        with tempfile.TemporaryDirectory(prefix="dualarm-sweep-") as tmp:
-            tmp = Path(tmp)
-            scenario = payload["scenario"]
-            if isinstance(scenario, (list, tuple)):  # (file name, text): a scenario file
-                sc = tmp / "scenario" / scenario[0]
-                sc.parent.mkdir()
-                sc.write_text(scenario[1])
-                scenario = str(sc)
-            extra = []
-            for i, (name, text) in enumerate(payload.get("extra_files", ())):
-                f = tmp / f"extra{i}" / name
-                f.parent.mkdir()
-                f.write_text(text)
-                extra.append(f)
-            own = tmp / f"{payload['run_id']}.yaml"
-            own.write_text(payload["params_text"])
-            files = default_param_files(scenario, payload["plant"]) + extra + [own]
-            check_files(files, graph_schemas())
-            grip = bool(payload.get("grip", False))
-            comp = Components.from_files(
-                files,
-                node_overrides(
-                    payload["plant"], payload["controller"], payload.get("t_end"), grip=grip
-                ),
-                grip=grip,
-            )
-            res = run_inprocess(comp)  # checks the trajectory first (TrajectoryError)
+        comp = Components.from_config(run_config(payload))
+        res = run_inprocess(comp)  # checks the trajectory first (TrajectoryError)
         row.update(flat_metrics(res.series, res.events, comp.task))
         row["status"] = "ok"
         row["error"] = ""

@@ -200,7 +200,7 @@ def test_a_grip_run_is_exactly_dualarm_run_with_grip_on(tmp_path):
     import sys
 
     from dualarm_studies.sweep.cli import rerun_command
-    from dualarm_studies.sweep.payload import make_payload
+    from dualarm_studies.sweep.payload import make_payload, params_text
     from dualarm_studies.sweep.runner import METRIC_COLUMNS, flat_metrics, run_payload
     from dualarm_engine.timeseries import read_csv
     from dualarm_msgs_util.param_files import default_param_files, grasp_param_file
@@ -223,7 +223,7 @@ def test_a_grip_run_is_exactly_dualarm_run_with_grip_on(tmp_path):
     assert row["status"] == "ok", row.get("traceback")
     assert row["shear_rms_N"] is not None and row["max_abs_grip_torque_N_m"] > 1.0
     own = tmp_path / "r0000.yaml"
-    own.write_text(make_payload(spec, "r0000", values)["params_text"])
+    own.write_text(params_text(spec, make_payload(spec, "r0000", values)))
     cmd = rerun_command(spec, own).split()
     assert cmd[-2:] == ["--grip", "on"]
     exe = Path(sys.executable).parent / cmd[0]
