@@ -20,10 +20,11 @@ from pathlib import Path
 
 from dualarm_msgs_util.names import CONTROLLER_TYPES, PLANT_MODELS
 from dualarm_msgs_util.names import check_namespace, run_name
-from dualarm_msgs_util.params import ParamError, check_files
+from dualarm_msgs_util.params import ParamError, load_documents
 from dualarm_msgs_util.progress import Bar
 from dualarm_msgs_util.param_files import default_param_files
 
+from dualarm_engine.config import RunConfig, check_documents
 from dualarm_engine.inprocess import Components, EngineResult, node_overrides, run_inprocess
 from dualarm_engine.metrics import build_metrics, run_metrics, run_metrics_csv, write_metrics
 from dualarm_engine.timeseries import write_csv, write_events
@@ -173,21 +174,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def _reach_error(exc, files, overrides) -> str:
+def _reach_error(exc, config: RunConfig) -> str:
     """The trajectory check's error with the parameters (value and file) that put the target
-    there."""
+    there (the trajectory node's values as its process resolves them, from the run's documents
+    and overrides)."""
     from dualarm_msgs_util.names import TRAJECTORY_NODE
-    from dualarm_msgs_util.params import resolve_node_params
 
-    from .orchestrator import node_params
-
-    schemas = graph_schemas()
-    res = resolve_node_params(
-        files,
-        TRAJECTORY_NODE,
-        schemas[TRAJECTORY_NODE],
-        node_params(TRAJECTORY_NODE, overrides, schemas),
-    )
+    res = config.node_params(TRAJECTORY_NODE)
     keys = ["link_length_m", "base_distance_m", "load_width_m"]
     if getattr(exc, "time", None) is not None and exc.time < res.values["t_grasp_s"]:
         keys += ["initial_joint_positions_rad", "load_initial_m", "t_grasp_s"]
@@ -248,13 +241,24 @@ def grip_variants(mode: str, plant: str) -> list[bool]:
 
 
 def run_one(
-    engine: str, files, plant: str, controller: str, out_dir: Path, args, grip: bool = False
+    engine: str,
+    files,
+    plant: str,
+    controller: str,
+    out_dir: Path,
+    args,
+    grip: bool = False,
+    config: RunConfig | None = None,
 ) -> EngineResult:
+    """One run. ``config``: the run's configuration as ``main`` resolved it (the in-process
+    engine runs it as it is; None: resolved here from ``files``)."""
     overrides = node_overrides(plant, controller, args.t_end, grip=grip)
     if args.real_time_factor is not None:
         overrides.setdefault("plant", {})["real_time_factor"] = float(args.real_time_factor)
     if engine == "inprocess":
-        comp = Components.from_files(files, overrides, grip=grip)
+        if config is None:
+            config = RunConfig.from_files(files, overrides, grip=grip, cache=True)
+        comp = Components.from_config(config)
         name = run_name(controller, grip)
         bar = Bar(comp.task.t_end, f"{plant}/{name}", enabled=not args.no_progress)
         try:
@@ -323,8 +327,10 @@ def main(argv=None) -> int:
     try:
         check_options(args)
         args.namespace = check_namespace(args.namespace)
-        check_files(files, graph_schemas())
-        # Build the components once per plant model up front: every bad value is reported before
+        # Every params file is read, parsed and checked once (cache: the plant models' runs
+        # share the node files and the scenario).
+        check_documents(load_documents(files, cache=True))
+        # Resolve every run's configuration up front: every bad value is reported before
         # anything runs.
         plants = list(PLANT_GROUPS.get(args.plant, (args.plant,)))
         # Each plant model's runs also read its grasp file (params/grasps/), before the
@@ -332,11 +338,8 @@ def main(argv=None) -> int:
         plant_files = {
             p: default_param_files(args.scenario, p) + list(args.params) for p in plants
         }
-        for p in plants:
-            if plant_files[p] != files:
-                check_files(plant_files[p], graph_schemas())
         controllers = list(CONTROLLER_TYPES) if args.controller == "both" else [args.controller]
-        comps = {}
+        comps: dict[tuple, RunConfig] = {}
         if args.grip != "off" and (args.engine == "hardware" or args.timing != "lockstep"):
             raise ValueError(
                 f"--grip {args.grip}: grip-force control runs in the in-process engine and in "
@@ -348,12 +351,13 @@ def main(argv=None) -> int:
             for c in controllers:
                 for grip in grip_variants(args.grip, plant):
                     ov = node_overrides(plant, c, args.t_end, grip=grip)
-                    pf = plant_files[plant]
-                    comp = comps[plant, c, grip] = Components.from_files(pf, ov, grip=grip)
+                    cfg = comps[plant, c, grip] = RunConfig.from_files(
+                        plant_files[plant], ov, grip=grip, cache=True
+                    )
                     try:
-                        TrajectoryGenerator(comp.robot, comp.task, comp.trajectory_params).check()
+                        TrajectoryGenerator(cfg.robot, cfg.task, cfg.trajectory).check()
                     except TrajectoryError as exc:
-                        raise ParamError(_reach_error(exc, pf, ov)) from None
+                        raise ParamError(_reach_error(exc, cfg)) from None
         task = next(iter(comps.values())).task
         out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
         need = run_bytes(task.n_steps, len(comps))
@@ -396,7 +400,16 @@ def _run(args, files, plant_files, plants, controllers, comps, out: Path) -> int
         for c, grip in [(c, g) for c in controllers for g in grip_variants(args.grip, plant)]:
             name = run_name(c, grip)
             try:
-                res = run_one(args.engine, plant_files[plant], plant, c, pdir, args, grip=grip)
+                res = run_one(
+                    args.engine,
+                    plant_files[plant],
+                    plant,
+                    c,
+                    pdir,
+                    args,
+                    grip=grip,
+                    config=comps[plant, c, grip],
+                )
             except KeyboardInterrupt:
                 print("dualarm-run: interrupted; every process was stopped", file=sys.stderr)
                 return 130

@@ -2,6 +2,7 @@
 sweep's throughput. Not a test.
 
     python -m tools.bench_engine [--out DIR] [--baseline COMMIT] [--repeat N] [--sweep-runs N]
+                                 [--workers N] [--no-engine]
 
 * Engine: the 4 s paper scenario at dt = 1 ms (4000 control steps) on both plant models, run by the
   compiled engine of this tree and by the pure-Python engine of ``--baseline`` (default
@@ -9,9 +10,11 @@ sweep's throughput. Not a test.
   in a child process), best of ``--repeat``. Reports control steps per second (loop only, and with
   the run's set-up), the ratio, and the largest difference of every time-series column (the
   target: <= 1e-9).
-* Sweep: ``--sweep-runs`` runs of the same scenario (the issue's axes: load mass, friction, noise
-  seed and size, spring stiffness) on a LocalCluster of one worker per core; wall time, runs/s and
-  runs/s per core (the target: 1,000 runs in <= 120 s on 2 cores).
+* Sweep: ``--sweep-runs`` (1,000) runs of the 4 s scenario at dt = 1 ms (``paper_1khz``) on the
+  closed chain with torque noise (axes: payload, friction coefficient, noise seed and size) on a
+  LocalCluster of one worker per core; wall time, runs/s, runs/s per core, CPU per run and the
+  load average before and after (the target: 1,000 runs in <= 60 s on 2 idle cores).
+  ``--no-engine``: the sweep only.
 
 Results go to ``DIR/bench_engine.json`` and a table on stdout.
 """
@@ -36,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "4a638a1"
 CASES = (("closed_chain", "pi_pd"), ("paper", "pi_pd"), ("closed_chain", "pd"))
 STEPS_TARGET = 30_000.0
-SWEEP_TARGET_S = 120.0
+SWEEP_TARGET_S = 60.0
 
 _CHILD = r"""
 import json, sys, time
@@ -104,7 +107,7 @@ def max_diff(a: np.ndarray, b: np.ndarray) -> float:
 
 
 SWEEP_SPEC = """
-base: {scenario: paper, plant: closed_chain, controller: pi_pd, overrides: {/**.dt_s: 0.001}}
+base: {scenario: paper_1khz, plant: closed_chain, controller: pi_pd}
 samples: %d
 seed: 1
 axes:
@@ -112,13 +115,13 @@ axes:
   /**.friction_coefficient: {uniform: [0.25, 0.6]}
   disturbance.noise_seed: {integers: [0, 100000]}
   disturbance.noise_std_N_m: {uniform: [0.0, 5.0]}
-  disturbance.elastic_stiffness_N_per_m: {values: [0.0, 1000.0, 2000.0]}
 """
 
 
 def bench_sweep(n_runs: int, workers: int) -> dict:
     from dualarm_studies.sweep.cli import main as sweep_main
 
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "spec.yaml"
         spec.write_text(SWEEP_SPEC % n_runs)
@@ -152,25 +155,13 @@ def bench_sweep(n_runs: int, workers: int) -> dict:
         "runs_per_s": n_runs / wall,
         "runs_per_s_per_core": n_runs / wall / workers,
         "target_wall_s": SWEEP_TARGET_S,
+        "load_average_before": load_before,
+        "load_average_after": os.getloadavg(),
     }
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("results/bench"))
-    ap.add_argument("--baseline", default=BASELINE, help="today's engine: a commit (git archive)")
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--sweep-runs", type=int, default=1000, help="0: no sweep benchmark")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    a = ap.parse_args(argv)
-    a.out.mkdir(parents=True, exist_ok=True)
-    doc: dict = {
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": platform.python_version(),
-            "load_average": os.getloadavg(),
-        }
-    }
+def bench_engines(a, doc: dict) -> None:
+    """The engine part: this tree's compiled engine against ``--baseline``'s."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         new_info, new = run_engine(None, tmp / "new", a.repeat)
@@ -214,14 +205,37 @@ def main(argv=None) -> int:
             f"{e['ratio']:>5.1f}x {e['ratio_with_setup']:>8.1f}x {e['max_abs_diff']:>10.1e}  "
             f"{e['max_abs_diff_column']}"
         )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("results/bench"))
+    ap.add_argument("--baseline", default=BASELINE, help="today's engine: a commit (git archive)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--sweep-runs", type=int, default=1000, help="0: no sweep benchmark")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--no-engine", action="store_true", help="the sweep benchmark only")
+    a = ap.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    doc: dict = {
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "load_average": os.getloadavg(),
+        }
+    }
+    if not a.no_engine:
+        bench_engines(a, doc)
     if a.sweep_runs > 0:
         s = doc["sweep"] = bench_sweep(a.sweep_runs, a.workers)
         print(
-            f"sweep: {s['runs']} runs of the 4 s scenario on {s['workers']} workers: "
+            f"sweep: {s['runs']} runs of paper_1khz (4 s at dt = 1 ms, closed chain, noise) on "
+            f"{s['workers']} workers: "
             f"{s['wall_s']:.1f} s wall (target {SWEEP_TARGET_S:g} s), "
             f"{s['runs_per_s']:.2f} runs/s, {s['runs_per_s_per_core']:.2f} runs/s per core, "
             f"{s['ok']} ok; {1e3 * s['cpu_s_per_run']:.0f} ms of CPU per run "
-            f"({s['cpu_bound_wall_s']:.0f} s on {s['workers']} cores of its own)"
+            f"({s['cpu_bound_wall_s']:.0f} s on {s['workers']} cores of its own); load average "
+            f"{s['load_average_before'][0]:.2f} before, {s['load_average_after'][0]:.2f} after"
         )
     (a.out / "bench_engine.json").write_text(json.dumps(doc, indent=2) + "\n")
     print(f"written: {a.out / 'bench_engine.json'}")
