@@ -4,17 +4,19 @@ The cores of every node run here in one process (``inprocess``: stepwise, or ``f
 compiled loop), so a run needs no ROS graph; ``timeseries`` and ``metrics`` are the run's time
 series and metrics, the same for the in-process engine and the ROS graph (``dualarm_bringup``);
 ``schemas`` gathers every node's parameter schema (the graph's parameter files are checked
-against it).
+against it); ``config`` is a run's typed configuration (every node's values, resolved once).
 
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
+from .config import RunConfig
 from .inprocess import Components, EngineResult, node_overrides, run_inprocess
 from .metrics import build_metrics, run_metrics
 from .schemas import graph_schemas
 from .timeseries import read_csv, write_csv
 
 __all__ = [
+    "RunConfig",
     "Components",
     "EngineResult",
     "node_overrides",

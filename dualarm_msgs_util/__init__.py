@@ -12,7 +12,14 @@ from .names import (
     TIMING_MODES,
     resolve,
 )
-from .params import ParamError, ParamSpec, check_files, resolve_node_params
+from .params import (
+    ParamDocument,
+    ParamError,
+    ParamSpec,
+    check_files,
+    load_documents,
+    resolve_node_params,
+)
 from .robot import ROBOT_SCHEMA, TASK_SCHEMA, RobotParams, TaskParams
 from .param_files import default_param_files, grasp_param_file, params_dir
 from .timing import stamp_ns, step_time
@@ -24,9 +31,11 @@ __all__ = [
     "PLANT_MODELS",
     "TIMING_MODES",
     "resolve",
+    "ParamDocument",
     "ParamError",
     "ParamSpec",
     "check_files",
+    "load_documents",
     "resolve_node_params",
     "ROBOT_SCHEMA",
     "TASK_SCHEMA",
