@@ -22,13 +22,6 @@ OWNED = {
 }
 #: package -> libraries it never imports
 FORBIDDEN = {"dualarm_engine": {"rclpy"}}
-#: Modules that still import private names of other modules (hardware.py: orchestrator's
-#: ``_executable``; orchestrator.py, rewritten with it, imports none today).
-PRIVATE_IMPORTS_BEING_REMOVED = {  # being removed on branch launch
-    "dualarm_bringup/hardware.py",
-}
-
-
 def _modules(pkg: str) -> list[Path]:
     return sorted(p for p in (ROOT / pkg).rglob("*.py") if "__pycache__" not in p.parts)
 
@@ -84,20 +77,8 @@ def test_no_module_imports_a_private_name_of_another(pkg):
     bad = []
     for f in _modules(pkg):
         rel = f.relative_to(ROOT).as_posix()
-        if rel in PRIVATE_IMPORTS_BEING_REMOVED:
-            continue
         bad += [f"{rel} imports {name}" for name in _private_imports(f, _tree(f))]
     assert not bad, "\n".join(bad)
-
-
-def test_the_known_exceptions_still_are_exceptions():
-    """The list above shrinks: a listed file that no longer imports a private name is taken off."""
-    for rel in sorted(PRIVATE_IMPORTS_BEING_REMOVED):
-        f = ROOT / rel
-        assert f.is_file(), f"{rel} is gone: take it off PRIVATE_IMPORTS_BEING_REMOVED"
-        assert _private_imports(f, _tree(f)), (
-            f"{rel} imports no private name any more: take it off PRIVATE_IMPORTS_BEING_REMOVED"
-        )
 
 
 def test_the_checks_see_what_they_look_for(tmp_path):
