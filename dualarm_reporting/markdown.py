@@ -40,7 +40,10 @@ def fmt(x: Any, unit: str | None = None) -> str:
         return str(x)
     if isinstance(x, str):
         return x
-    x = float(x)
+    try:
+        x = float(x)
+    except (TypeError, ValueError):  # a count per reason (dict), a list: as Python writes it
+        return str(x)
     if not math.isfinite(x):
         return str(x)
     if abs(x) < RESOLUTION.get(unit, 0.0):

@@ -22,6 +22,8 @@ OWNED = {
 }
 #: package -> libraries it never imports
 FORBIDDEN = {"dualarm_engine": {"rclpy"}}
+
+
 def _modules(pkg: str) -> list[Path]:
     return sorted(p for p in (ROOT / pkg).rglob("*.py") if "__pycache__" not in p.parts)
 

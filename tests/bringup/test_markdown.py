@@ -18,6 +18,8 @@ def test_fmt_four_significant_digits_booleans_and_missing():
     assert fmt(3) == "3" and fmt(True) == "yes" and fmt(False) == "no"
     assert fmt(None) == "–" and fmt("text") == "text"
     assert fmt(math.inf) == "inf"
+    # counts per reason (the hardware report's dropped states) are written as Python writes them
+    assert fmt({"stale": 2}) == "{'stale': 2}"
 
 
 def test_fmt_rounds_below_the_resolution_of_the_unit_to_zero():
