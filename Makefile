@@ -17,14 +17,20 @@ $(STAMP): pyproject.toml setup.py $(wildcard ament/*/package.xml ament/*/lib/* a
 
 venv: $(STAMP)
 
-# The main job: the paper scenario through the ROS graph (separate processes, lockstep) for both
-# controllers on every plant model (paper, closed_chain, mujoco), and on closed_chain and mujoco
-# each also with grip-force control (runs pd_grip, pi_pd_grip; the paper model prescribes its
-# forces), recorded (MCAP bags) and reported (figures, an animation per run), then the control
-# surfaces. $(OUT) is overwritten on purpose (--overwrite: an earlier run there is cleared first;
-# a run directory is otherwise never reused).
+# The main job, every plant model and grip-force control through the ROS graph (lockstep,
+# recorded as MCAP bags, reported with figures and an animation per run):
+# - the paper model as the design card draws it: seven node processes, one fuzzy controller per
+#   joint, both controllers (PI+PD and PD-only);
+# - closed_chain and mujoco with PI+PD, grip-force control off and on, composed in one process with
+#   the controller manager (the same bits as the separate graph, docs/hardware.md);
+# then the report of all three and the control surfaces. $(OUT) is overwritten on purpose
+# (--overwrite: an earlier run there is cleared first; a run directory is otherwise never reused).
+RUN := $(BIN)/dualarm-run --engine ros --overwrite --no-report
 run: $(STAMP)
-	$(BIN)/dualarm-run --engine ros --controller both --plant all --grip both --out $(OUT) --overwrite
+	$(RUN) --plant paper --controller both --out $(OUT)/paper
+	$(RUN) --plant closed_chain --controller pi_pd --grip both --composed --controllers manager --out $(OUT)/closed_chain
+	$(RUN) --plant mujoco --controller pi_pd --grip both --composed --controllers manager --out $(OUT)/mujoco
+	$(BIN)/dualarm-report $(OUT)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
 
 test: $(STAMP)

@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -479,9 +480,26 @@ def build_report(
             f"{d}: neither a run directory (metrics.json, timeseries_*.csv, bag/) nor a parent "
             f"of {', '.join(f'{m}/' for m in PLANT_MODELS)}"
         )
-    runs = {s.name: load_run(s, params) for s in subs}
-    reports = {name: write_run_report(run, animation) for name, run in runs.items()}
+    runs, reports = {}, {}
+    if len(subs) == 1 or (os.cpu_count() or 1) == 1:
+        for s in subs:
+            reports[s.name], runs[s.name] = _report_one(s, params, animation)
+    else:
+        # One process per plant model: the figures and animations are CPU-bound and independent.
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        n = min(len(subs), os.cpu_count() or 1)
+        with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+            futures = {s.name: pool.submit(_report_one, s, params, animation) for s in subs}
+            for name, fut in futures.items():
+                reports[name], runs[name] = fut.result()
     return write_parent_report(d, reports, runs)
+
+
+def _report_one(d: Path, params: Sequence[Path], animation: bool) -> tuple[Path, RunData]:
+    run = load_run(d, params)
+    return write_run_report(run, animation), run
 
 
 def main(argv: Sequence[str] | None = None) -> int:
