@@ -33,8 +33,11 @@ run: $(STAMP)
 	$(BIN)/dualarm-report $(OUT)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
 
+# Two pytest-xdist workers: the graph tests wait on DDS and on their processes half of the time,
+# so two run side by side on two cores (each graph on DDS domain ids of its worker's own).
+TEST_JOBS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS)
 
 # The long fault-injection cases (every garbage mode, separate and composed), then the memory
 # benchmark: 10 min of sim time per mode at dt = 1 ms, RSS growth of every process after the first minute

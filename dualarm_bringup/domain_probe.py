@@ -10,20 +10,23 @@ with the graph's transport (the caller's environment, :func:`dualarm_msgs_util.d
 A new participant announces itself at once and the others answer it directly, so a graph already
 on the domain shows up within a few hundred ms on localhost; ``--wait-s`` (default
 :data:`WAIT_S`) is the time the probe listens, and it returns early once every domain showed a
-node.
+node. ``DUALARM_DOMAIN_PROBE_WAIT_S`` in the environment changes the default: on a machine so
+loaded that discovery takes longer, a longer wait costs nothing when the domain is taken (the
+probe returns at the first node) and that wait when it is free.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
 __all__ = ["WAIT_S", "main", "probe"]
 
 #: How long the probe listens for participants (s).
-WAIT_S = 1.5
+WAIT_S = float(os.environ.get("DUALARM_DOMAIN_PROBE_WAIT_S", "1.5"))
 
 
 def probe(domains, wait_s: float = WAIT_S) -> dict[int, list[str]]:

@@ -95,3 +95,20 @@ def test_the_checks_see_what_they_look_for(tmp_path):
     ]
     tree = ast.parse("from numpy import _core\n")
     assert _private_imports(mod, tree) == []
+
+
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_every_module_is_in_the_architecture_doc(pkg):
+    """docs/architecture.md ("Rooms") names every module of every package, so a newcomer finds the
+    room of any file there."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    rooms = text.split("## Rooms", 1)[1].split("\n## ", 1)[0]
+    section = rooms.split(f"### `{pkg}`", 1)
+    assert len(section) == 2, f"docs/architecture.md has no section for {pkg}"
+    section = section[1].split("\n### ", 1)[0]
+    missing = [
+        f.relative_to(ROOT / pkg).as_posix()
+        for f in _modules(pkg)
+        if f.name != "__init__.py" and f"`{f.name}`" not in section
+    ]
+    assert not missing, f"docs/architecture.md, section {pkg}, does not name {missing}"

@@ -435,8 +435,10 @@ def test_a_domain_with_another_participant_is_refused(tmp_path, ros_env, ros_dom
     assert ready and other.stdout.readline().strip() == "ready", (
         "the other participant never came up"
     )
-    time.sleep(1.0)  # discovery: its announcements reach the probe's participant
-    run = Run(procs, ros_env, *cli(ros_domain, tmp_path / "run", "--controller", "pd"))
+    # The run's probe returns at the first node it sees: a long wait costs nothing here and
+    # keeps a loaded machine's slow discovery (two xdist workers' graphs) from missing the node.
+    env = dict(ros_env, DUALARM_DOMAIN_PROBE_WAIT_S="10")
+    run = Run(procs, env, *cli(ros_domain, tmp_path / "run", "--controller", "pd"))
     code, err = run.wait(60)
     other.kill()
     other.wait(5)

@@ -89,7 +89,7 @@ def test_configurations_the_fused_loop_does_not_cover_run_stepwise():
 @pytest.mark.parametrize("case", ["closed_chain/pi_pd", "closed_chain/pd", "paper/pi_pd"])
 def test_today_engine_equals_the_pure_python_engine_to_1e9(case):
     """Against the rows the pure-Python engine (commit 4a638a1) wrote for the 4 s paper scenario
-    at dt = 1 ms (tests/bringup/data): every column within 1e-9, infinities and NaN in the same
+    at dt = 1 ms (tests/engine/data): every column within 1e-9, infinities and NaN in the same
     places."""
     ref = np.load(BASELINE)
     plant, controller = case.split("/")
