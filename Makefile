@@ -33,11 +33,14 @@ run: $(STAMP)
 	$(BIN)/dualarm-report $(OUT)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
 
-# Two pytest-xdist workers: the graph tests wait on DDS and on their processes half of the time,
-# so two run side by side on two cores (each graph on DDS domain ids of its worker's own).
+# The suite in two parts: the deterministic tests on two pytest-xdist workers (a graph test waits on
+# DDS and on its processes much of the time; each worker's graphs on DDS domain ids of its own),
+# then the tests that assert on wall-clock behaviour one at a time (marker wallclock,
+# tests/conftest.py says which and why).
 TEST_JOBS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(TEST_JOBS)
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) -m "not wallclock"
+	$(BIN)/python -m pytest -q -m wallclock
 
 # The long fault-injection cases (every garbage mode, separate and composed), then the memory
 # benchmark: 10 min of sim time per mode at dt = 1 ms, RSS growth of every process after the first minute

@@ -289,6 +289,32 @@ def pytest_sessionstart(session):
     warm_up()
 
 
+#: Modules whose tests assert on wall-clock behaviour (a robot's rate, a recorder's log times, how
+#: soon a graph stops, timeouts, realtime periods). Two xdist workers' graphs on two cores stretch
+#: those and such tests then fail for the load, not the code (seen: a free-running robot's
+#: catch-up burst read as 1786 Hz, a SIGINT stop past its 15 s): `make test` runs them after the
+#: parallel part, one at a time (`-m wallclock`).
+WALLCLOCK_MODULES = {
+    "test_realtime",
+    "test_record",
+    "test_controller_manager_node",
+    "test_hardware_engine",
+    "test_free_running",
+    "test_hardware_swap",
+    "test_stamp_relay",
+    "test_faults",
+    "test_nodes",
+}
+#: Single tests of other modules that do (the rest of their module is deterministic lockstep).
+WALLCLOCK_TESTS = {
+    "test_cli_sigint_mid_run_stops_the_whole_graph",
+    "test_cli_sigterm_mid_run_stops_the_whole_graph",
+    "test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_logs",
+    "test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped",
+    "test_realtime_composed_with_the_manager_runs_to_t_end_with_the_watchdog_quiet",
+}
+
+
 def pytest_collection_modifyitems(config, items):
     # Long fault-injection cases and the soak run only when asked for (`make soak`: -m soak).
     soak = "soak" in (config.option.markexpr or "")
@@ -300,6 +326,9 @@ def pytest_collection_modifyitems(config, items):
             or item.module.__name__.split(".")[-1] in PROCESS_MODULES
             or {"procs", "ros_env", "ros_domain"} & set(getattr(item, "fixturenames", ()))
         )
+        module = item.module.__name__.split(".")[-1]
+        if module in WALLCLOCK_MODULES or item.originalname in WALLCLOCK_TESTS:
+            item.add_marker(pytest.mark.wallclock)
         if uses_ros and item.get_closest_marker("flaky") is None:
             item.add_marker(pytest.mark.flaky(reruns=ROS_RERUNS, reruns_delay=1))
 
