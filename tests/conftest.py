@@ -284,6 +284,12 @@ PROCESS_MODULES = {
 def pytest_sessionstart(session):
     """The compiled core's machine code on disk before any test: node processes that a test starts
     in parallel then load it instead of each compiling it (a minute each on a busy machine)."""
+    # A shell starts a background job (`make test &`) with SIGINT ignored, and every process a
+    # test starts would inherit that: the tests that stop a graph or a recorder with SIGINT would
+    # then wait for a stop that never comes. The suite's processes get the default, as from a
+    # terminal.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     from dualarm_engine.inprocess import warm_up
 
     warm_up()
