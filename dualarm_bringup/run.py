@@ -48,6 +48,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    _add_what_runs(p)
+    _add_how_it_runs(p)
+    return p.parse_args(argv)
+
+
+def _add_what_runs(p: argparse.ArgumentParser) -> None:
+    """The options that say what runs: engine, controllers, plant models, grip, inputs, output."""
     p.add_argument(
         "--engine",
         choices=("ros", "inprocess", "hardware"),
@@ -103,6 +110,10 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="extra ROS 2 params file applied after the defaults, the plant model's grasp file "
         "(params/grasps/) and the scenario (repeatable)",
     )
+
+
+def _add_how_it_runs(p: argparse.ArgumentParser) -> None:
+    """The options that say how it runs: length, timing, graph shape, DDS, recording, output."""
     p.add_argument("--t-end", type=float, default=None, help="override the scenario's t_end_s (s)")
     p.add_argument(
         "--composed",
@@ -171,7 +182,6 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--no-report", action="store_true", help="do not build report.md and the figures"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p.parse_args(argv)
 
 
 def _reach_error(exc, config: RunConfig) -> str:
