@@ -33,14 +33,12 @@ from dualarm_msgs_util.names import (
     CONTROLLER_NODES,
     DISTURBANCE_NODE,
     GRIP_NODE,
-    JOINT_NAMES,
     PLANT_NODE,
     TRAJECTORY_NODE,
 )
 from dualarm_msgs_util.params import (
     WILDCARD,
     ParamDocument,
-    ParamError,
     ResolvedParams,
     check_files,
     check_overrides,
@@ -171,10 +169,15 @@ class RunConfig:
                 values(DISTURBANCE_NODE, DISTURBANCE_SCHEMA)
             ),
             controllers=tuple(
-                _controller(docs, n, own_overrides(n, CONTROLLER_SCHEMA, ov))
+                # from_files takes parsed documents as well as paths (the same checks and texts)
+                ControllerParams.from_files(docs, n, own_overrides(n, CONTROLLER_SCHEMA, ov))
                 for n in CONTROLLER_NODES
             ),
-            grip=_grip(docs, own_overrides(GRIP_NODE, GRIP_NODE_SCHEMA, ov)) if grip else None,
+            grip=GripParams.from_files(
+                docs, GRIP_NODE, own_overrides(GRIP_NODE, GRIP_NODE_SCHEMA, ov)
+            )
+            if grip
+            else None,
         )
 
     def with_overrides(self, overrides: Overrides | None, grip: bool | None = None) -> "RunConfig":
@@ -196,29 +199,3 @@ class RunConfig:
         own = {k: v for k, v in self.overrides.get(WILDCARD, {}).items() if k in names}
         own.update(self.overrides.get(node, {}))
         return resolve_node_params(self.documents, node, schema, own)
-
-
-def _controller(docs, node: str, overrides) -> ControllerParams:
-    """:meth:`ControllerParams.from_files` from documents (the same checks, the same texts)."""
-    r = resolve_node_params(docs, node, CONTROLLER_SCHEMA, overrides)
-    try:
-        p = ControllerParams.from_values(r.values)
-    except ParamError as exc:
-        key = str(exc).split(" ", 1)[0]
-        raise ParamError(f"{r.origin.get(key, '?')}: {node}.{exc}") from None
-    if node in CONTROLLER_NODES and p.joint != JOINT_NAMES[CONTROLLER_NODES.index(node)]:
-        raise ParamError(
-            f"{r.origin['joint']}: {node}.joint = {p.joint!r}: node {node!r} drives "
-            f"{JOINT_NAMES[CONTROLLER_NODES.index(node)]!r}"
-        )
-    return p
-
-
-def _grip(docs, overrides) -> GripParams:
-    """:meth:`GripParams.from_files` from documents."""
-    r = resolve_node_params(docs, GRIP_NODE, GRIP_NODE_SCHEMA, overrides)
-    try:
-        return GripParams.from_values(r.values)
-    except ParamError as exc:
-        key = str(exc).split(" ", 1)[0]
-        raise ParamError(f"{r.origin.get(key, '?')}: {GRIP_NODE}.{exc}") from None
