@@ -38,6 +38,7 @@ from dualarm_msgs_util.params import WILDCARD, check_files, resolve_node_params
 from . import supervisor
 from dualarm_engine.inprocess import EngineResult
 from .launch import (
+    LIVE_NODE,
     RECORDER_NODE,
     LaunchOutcome,
     Timeouts,
@@ -47,10 +48,12 @@ from .launch import (
     launch_graph,
     overrides_yaml,
     protocol_child,
+    live_child,
     recorder_child,
     ros_args,
 )
 from dualarm_engine.schemas import graph_schemas
+from dualarm_recording.live import DISPLAY_RATE_HZ, LiveAddress
 
 RELAY_NODE = "stamp_relay"
 BRIDGE_NODE = "effort_bridge"
@@ -103,6 +106,8 @@ def run_hardware_graph(
     final_wait_s: float = 2.0,
     fifo_priority: int = 0,
     on_started: Callable[[dict], None] | None = None,
+    live: LiveAddress | None = None,
+    live_rate_hz: float = DISPLAY_RATE_HZ,
 ) -> EngineResult:
     """Run the controller side (``controller`` = pi_pd | pd) against the robot; see the module doc.
 
@@ -112,7 +117,8 @@ def run_hardware_graph(
     ``manager`` (``controller_manager_node``, driven through its lifecycle by the monitor) or
     ``per_joint`` (the six nodes, ``composed`` in one process or not). robot_timeout_s: wall time
     to the first robot state. fifo_priority > 0: the manager's (or the composed) process asks for
-    SCHED_FIFO at that priority (falls back with a warning when not permitted).
+    SCHED_FIFO at that priority (falls back with a warning when not permitted). live: serve the
+    run to Foxglove on this address (``dualarm-live``; wall-clock log time) at ``live_rate_hz``.
 
     Raises ParamError (before anything starts), GraphError (a node failed, or no robot), and
     KeyboardInterrupt (after stopping everything).
@@ -131,6 +137,8 @@ def run_hardware_graph(
     children = side.children
     if record:
         children[RECORDER_NODE] = recorder_child(bag_dir, log_dir, sim_time=False)
+    if live is not None:
+        children[LIVE_NODE] = live_child(live, log_dir, sim_time=False, rate_hz=live_rate_hz)
     domain = default_domain_id() if domain_id is None else int(domain_id)
     task = side.task
     desc = f"hardware/{controller}" + (

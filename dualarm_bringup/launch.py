@@ -4,15 +4,16 @@
 The children: the command of a node's process (:func:`executable`, :func:`ros_args`, and
 :func:`overrides_yaml` for the controller manager's params file), the protocol child
 (:func:`protocol_child`: the collector, the hardware monitor or a composed process), the recorder
-(:func:`recorder_child`), the environment (:func:`child_env`, on the run's domain,
-:func:`default_domain_id`).
+(:func:`recorder_child`), the live view (:func:`live_child`, ``dualarm-live``), the environment
+(:func:`child_env`, on the run's domain, :func:`default_domain_id`).
 
 The loop (:func:`launch_graph`): start every child in its own process group (:mod:`.supervisor`),
 read the protocol child's ``@@`` lines (:mod:`dualarm_msgs_util.progress`; other lines go to its
 log, :class:`Lines`), move the progress bar, watch every child (:func:`poll_children`) and the
 timeouts (:class:`Timeouts`) until ``@@done``; then -- on success, failure or Ctrl-C -- take the
 CPU times, let the recorder catch up (on success), stop and reap the graph and, last, the
-recorder. It returns a :class:`LaunchOutcome`, or raises :class:`GraphError` (after the stop).
+observers: the live view and the recorder. It returns a :class:`LaunchOutcome`, or raises
+:class:`GraphError` (after the stop).
 """
 
 from __future__ import annotations
@@ -32,10 +33,14 @@ from dualarm_msgs_util.names import CONTROLLER_NODES, TRAJECTORY_NODE
 from dualarm_msgs_util.params import WILDCARD, yaml_text
 from dualarm_msgs_util.progress import DONE, FAILED, PROGRESS, STARTED, Bar, eof_line
 from dualarm_msgs_util.progress import is_protocol, parse
+from dualarm_recording.live import DISPLAY_RATE_HZ, LiveAddress
 
 from . import supervisor
 
 RECORDER_NODE = "recorder"
+LIVE_NODE = "live_view"
+#: Children that watch the graph and are stopped after it (the recorder takes the tail).
+OBSERVERS = (RECORDER_NODE, LIVE_NODE)
 # : Default range of per-run domain ids (Fast DDS: 0..232; 0 is everyone's default, stay away from
 # it).
 DOMAIN_RANGE = (100, 200)
@@ -126,6 +131,44 @@ def recorder_child(
         cmd += ["-r", f"__ns:={namespace}"]
     cmd += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
     return supervisor.Child(RECORDER_NODE, cmd, log_dir / f"{RECORDER_NODE}.log")
+
+
+def check_live_address(address: LiveAddress) -> None:
+    """ValueError naming the address when the live view could not listen there (a busy port, a
+    host not of this machine): checked before anything starts."""
+    import socket
+
+    if address.port == 0:
+        return
+    family = socket.AF_INET6 if ":" in address.host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
+        try:
+            s.bind((address.host, address.port))
+        except OSError as exc:
+            raise ValueError(
+                f"--live {address}: cannot listen there: {exc.strerror or exc}"
+            ) from None
+
+
+def live_child(
+    address: LiveAddress,
+    log_dir: Path,
+    *,
+    sim_time: bool,
+    rate_hz: float = DISPLAY_RATE_HZ,
+    namespace: str | None = None,
+) -> supervisor.Child:
+    """``dualarm-live`` on ``address`` (in ``namespace`` when given); it writes the address it
+    listens on to ``log_dir/live.json``."""
+    cmd = executable("dualarm-live", "dualarm_recording.live_node")
+    cmd += ["--address", str(address), "--rate-hz", repr(float(rate_hz))]
+    cmd += ["--namespace", namespace or "/", "--address-file", str(log_dir / "live.json")]
+    cmd += ["--ros-args", "-r", f"__node:={LIVE_NODE}"]
+    if namespace is not None:
+        cmd += ["-r", f"__ns:={namespace}"]
+    cmd += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
+    return supervisor.Child(LIVE_NODE, cmd, log_dir / f"{LIVE_NODE}.log")
 
 
 class Lines(threading.Thread):
@@ -338,13 +381,16 @@ class _Launch:
                 )
 
     def _stop(self, sigs: supervisor.SignalCounter, catch_up) -> dict[str, str]:
-        """Stop and reap the graph, then the recorder (which closes its bag)."""
+        """Stop and reap the graph, then the live view, then the recorder (which closes its
+        bag)."""
         recorder = self.children.get(RECORDER_NODE)
         if catch_up is not None and recorder is not None and recorder.poll() is None:
             # The publishers' queues go with them: let a lagging recorder take the tail first.
             catch_up(sigs)
-        graph = [c for n, c in self.children.items() if n != RECORDER_NODE]
+        graph = [c for n, c in self.children.items() if n not in OBSERVERS]
         how = supervisor.stop(graph, hurry=sigs)
+        if LIVE_NODE in self.children:
+            how.update(supervisor.stop([self.children[LIVE_NODE]], hurry=sigs))
         if recorder is not None:
             how.update(
                 supervisor.stop([recorder], int_timeout_s=20.0, term_timeout_s=5.0, hurry=sigs)

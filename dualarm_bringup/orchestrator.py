@@ -80,6 +80,7 @@ from dualarm_msgs_util.params import (
 from . import supervisor
 from .launch import GraphError as GraphError  # the package's public API (__init__)
 from .launch import (
+    LIVE_NODE,
     RECORDER_NODE,
     LaunchOutcome,
     Timeouts,
@@ -89,11 +90,13 @@ from .launch import (
     launch_graph,
     overrides_yaml,
     protocol_child,
+    live_child,
     recorder_child,
     ros_args,
 )
 from dualarm_engine.inprocess import EngineResult
 from dualarm_recording.bag import bag_counts, bag_lost, graph_topics, wait_for_counts
+from dualarm_recording.live import DISPLAY_RATE_HZ, LiveAddress
 from dualarm_engine.schemas import graph_schemas
 from dualarm_engine.timeseries import read_csv
 
@@ -360,6 +363,8 @@ def run_ros_graph(
     load_series: bool = True,
     run_name: str | None = None,
     controllers: str = "per_joint",
+    live: LiveAddress | None = None,
+    live_rate_hz: float = DISPLAY_RATE_HZ,
 ) -> EngineResult:
     """Run ``controller`` on ``plant_model`` through the ROS graph; return the collected result.
 
@@ -381,7 +386,9 @@ def run_ros_graph(
     to kill a node). run_name: the run's name in ``out_dir`` (logs, bag, time series; default
     ``controller``; ``dualarm-run --grip`` names a grip run ``<controller>_grip``). controllers:
     ``per_joint`` (trajectory_node and four fuzzy_controller_node, the default) or ``manager``
-    (controller_manager_node: the same cores in one node and one update loop).
+    (controller_manager_node: the same cores in one node and one update loop). live: serve the
+    run to Foxglove on this address (``dualarm-live``, :mod:`dualarm_recording.live`) at
+    ``live_rate_hz`` messages per topic per second.
 
     Raises ParamError (bad parameters; nothing was started), GraphError (a node failed; every
     process stopped), KeyboardInterrupt (after stopping every process).
@@ -400,6 +407,10 @@ def run_ros_graph(
         controllers=controllers,
     )
     children, protocol = graph_children(run, composed, connect_timeout_s)
+    if live is not None:
+        children[LIVE_NODE] = live_child(
+            live, run.log_dir, sim_time=True, rate_hz=live_rate_hz, namespace=run.namespace
+        )
     if run_timeout_s is None and timing_mode == "realtime":
         run_timeout_s = 10.0 * run.task.t_end + 60.0
     bar = Bar(

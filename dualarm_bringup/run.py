@@ -150,6 +150,20 @@ def _add_how_it_runs(p: argparse.ArgumentParser) -> None:
         "--no-record", action="store_true", help="ros and hardware engines: do not record a bag"
     )
     p.add_argument(
+        "--live",
+        metavar="[HOST:]PORT",
+        default=None,
+        help="ros and hardware engines: show the run live in Foxglove, a WebSocket server on "
+        "PORT (host 127.0.0.1, this machine only, unless given; Foxglove: Open connection -> "
+        "ws://HOST:PORT); docs/foxglove.md",
+    )
+    p.add_argument(
+        "--live-rate-hz",
+        type=float,
+        default=None,
+        help="--live: messages per topic per wall second (default 30)",
+    )
+    p.add_argument(
         "--controllers",
         choices=("manager", "per_joint"),
         default=None,
@@ -236,6 +250,37 @@ def check_options(args) -> None:
         )
     if args.domain_id is not None:
         check_domain_id(args.domain_id)
+    check_live(args)
+
+
+def check_live(args) -> None:
+    """``--live`` and ``--live-rate-hz``: parsed into ``args.live_address`` / ``args.live_rate``
+    (UsageError naming the value; a port another program listens on is refused here)."""
+    from dualarm_recording.live import DISPLAY_RATE_HZ, check_rate, parse_address
+
+    from .launch import check_live_address
+    from .preflight import UsageError
+
+    args.live_address, args.live_rate = None, DISPLAY_RATE_HZ
+    if args.live is None:
+        if args.live_rate_hz is not None:
+            raise UsageError("--live-rate-hz: applies with --live only")
+        return
+    if args.engine == "inprocess":
+        raise UsageError("--live: applies to --engine ros and --engine hardware only")
+    try:
+        args.live_address = parse_address(args.live)
+        check_live_address(args.live_address)
+        if args.live_rate_hz is not None:
+            args.live_rate = check_rate(args.live_rate_hz)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if not args.live_address.loopback:
+        print(
+            f"dualarm-run: warning: --live {args.live_address}: anyone who reaches this address "
+            "sees the run (the server has no authentication and no TLS)",
+            file=sys.stderr,
+        )
 
 
 #: Values of ``--grip``.
@@ -292,6 +337,8 @@ def run_one(
         load_series=False,  # the collector streamed it to the run directory: metrics from the file
         run_name=run_name(controller, grip),
         controllers=args.controllers or "per_joint",
+        live=args.live_address,
+        live_rate_hz=args.live_rate,
     )
 
 
@@ -499,6 +546,8 @@ def hardware_main(args, files, controllers, task, out: Path) -> int:
                 progress=not args.no_progress,
                 robot_timeout_s=args.robot_timeout,
                 fifo_priority=args.fifo_priority,
+                live=args.live_address,
+                live_rate_hz=args.live_rate,
             )
         except KeyboardInterrupt:
             print("dualarm-run: interrupted; every process was stopped", file=sys.stderr)

@@ -40,6 +40,15 @@ LATEST_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+#: A viewer (``dualarm-live``): best effort, keep-last 1. A reliable writer serves it without
+#: acknowledgements and never resends or waits for it, and a slow viewer has its sample
+#: overwritten, so nothing it does reaches the graph.
+VIEW_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,

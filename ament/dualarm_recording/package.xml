@@ -3,7 +3,7 @@
 <package format="3">
   <name>dualarm_recording</name>
   <version>0.1.0</version>
-  <description>Recording of the dualarm graph: the rosbag2 (MCAP) bag core, the recorder node (dualarm-record), reading a bag back into a run's time series, and the Foxglove layout. rosbags is a PyPI package without a rosdep key, installed by pip with the project.</description>
+  <description>Recording of the dualarm graph: the rosbag2 (MCAP) bag core, the recorder node (dualarm-record), reading a bag back into a run's time series, the live view (dualarm-live, a Foxglove WebSocket server) and the Foxglove layout. rosbags and foxglove-sdk are PyPI packages without a rosdep key, installed by pip with the project.</description>
   <maintainer email="dualarm@example.com">dualarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
