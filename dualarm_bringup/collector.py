@@ -159,7 +159,10 @@ class Collector:
         def noop(_m):  # never called: messages are taken in poll()
             pass
 
+        self.live, self.live_view = self._live(cfg.get("live"), callbacks)
+
         def sub(typ, topic, fn, qos, raw=False):
+            fn = self._tapped(topic, fn, raw)
             g = self.guard if self.guard is not None and self.guard.guards(topic) else None
             call = noop
             if callbacks:  # diagnostics are needed before sealing (they say who is sealed)
@@ -205,9 +208,52 @@ class Collector:
         self._t_last_row = 0.0
         self._next_graph_check = 0.0
         self._next_guard_check = 0.0
+        if self.live_view is not None:  # the topics the collector does not take itself
+            fed = {resolve(t, self.node.get_namespace()) for t in self._topic_of.values()}
+            self.live_view.topics = tuple(t for t in self.live.channels if t not in fed)
 
     def get_name(self) -> str:
         return COLLECTOR_NODE
+
+    # -- the live view
+    # ---------------------------------------------------------------------------------
+    def _live(self, live_cfg, callbacks: bool):
+        """The live view of ``dualarm-run --live`` (config ``live``: address, rate_hz,
+        address_file), served from here: the collector takes every data topic anyway, so the
+        graph's writers get no extra reader for them (docs/recording.md, "Watch a run live")."""
+        if not live_cfg:
+            return None, None
+        from dualarm_recording.bag import graph_topics
+        from dualarm_recording.live import LiveServer, announce, parse_address
+        from dualarm_recording.live_node import LiveView
+
+        ns = self.node.get_namespace()
+        server = LiveServer(
+            parse_address(live_cfg["address"]), graph_topics(ns), live_cfg["rate_hz"], ns
+        )
+        announce(server, Path(live_cfg["address_file"]), COLLECTOR_NODE, sim=True)
+        # its own subscriptions (topics set at the end of __init__) and /clock for the log time
+        return server, LiveView(self.node, server, sim=True, topics=(), callbacks=callbacks)
+
+    def _tapped(self, topic: str, fn, raw: bool):
+        """``fn``, and the message to the live view too (as CDR)."""
+        if self.live is None:
+            return fn
+        name, live, view = resolve(topic, self.node.get_namespace()), self.live, self.live_view
+        if raw:
+
+            def tapped(data):
+                fn(data)
+                live.offer(name, data, view.clock_ns)
+
+        else:
+            from rclpy.serialization import serialize_message
+
+            def tapped(msg):
+                fn(msg)
+                live.offer(name, serialize_message(msg), view.clock_ns)
+
+        return tapped
 
     # -- the loop
     # ----------------------------------------------------------------------------------
@@ -215,6 +261,8 @@ class Collector:
         """Take and handle every queued message; check the graph (before start) and the end."""
         if not self.callbacks:
             self._take_all()
+        if self.live_view is not None:
+            self.live_view.step(time.monotonic())
         self._rows()
         if self.next_row > self._rows_announced:
             self._rows_announced = self.next_row
@@ -625,6 +673,10 @@ class Collector:
     def destroy(self) -> None:
         if self.sink is not None:
             self.sink.close(complete=False)  # a run that did not finish leaves only <csv>.part
+        if self.live is not None:
+            self.live.close()
+            self.live_view.close()
+            print(f"{COLLECTOR_NODE}: live view: {self.live.summary()}", flush=True)
         self.node.destroy_node()
 
 

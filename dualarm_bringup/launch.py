@@ -151,6 +151,16 @@ def check_live_address(address: LiveAddress) -> None:
             ) from None
 
 
+def live_config(address: LiveAddress, rate_hz: float, log_dir: Path) -> dict[str, Any]:
+    """The ``live`` entry of a simulated graph's collector configuration: the collector serves
+    the live view itself and writes the address it listens on to ``log_dir/live.json``."""
+    return {
+        "address": str(address),
+        "rate_hz": float(rate_hz),
+        "address_file": str(log_dir / "live.json"),
+    }
+
+
 def live_child(
     address: LiveAddress,
     log_dir: Path,

@@ -80,7 +80,6 @@ from dualarm_msgs_util.params import (
 from . import supervisor
 from .launch import GraphError as GraphError  # the package's public API (__init__)
 from .launch import (
-    LIVE_NODE,
     RECORDER_NODE,
     LaunchOutcome,
     Timeouts,
@@ -90,7 +89,7 @@ from .launch import (
     launch_graph,
     overrides_yaml,
     protocol_child,
-    live_child,
+    live_config,
     recorder_child,
     ros_args,
 )
@@ -341,6 +340,8 @@ class SimRun:
     recorded: Sequence[str]
     expected: dict[str, int]
     domain: int
+    #: the live view's collector configuration (launch.live_config), None without --live
+    live: dict[str, Any] | None = None
 
 
 def run_ros_graph(
@@ -406,11 +407,9 @@ def run_ros_graph(
         run_name=run_name,
         controllers=controllers,
     )
+    if live is not None:  # served by the collector, which takes every data topic anyway
+        run.live = live_config(live, live_rate_hz, run.log_dir)
     children, protocol = graph_children(run, composed, connect_timeout_s)
-    if live is not None:
-        children[LIVE_NODE] = live_child(
-            live, run.log_dir, sim_time=True, rate_hz=live_rate_hz, namespace=run.namespace
-        )
     if run_timeout_s is None and timing_mode == "realtime":
         run_timeout_s = 10.0 * run.task.t_end + 60.0
     bar = Bar(
@@ -544,6 +543,7 @@ def collector_config(run: SimRun, connect_timeout_s: float) -> dict[str, Any]:
         "timing_mode": run.timing_mode,
         # rows streamed to the run directory as they are assembled (flat memory)
         "series_csv": str(run.out_dir / f"timeseries_{run.name}.csv"),
+        "live": run.live,
     }
 
 

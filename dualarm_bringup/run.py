@@ -155,7 +155,7 @@ def _add_how_it_runs(p: argparse.ArgumentParser) -> None:
         default=None,
         help="ros and hardware engines: show the run live in Foxglove, a WebSocket server on "
         "PORT (host 127.0.0.1, this machine only, unless given; Foxglove: Open connection -> "
-        "ws://HOST:PORT); docs/foxglove.md",
+        "ws://HOST:PORT); docs/recording.md",
     )
     p.add_argument(
         "--live-rate-hz",

@@ -24,10 +24,17 @@ subscribes to it, and the SDK drops what a stalled client cannot take.
 from __future__ import annotations
 
 import functools
+import json
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
 
 from dualarm_msgs_util import names
+
+if TYPE_CHECKING:
+    from .bag import TopicSpec
 
 #: Default display rate of the live view (messages per topic per wall second, Hz): what a screen
 #: shows; 30 Hz is the frame rate of Foxglove's 3D panel and plots of a 4 s run.
@@ -142,3 +149,90 @@ class Sampler:
             self._newest = {}
         self.forwarded += len(out)
         return out
+
+
+class LiveServer:
+    """The Foxglove server of a live view: one channel per topic of ``topics`` (fully qualified
+    names), fed through :meth:`offer` and sent by :meth:`tick` through the display-rate
+    :class:`Sampler`. Its host -- the ``dualarm-live`` node or the collector of a simulated
+    graph, which takes every data topic anyway -- calls both from its loop."""
+
+    def __init__(
+        self,
+        address: LiveAddress,
+        topics: Sequence[TopicSpec],
+        rate_hz: float = DISPLAY_RATE_HZ,
+        namespace: str = "/",
+    ):
+        import foxglove
+
+        self.sampler = Sampler(rate_hz, namespace)
+        self.server = foxglove.start_server(
+            name="dualarm",
+            host=address.host,
+            port=address.port,
+            capabilities=[foxglove.Capability.Time],
+            supported_encodings=["cdr"],
+        )
+        self.address = LiveAddress(address.host, self.server.port)
+        self.specs = {t.name: t for t in topics}
+        self.channels = {
+            t.name: foxglove.Channel(
+                t.name,
+                schema=foxglove.Schema(
+                    name=t.msgtype, encoding="ros2msg", data=schema_text(t.msgtype).encode()
+                ),
+                message_encoding="cdr",
+            )
+            for t in topics
+        }
+
+    def wanted(self, topic: str) -> bool:
+        """Does a client subscribe to ``topic`` now?"""
+        ch = self.channels.get(topic)
+        return ch is not None and ch.has_sinks()
+
+    def offer(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        if topic in self.channels:
+            self.sampler.offer(topic, data, log_time_ns)
+
+    def tick(self, now_s: float, time_ns: int | None = None) -> int:
+        """Send what is due at wall time ``now_s`` (monotonic s); ``time_ns``: the run's time,
+        broadcast with it (sim time). Returns the messages sent."""
+        out = self.sampler.due(now_s)
+        for name, data, t_ns in out:
+            self.channels[name].log(data, log_time=t_ns)
+        if out and time_ns is not None:
+            self.server.broadcast_time(time_ns)
+        return len(out)
+
+    def summary(self) -> str:
+        s = self.sampler
+        return f"forwarded {s.forwarded} of the {s.offered} messages taken"
+
+    def close(self) -> None:
+        self.server.stop()
+        for ch in self.channels.values():
+            ch.close()
+
+
+def write_address_file(path: Path, address: LiveAddress) -> None:
+    """``{"host", "port", "url"}`` of the listening server, atomically (a launcher or a test
+    reads the port the system chose for port 0)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(
+        json.dumps({"host": address.host, "port": address.port, "url": address.url}) + "\n"
+    )
+    os.replace(tmp, path)
+
+
+def announce(server: LiveServer, address_file: Path | None, who: str, sim: bool) -> None:
+    """Say where the view listens: on stdout, and in ``address_file`` when given."""
+    if address_file is not None:
+        write_address_file(address_file, server.address)
+    print(
+        f"{who}: live view of {len(server.channels)} topics at {server.address.url} "
+        f"({server.sampler.period_s * 1e3:.0f} ms display period, log time: "
+        f"{'sim' if sim else 'wall'} time)",
+        flush=True,
+    )

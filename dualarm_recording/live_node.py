@@ -14,8 +14,6 @@ channel; ``/clock`` sets the log time and the server's time in a simulation (``u
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import signal
 import sys
 import time
@@ -29,11 +27,10 @@ from .live import (
     DEFAULT_PORT,
     DISPLAY_RATE_HZ,
     NODE_NAME,
-    LiveAddress,
-    Sampler,
+    LiveServer,
+    announce,
     check_rate,
     parse_address,
-    schema_text,
 )
 
 
@@ -51,59 +48,73 @@ def _qos(kind: str):
 
 
 class LiveView:
-    """The channels of ``topics`` on a Foxglove server, fed from the graph.
+    """Subscriptions of ``node`` feeding ``server``: for each of ``topics`` (default: all of the
+    server's), one while a client subscribes to it (raw CDR, best effort, keep-last 1), none
+    otherwise; and ``/clock`` with ``sim`` (the log time).
 
-    Not on an executor: :meth:`step` (called once per loop) opens and closes subscriptions as
-    clients subscribe and leave, takes what waits in them and logs it through the
-    :class:`Sampler`. A message is refused (counted in ``refused``, not shown) while its topic
-    has more publishers than the run's graph file names (a foreign writer on the domain).
-    The caller owns ``rclpy.init`` and the server.
+    :meth:`step` (called from the host's loop) opens and closes the subscriptions, takes what
+    waits in them and ticks the server. ``callbacks``: the node spins on an executor (the
+    composed process), which takes the messages and hands them to the subscriptions' callbacks
+    instead. A message is refused (counted in ``refused``, not shown) while its topic has more
+    publishers than the run's graph file names (a foreign writer on the domain).
     """
 
-    def __init__(self, node, server, topics: Sequence[TopicSpec], sampler: Sampler, sim: bool):
-        import foxglove
-
+    def __init__(
+        self,
+        node,
+        server: LiveServer,
+        sim: bool,
+        topics: Sequence[str] | None = None,
+        callbacks: bool = False,
+    ):
         from dualarm_msgs_util.guard import load_graph_publishers
 
-        self.node, self.server, self.sampler, self.sim = node, server, sampler, sim
-        self.specs = {t.name: t for t in topics}
-        self.channels = {
-            t.name: foxglove.Channel(
-                t.name,
-                schema=foxglove.Schema(
-                    name=t.msgtype, encoding="ros2msg", data=schema_text(t.msgtype).encode()
-                ),
-                message_encoding="cdr",
-            )
-            for t in topics
-        }
+        self.node, self.server, self.sim, self.callbacks = node, server, sim, callbacks
+        self.topics = tuple(server.channels if topics is None else topics)
         self.subs: dict[str, object] = {}
         expected = load_graph_publishers()
         self.expected = {t: len(v) for t, v in (expected or {}).items()}
         self.refused: dict[str, int] = {}
         self.clock_ns = 0  # sim time: 0 until the first /clock, as ROS time is
-        self._parse_clock = None
         self.clock_sub = None
         if sim:
             from dualarm_msgs_util.conversions import MessageError, parse_clock_raw
 
             self._parse_clock, self._cdr_error = parse_clock_raw, MessageError
             self.clock_sub = self._subscribe(
-                TopicSpec(names.CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", QOS_CLOCK)
+                TopicSpec(names.CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", QOS_CLOCK), self._on_clock
             )
 
-    def _subscribe(self, spec: TopicSpec):
-        noop = lambda _m: None  # noqa: E731 - never called: messages are taken in step()
-        return self.node.create_subscription(
-            _msg_class(spec.msgtype), spec.name, noop, _qos(spec.qos), raw=True
+    def _subscribe(self, spec: TopicSpec, on_raw=None):
+        if not self.callbacks:
+            on_raw = lambda _m: None  # noqa: E731 - never called: messages are taken in step()
+        elif on_raw is None:
+            on_raw = lambda raw, name=spec.name: self._on_message(name, None, raw)  # noqa: E731
+        sub = self.node.create_subscription(
+            _msg_class(spec.msgtype), spec.name, on_raw, _qos(spec.qos), raw=True
         )
+        return sub
+
+    def _on_clock(self, raw) -> None:
+        try:
+            self.clock_ns = max(self.clock_ns, self._parse_clock(raw))
+        except self._cdr_error:
+            pass
+        self.server.offer(names.CLOCK_TOPIC, raw, self.clock_ns)
+
+    def _on_message(self, name: str, sub, raw) -> None:
+        limit = self.expected.get(name)
+        sub = sub if sub is not None else self.subs.get(name)
+        if limit is not None and sub is not None and sub.get_publisher_count() > limit:
+            self.refused[name] = self.refused.get(name, 0) + 1
+            return
+        self.server.offer(name, raw, self.now_ns())
 
     def _follow_clients(self) -> None:
-        """A subscription for each channel a client subscribes to, none for the others."""
-        for name, ch in self.channels.items():
-            wanted = ch.has_sinks()
+        for name in self.topics:
+            wanted = self.server.wanted(name)
             if wanted and name not in self.subs:
-                self.subs[name] = self._subscribe(self.specs[name])
+                self.subs[name] = self._subscribe(self.server.specs[name])
             elif not wanted and name in self.subs:
                 self.node.destroy_subscription(self.subs.pop(name))
 
@@ -117,44 +128,24 @@ class LiveView:
         return self.clock_ns if self.sim else time.time_ns()
 
     def step(self, now_s: float) -> int:
-        """One loop of the view at wall time ``now_s`` (monotonic s); returns the messages
-        logged."""
+        """One loop at wall time ``now_s`` (monotonic s); returns the messages sent."""
         self._follow_clients()
-        if self.clock_sub is not None:
-            for raw in self._take(self.clock_sub):
-                try:
-                    self.clock_ns = max(self.clock_ns, self._parse_clock(raw))
-                except self._cdr_error:
-                    pass
-        for name, sub in self.subs.items():
-            for raw in self._take(sub):
-                limit = self.expected.get(name)
-                if limit is not None and sub.get_publisher_count() > limit:
-                    self.refused[name] = self.refused.get(name, 0) + 1
-                    continue
-                self.sampler.offer(name, bytes(raw), self.now_ns())
-        out = self.sampler.due(now_s)
-        for name, data, t_ns in out:
-            ch = self.channels[name]
-            ch.log(data, log_time=t_ns)
-        if out and self.sim:
-            self.server.broadcast_time(self.clock_ns)
-        return len(out)
+        if not self.callbacks:
+            if self.clock_sub is not None:
+                for raw in self._take(self.clock_sub):
+                    self._on_clock(raw)
+            for name, sub in self.subs.items():
+                for raw in self._take(sub):
+                    self._on_message(name, sub, raw)
+        return self.server.tick(now_s, self.clock_ns if self.sim else None)
 
     def close(self) -> None:
-        for ch in self.channels.values():
-            ch.close()
-        self.node.destroy_node()
-
-
-def write_address_file(path: Path, address: LiveAddress) -> None:
-    """``{"host", "port", "url"}`` of the listening server, atomically (a launcher or a test
-    reads the port the system chose for port 0)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(
-        json.dumps({"host": address.host, "port": address.port, "url": address.url}) + "\n"
-    )
-    os.replace(tmp, path)
+        for sub in self.subs.values():
+            self.node.destroy_subscription(sub)
+        self.subs = {}
+        if self.clock_sub is not None:
+            self.node.destroy_subscription(self.clock_sub)
+            self.clock_sub = None
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -190,19 +181,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def start_server(address: LiveAddress):
-    """The Foxglove WebSocket server on ``address`` (CDR messages, the ``time`` capability)."""
-    import foxglove
-
-    return foxglove.start_server(
-        name="dualarm",
-        host=address.host,
-        port=address.port,
-        capabilities=[foxglove.Capability.Time],
-        supported_encodings=["cdr"],
-    )
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -212,7 +190,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(remove_ros_args(args_all)[1:])
     try:
         address = parse_address(args.address)
-        sampler = Sampler(check_rate(args.rate_hz), args.namespace)
+        rate = check_rate(args.rate_hz)
         topics = graph_topics(args.namespace)
     except ValueError as exc:
         print(f"dualarm-live: {exc}", file=sys.stderr)
@@ -229,43 +207,36 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     lifeline.install(signal.SIGTERM)  # started by dualarm-run: it dies with it
     try:
-        server = start_server(address)
+        server = LiveServer(address, topics, rate, args.namespace)
     except Exception as exc:  # the SDK raises its own error type for a busy or bad address
         print(f"dualarm-live: cannot listen on {address}: {exc}", file=sys.stderr)
         rclpy.shutdown()
         return 2
-    listening = LiveAddress(address.host, server.port)
-    view = None
+    node = view = None
     try:
         from rclpy.node import Node
 
         node = Node(NODE_NAME)
-        view = LiveView(
-            node, server, topics, sampler, bool(node.get_parameter("use_sim_time").value)
-        )
-        if args.address_file is not None:
-            write_address_file(args.address_file, listening)
-        print(
-            f"dualarm-live: serving {len(topics)} topics at {listening.url} "
-            f"({sampler.period_s * 1e3:.0f} ms display period, log time: "
-            f"{'sim' if view.sim else 'wall'} time)",
-            flush=True,
-        )
+        view = LiveView(node, server, bool(node.get_parameter("use_sim_time").value))
+        announce(server, args.address_file, "dualarm-live", sim=view.sim)
+        period_s = server.sampler.period_s
         while stop["signal"] is None and rclpy.ok():
             t0 = time.monotonic()
             view.step(t0)
-            time.sleep(max(0.0, sampler.period_s - (time.monotonic() - t0)))
+            time.sleep(max(0.0, period_s - (time.monotonic() - t0)))
     except KeyboardInterrupt:
         pass
     finally:
-        server.stop()
+        server.close()
         if view is not None:
             view.close()
+        if node is not None:
+            node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     refused = sum(view.refused.values()) if view is not None else 0
     print(
-        f"dualarm-live: forwarded {sampler.forwarded} of the {sampler.offered} messages taken"
+        f"dualarm-live: {server.summary()}"
         + (f"; refused {refused} from foreign publishers" if refused else ""),
         flush=True,
     )

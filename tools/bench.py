@@ -23,6 +23,12 @@ docs/results.md) and ``DIR/latency.png``:
   updates), the max approach error against the one-update-delay ideal (the same cores with
   exactly one update of delay, computed here; target within 2x).
 
+* ``live``: what the live view (``dualarm-run --live``) costs a lockstep run with one Foxglove
+  client subscribed to every topic (``tools/foxglove_client.py``), for the per-joint graph as
+  separate processes and for the manager composed: steps per second with and without, runs
+  alternated, best of ``repeat`` each, every run checked bit-identical to the in-process one.
+  Target: <= 10 % fewer steps per second.
+
 * ``plant_cost``: the cost of one control step of each plant model (``interaction`` + ``step``),
   side by side: the torques of an in-process run of that model are replayed into a fresh plant (the
   same states, bit for bit, checked) and only the plant calls are timed; best of ``max(3,
@@ -43,6 +49,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -63,6 +70,7 @@ TARGETS = {
     "manager_fresh_2khz": 0.99,
     "age_p99_periods": 2.0,
     "error_over_ideal": 2.0,
+    "live_cost_fraction": 0.10,
 }
 #: The manager's SCHED_FIFO priority in the bench: above the stand-in robot's 10 (a robot's
 #: controller_manager runs its update at 50; here the robot is the lower one, so that our update,
@@ -241,6 +249,101 @@ def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
             summary[eng]["steps_per_s"] / summary["inprocess"]["steps_per_s"]
         )
         summary[eng]["over_probe"] = summary[eng]["steps_per_s"] / probe["steps_per_s"]
+    return {"steps": n, "summary": summary, "runs": rows}
+
+
+# -- live view ----------------------------------------------------------------------------------
+LIVE_SHAPES = (("per_joint", False), ("manager", True))
+
+
+def _watch(address_file: Path, clients: list, stop: threading.Event) -> None:
+    """Connect one client subscribed to everything as soon as the live view listens."""
+    from tools.foxglove_client import FoxgloveClient
+
+    while not stop.is_set() and not address_file.exists():
+        time.sleep(0.02)
+    if stop.is_set():
+        return
+    c = FoxgloveClient(json.loads(address_file.read_text())["url"])
+    c.subscribe()
+    clients.append(c)
+
+
+def bench_live(files, repeat: int, plant: str, controller: str) -> dict:
+    import socket
+
+    from dualarm_bringup.orchestrator import run_ros_graph
+    from dualarm_recording.live import LiveAddress
+
+    ov = node_overrides(plant, controller)
+    ref = run_inprocess(Components.from_files(files, ov)).series
+    n = len(ref["t_s"]) - 1
+    rows = []
+    for rep in range(repeat):
+        for i, (controllers, composed) in enumerate(LIVE_SHAPES):
+            for live in (False, True):
+                with tempfile.TemporaryDirectory() as tmp:
+                    clients: list = []
+                    stop = threading.Event()
+                    address = None
+                    if live:
+                        with socket.socket() as sk:
+                            sk.bind(("127.0.0.1", 0))
+                            address = LiveAddress("127.0.0.1", sk.getsockname()[1])
+                        watcher = threading.Thread(
+                            target=_watch,
+                            args=(Path(tmp) / "logs" / controller / "live.json", clients, stop),
+                            daemon=True,
+                        )
+                        watcher.start()
+                    try:
+                        r = run_ros_graph(
+                            files,
+                            plant,
+                            controller,
+                            tmp,
+                            overrides=ov,
+                            composed=composed,
+                            record=False,
+                            progress=False,
+                            domain_id=_domain(30 + 4 * rep + 2 * i + live),
+                            controllers=controllers,
+                            live=address,
+                        )
+                    finally:
+                        stop.set()
+                        got = sum(len(c.received(t)) for c in clients for t in c.topics())
+                        for c in clients:
+                            c.close()
+                rows.append(
+                    {
+                        "shape": f"{controllers} {'composed' if composed else 'separate'}",
+                        "live": live,
+                        "client_messages": got if live else None,
+                        "loop_wall_s": r.wall_s,
+                        "load": _load(),
+                        "max_diff": _same(r.series, ref),
+                        "cpu_s": r.info["ros"].get("cpu_s"),
+                    }
+                )
+                print(
+                    f"  {rows[-1]['shape']}, live {live}: {n / r.wall_s:.0f} steps/s"
+                    + (f", the client got {got} messages" if live else "")
+                    + f", load {rows[-1]['load']}",
+                    flush=True,
+                )
+    summary = {}
+    for shape in {r["shape"] for r in rows}:
+        best = {
+            live: min(r["loop_wall_s"] for r in rows if r["shape"] == shape and r["live"] == live)
+            for live in (False, True)
+        }
+        summary[shape] = {
+            "steps_per_s": n / best[False],
+            "steps_per_s_live": n / best[True],
+            "cost_fraction": 1.0 - best[False] / best[True],
+            "max_diff": max(r["max_diff"] for r in rows if r["shape"] == shape),
+        }
     return {"steps": n, "summary": summary, "runs": rows}
 
 
@@ -438,6 +541,28 @@ def bench_hardware(cfg: tuple, i: int) -> dict:
 def markdown(doc: dict) -> str:
     """The tables of docs/results.md."""
     L = []
+    lv = doc.get("live")
+    if lv:
+        L += [
+            f"Live view with one client subscribed to every topic, {lv['steps']} lockstep steps, "
+            f"best of {doc['repeat']} (target: <= "
+            f"{TARGETS['live_cost_fraction']:.0%} fewer steps/s):",
+            "",
+        ]
+        rows = [
+            (
+                shape,
+                f"{r['steps_per_s']:.0f}",
+                f"{r['steps_per_s_live']:.0f}",
+                f"{r['cost_fraction']:.1%}",
+                f"{r['max_diff']:.1e}",
+            )
+            for shape, r in sorted(lv["summary"].items())
+        ]
+        L += table(
+            ("graph", "steps/s", "steps/s with --live", "cost", "max diff"), rows, align="lrrrr"
+        )
+        L += [""]
     ls = doc.get("lockstep")
     if ls:
         s = ls["summary"]
@@ -584,7 +709,10 @@ def main(argv=None) -> int:
     ap.add_argument("--plant", default="paper")
     ap.add_argument("--controller", default="pi_pd")
     ap.add_argument(
-        "--skip", nargs="*", default=(), choices=("plant_cost", "lockstep", "realtime", "hardware")
+        "--skip",
+        nargs="*",
+        default=(),
+        choices=("plant_cost", "lockstep", "live", "realtime", "hardware"),
     )
     ap.add_argument(
         "--plant-cost-only", action="store_true", help="only the per-step cost of each plant model"
@@ -612,6 +740,9 @@ def main(argv=None) -> int:
     if "lockstep" not in a.skip:
         print("lockstep ...", flush=True)
         doc["lockstep"] = bench_lockstep(files, a.repeat, a.plant, a.controller)
+    if "live" not in a.skip:
+        print("live view ...", flush=True)
+        doc["live"] = bench_live(files, a.repeat, a.plant, a.controller)
     if "realtime" not in a.skip:
         print("realtime ...", flush=True)
         doc["realtime"] = [

@@ -1,6 +1,6 @@
 """The live view (``dualarm-live``, ``dualarm-run --live``): its core without ROS, then real graphs
-watched by real Foxglove-protocol clients (:mod:`foxglove_client`) whose messages are decoded from
-the advertised ``ros2msg`` schemas by an independent CDR decoder (mcap_ros2).
+watched by real Foxglove-protocol clients (:mod:`tools.foxglove_client`) whose messages are
+decoded from the advertised ``ros2msg`` schemas by an independent CDR decoder (mcap_ros2).
 
 * the address, the rate and the schemas (every graph type's schema decodes a message rosbags
   serialized);
@@ -36,10 +36,10 @@ from dualarm_recording.live import (
     schema_text,
 )
 
-sys.path.insert(0, str(Path(__file__).parent))
-from foxglove_client import FoxgloveClient  # noqa: E402
-
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+from tools.foxglove_client import FoxgloveClient  # noqa: E402
+
 BIN = Path(sys.executable).parent
 
 
@@ -132,7 +132,7 @@ def free_port() -> int:
 
 class Watchers(threading.Thread):
     """Clients of one run: one subscribed from before the start, a stalled one, and one that
-    joins once the first has seen sim time ``late_at_s``."""
+    joins once the first has seen sim time ``late_at_s`` (None: no late one)."""
 
     def __init__(self, address_file: Path, late_at_s: float):
         super().__init__(daemon=True)
@@ -152,13 +152,15 @@ class Watchers(threading.Thread):
             self.early.subscribe()
             self.stalled = FoxgloveClient(url, stall=True)
             self.stalled.subscribe()
-            while True:
+            while self.late_at_s is not None:
                 got = self.early.received(names.CLOCK_TOPIC)
                 if got and got[-1][0] >= self.late_at_s * 1e9:
                     self.late_joined_at_ns = got[-1][0]
                     break
                 assert time.monotonic() < deadline, "sim time never reached the late join"
                 time.sleep(0.02)
+            else:
+                return
             self.late = FoxgloveClient(url)
             self.late.subscribe()
         except BaseException as exc:  # noqa: BLE001 - re-raised by the test
@@ -211,7 +213,6 @@ def test_a_watched_lockstep_run_equals_the_inprocess_engine_and_shows_its_own_da
     assert len(res.series["t_s"]) == 2301
     for c, x in ref.series.items():
         assert np.array_equal(np.asarray(res.series[c]), np.asarray(x), equal_nan=True), c
-    assert res.info["ros"]["stopped"]["live_view"] == "SIGINT"  # not SIGTERM: it kept up
 
     # every topic the issue names is served and reached the client, decoded from its schema
     served = early.topics()
@@ -327,3 +328,54 @@ def test_cli_refuses_a_busy_live_port_before_starting_anything(tmp_path):
     assert p.returncode == 2, p.stderr
     assert f"--live 127.0.0.1:{port}: cannot listen there" in p.stderr
     assert not (tmp_path / "run").exists()
+
+
+# ---- against a robot ---------------------------------------------------------------------------
+
+
+@pytest.mark.ros
+def test_the_hardware_engine_serves_the_robots_states_live_in_wall_time(
+    tmp_path, ros_env, ros_domain, procs
+):
+    """``--engine hardware --live``: ``dualarm-live`` beside the controller side, against the
+    free-running stand-in robot; the client sees the robot's states and the commands sent to it,
+    stamped in wall time; the live view is stopped and reaped with the graph."""
+    sys.path.insert(0, str(ROOT / "tests" / "hardware"))
+    from test_hardware_engine import _robot
+
+    t_end = 1.0
+    robot = _robot(tmp_path, ros_env, procs, t_end=t_end)
+    port = free_port()
+    watchers = Watchers(tmp_path / "run" / "logs" / "pi_pd" / "live.json", late_at_s=None)
+    watchers.start()
+    t0_ns = time.time_ns()
+    try:
+        run = subprocess.run(
+            [str(BIN / "dualarm-run"), "--engine", "hardware", "--controller", "pi_pd"]
+            + ["--scenario", "paper_1khz", "--t-end", repr(t_end), "--no-record"]
+            + ["--domain-id", str(ros_domain), "--no-progress", "--no-report"]
+            + ["--live", str(port), "--out", str(tmp_path / "run")],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
+        assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+        robot.communicate(timeout=60)
+        watchers.join(timeout=10)
+        if watchers.error is not None:
+            raise watchers.error
+        client = watchers.early
+        time.sleep(0.3)
+    finally:
+        watchers.close()
+    hw = "/" + names.HARDWARE_JOINT_STATES_TOPIC
+    got = client.wait_for(hw, 3)
+    dec = client.decoder(hw)
+    assert set(names.JOINT_NAMES) <= set(dec(got[0][1]).name)  # the robot's order, its gripper
+    assert all(t0_ns < t < time.time_ns() for t, _ in got)  # wall time, not sim time
+    assert len(got) <= DISPLAY_RATE_HZ * (time.time_ns() - t0_ns) * 1e-9 + 5
+    cmd = "/" + names.EFFORT_COMMANDS_TOPIC
+    assert len(client.decoder(cmd)(client.wait_for(cmd)[-1][1]).data) == 4
+    log = (tmp_path / "run" / "logs" / "pi_pd" / "live_view.log").read_text()
+    assert "forwarded" in log and "wall time" in log

@@ -1,5 +1,8 @@
-"""A Foxglove WebSocket protocol client for the live-view tests, written from the protocol's spec
+"""A Foxglove WebSocket protocol client: the live view's tests and bench use it, and it shows
+what a live view serves without the Foxglove app. Written from the protocol's spec
 (github.com/foxglove/ws-protocol), not from the server's code.
+
+    python -m tools.foxglove_client ws://127.0.0.1:8765 --seconds 5   # topics, counts, rates
 
 It connects (``websockets``' threaded client), reads ``serverInfo`` and ``advertise``, subscribes
 to channels and keeps every binary ``MessageData`` frame (opcode 1: subscription id u32, log time
@@ -129,3 +132,29 @@ class FoxgloveClient:
             pass
         if self._reader.is_alive():
             self._reader.join(timeout=2.0)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("url", help="the live view's address, e.g. ws://127.0.0.1:8765")
+    ap.add_argument("--seconds", type=float, default=5.0, help="how long to listen (s)")
+    a = ap.parse_args(argv)
+    client = FoxgloveClient(a.url)
+    client.subscribe()
+    time.sleep(a.seconds)
+    client.close()
+    for topic, ch in sorted(client.topics().items()):
+        got = client.received(topic)
+        print(
+            f"{topic:40s} {ch['schemaName']:36s} {len(got):6d} messages "
+            f"{len(got) / a.seconds:6.1f} Hz"
+        )
+    if client.times:
+        print(f"server time: {client.times[-1] * 1e-9:.3f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
