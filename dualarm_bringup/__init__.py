@@ -10,5 +10,6 @@ The public API, as docs/architecture.md ("Public API") lists it.
 """
 
 from .orchestrator import GraphError, run_ros_graph
+from .hardware import run_hardware_graph
 
-__all__ = ["GraphError", "run_ros_graph"]
+__all__ = ["GraphError", "run_ros_graph", "run_hardware_graph"]

@@ -11,14 +11,21 @@ The public API, as docs/architecture.md ("Public API") lists it.
 
 from .markdown import table
 
-__all__ = ["ReportError", "build_report", "load_run", "table"]
-_REPORT = ("ReportError", "build_report", "load_run")
+__all__ = ["ReportError", "build_report", "load_run", "table", "save_all", "save_grip_figure"]
+#: name -> the module that defines it; these import matplotlib, so each is loaded on first use
+#: and the table helper does not load it.
+_LAZY = {
+    "ReportError": "report",
+    "build_report": "report",
+    "load_run": "report",
+    "save_all": "figures",
+    "save_grip_figure": "grip_figures",
+}
 
 
 def __getattr__(name: str):
-    # The report module imports matplotlib: loaded on first use, so that the table helper does not.
-    if name in _REPORT:
-        from . import report
+    if name in _LAZY:
+        import importlib
 
-        return getattr(report, name)
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

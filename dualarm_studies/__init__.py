@@ -9,5 +9,7 @@ The public API, as docs/architecture.md ("Public API") lists it.
 """
 
 from .sweep.spec import Spec, SpecError, load_spec
+from .sweep.cli import run_sweep
+from .sweep.summary import build_summary
 
-__all__ = ["Spec", "SpecError", "load_spec"]
+__all__ = ["Spec", "SpecError", "load_spec", "run_sweep", "build_summary"]
