@@ -318,6 +318,7 @@ WALLCLOCK_TESTS = {
     "test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_logs",
     "test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped",
     "test_realtime_composed_with_the_manager_runs_to_t_end_with_the_watchdog_quiet",
+    "test_hardware_stand_in_tracks_the_free_running_robot",
 }
 
 
