@@ -18,14 +18,16 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 
-from dualarm_bringup import run_hardware_graph
+from dualarm_bringup import GraphError, run_hardware_graph
 from dualarm_msgs_util import JOINT_NAMES, default_param_files, params_dir
 
 #: The robot's wall time to stop after SIGINT (it writes its record first), s.
@@ -33,8 +35,8 @@ ROBOT_STOP_S = 10.0
 
 
 def start_robot(files, t_end_s: float, out: Path, env: dict) -> subprocess.Popen:
-    """The stand-in robot, started and ready (it printed so once its endpoints exist)."""
-    robot = subprocess.Popen(
+    """The stand-in robot's process (started; :func:`wait_ready` waits for its endpoints)."""
+    return subprocess.Popen(
         [sys.executable, "-m", "dualarm_hardware.free_running_robot", "--no-fifo"]
         + [a for f in files for a in ("--params-file", str(f))]
         + ["--t-end", repr(t_end_s), "--max-wall-s", repr(10.0 * t_end_s + 60.0)]
@@ -45,12 +47,17 @@ def start_robot(files, t_end_s: float, out: Path, env: dict) -> subprocess.Popen
         stderr=subprocess.STDOUT,
         text=True,
     )
+
+
+def wait_ready(robot: subprocess.Popen, out: Path) -> None:
+    """Until the robot printed that its endpoints exist; the rest of its output then goes to
+    ``OUT/robot.log`` (read as it comes, so that a full pipe never blocks its loop)."""
     line = robot.stdout.readline()
     if "ready" not in line:
-        stop_robot(robot)
         raise RuntimeError(f"the stand-in robot did not start: {line.strip() or 'no output'}")
     print(line.strip())
-    return robot
+    log = open(out / "robot.log", "w", buffering=1)
+    threading.Thread(target=shutil.copyfileobj, args=(robot.stdout, log), daemon=True).start()
 
 
 def stop_robot(robot: subprocess.Popen) -> int:
@@ -62,11 +69,17 @@ def stop_robot(robot: subprocess.Popen) -> int:
         except subprocess.TimeoutExpired:
             robot.kill()
             robot.wait()
-    robot.stdout.close()
     return robot.returncode
 
 
+def _interrupt(signum, _frame):
+    # SIGTERM / SIGHUP end the run like Ctrl-C: the finally below stops the robot.
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--t-end", type=float, default=4.0, help="end time, s (default 4)")
     ap.add_argument("--scenario", default="paper_1khz_robot", help="default paper_1khz_robot")
@@ -87,6 +100,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     robot = start_robot(files + [params_dir() / "hardware.yaml"], args.t_end, args.out, env)
     try:
+        wait_ready(robot, args.out)
         res = run_hardware_graph(
             files,
             args.controller,
@@ -95,13 +109,17 @@ def main(argv=None) -> int:
             domain_id=domain,
             progress=sys.stderr.isatty(),
         )
+    except (GraphError, RuntimeError) as exc:  # a node failed (named, with its log), or no robot
+        print(f"hardware_stand_in: the run failed: {exc}", file=sys.stderr)
+        return 1
     finally:  # also on Ctrl-C and on a failed run: no robot is left running
         code = stop_robot(robot)
     s = res.series
-    e = np.abs(np.column_stack([s[f"e_{j}"] for j in JOINT_NAMES]))
+    # NaN where the controller side did not answer a state (it answers the newest only)
+    e = np.nanmax(np.abs(np.column_stack([s[f"e_{j}"] for j in JOINT_NAMES])), axis=0)
     bridge = res.info["hardware"]["bridge"]
     print(f"robot exited {code}; {len(s['t_s'])} states recorded, {bridge['sent']} commands sent")
-    print("max |e| rad: " + ", ".join(f"{j} {v:.3g}" for j, v in zip(JOINT_NAMES, e.max(axis=0))))
+    print("max |e| rad: " + ", ".join(f"{j} {v:.3g}" for j, v in zip(JOINT_NAMES, e)))
     print(f"tracking error: {e.max():.6g} rad")
     return 0
 
