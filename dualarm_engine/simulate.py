@@ -1,9 +1,13 @@
 """``simulate``: one in-process run in one call, resolved as ``dualarm-run --engine inprocess``
 resolves it. No rclpy.
 
-    >>> from dualarm_engine import simulate
-    >>> sim = simulate("paper", "closed_chain", "pi_pd", grip=True, t_end_s=2.5)
-    >>> sim.t.shape, sim["friction_margin_N"].min(), sim.metrics["grasp_held"]
+    from dualarm_engine import simulate
+
+    sim = simulate("paper", "closed_chain", "pi_pd", grip=True, t_end_s=2.5)
+    sim.t                      # (5001,) s
+    sim["friction_margin_N"]   # (5001,) N, +inf before the grasp
+    sim.joints("e")            # (5001, 4) rad, the tracking errors
+    sim.metrics["grasp_held"]  # True
 
 It is not a second engine: the params files are
 :func:`dualarm_msgs_util.param_files.default_param_files` of the scenario and the plant model
@@ -12,7 +16,8 @@ It is not a second engine: the params files are
 :class:`dualarm_engine.config.RunConfig` resolves and checks them once;
 :func:`dualarm_engine.inprocess.run_inprocess` runs them; the metrics are
 :func:`dualarm_engine.metrics.run_metrics`' (what ``dualarm-run`` writes to ``metrics.json``).
-The same inputs give ``dualarm-run --engine inprocess`` 's numbers to the last bit.
+So the same inputs give the numbers of ``dualarm-run --engine inprocess`` to the last bit
+(``tests/engine/test_simulate.py``).
 """
 
 from __future__ import annotations
