@@ -62,6 +62,8 @@ OUR_PROGRAMS = (
     "bin/dask ",
     "multiprocessing.spawn",
     "multiprocessing.forkserver",
+    "dualarm_hardware.free_running_robot",
+    "examples/",  # the example scripts (tests/examples)
 )
 
 # ---- domain ids
