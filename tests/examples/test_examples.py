@@ -102,7 +102,10 @@ def test_robustness_sweep_runs_every_sample_on_the_local_cluster(tmp_path, procs
     with open(tmp_path / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == n and all(r["status"] == "ok" for r in rows)
-    assert int(m[4]) == sum(r["grasp_held"] == "True" for r in rows)
+    # without grip-force control the closed chain slips at the grasp in every sample (the full
+    # 50-run sweep: min friction margin -68 .. -26 N), the paper's design lacking a squeeze loop
+    assert m[4] == "0" and not any(r["grasp_held"] == "True" for r in rows)
+    assert all(float(r["min_friction_margin_N"]) < 0.0 for r in rows)
     summary = (tmp_path / "summary.md").read_text()
     assert f"{n} of {n} runs finished: {n} ok, 0 failed" in summary
 
