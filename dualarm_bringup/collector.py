@@ -159,7 +159,7 @@ class Collector:
         def noop(_m):  # never called: messages are taken in poll()
             pass
 
-        self.live, self.live_view = self._live(cfg.get("live"), callbacks)
+        self.live, self.live_view = self._live(cfg.get("live"), context)
 
         def sub(typ, topic, fn, qos, raw=False):
             fn = self._tapped(topic, fn, raw)
@@ -217,14 +217,14 @@ class Collector:
 
     # -- the live view
     # ---------------------------------------------------------------------------------
-    def _live(self, live_cfg, callbacks: bool):
+    def _live(self, live_cfg, context):
         """The live view of ``dualarm-run --live`` (config ``live``: address, rate_hz,
         address_file), served from here: the collector takes every data topic anyway, so the
         graph's writers get no extra reader for them (docs/recording.md, "Watch a run live")."""
         if not live_cfg:
             return None, None
         from dualarm_recording.bag import graph_topics
-        from dualarm_recording.live import LiveServer, announce, parse_address
+        from dualarm_recording.live import NODE_NAME, LiveServer, announce, parse_address
         from dualarm_recording.live_node import LiveView
 
         ns = self.node.get_namespace()
@@ -232,8 +232,11 @@ class Collector:
             parse_address(live_cfg["address"]), graph_topics(ns), live_cfg["rate_hz"], ns
         )
         announce(server, Path(live_cfg["address_file"]), COLLECTOR_NODE, sim=True)
-        # its own subscriptions (topics set at the end of __init__) and /clock for the log time
-        return server, LiveView(self.node, server, sim=True, topics=(), callbacks=callbacks)
+        # The view's own subscriptions (topics set at the end of __init__) and /clock, on a node
+        # of their own that no executor spins: taken at the display rate in poll(), never an
+        # executor callback per message in the composed process's control loop.
+        view_node = Node(NODE_NAME, namespace=ns, context=context, use_global_arguments=False)
+        return server, LiveView(view_node, server, sim=True, topics=())
 
     def _tapped(self, topic: str, fn, raw: bool):
         """``fn``, and the message to the live view too (as CDR)."""
@@ -676,6 +679,7 @@ class Collector:
         if self.live is not None:
             self.live.close()
             self.live_view.close()
+            self.live_view.node.destroy_node()
             print(f"{COLLECTOR_NODE}: live view: {self.live.summary()}", flush=True)
         self.node.destroy_node()
 

@@ -147,6 +147,15 @@ def layout(namespace: str = "/") -> dict:
     }
 
 
+def layout_topics(namespace: str = "/") -> tuple[str, ...]:
+    """The topics the layout's panels read (fully qualified): what Foxglove subscribes to when it
+    shows the layout on a live connection."""
+    t = lambda topic: names.resolve(topic, namespace)  # noqa: E731
+    per_joint = [f(j) for j in JOINT_NAMES for f in (names.terms_topic, names.command_topic)]
+    fixed = (names.INTERACTION_TOPIC, names.MARKERS_TOPIC, names.EVENTS_TOPIC)
+    return tuple(t(x) for x in (*per_joint, *fixed))
+
+
 def layout_text(namespace: str = "/") -> str:
     return json.dumps(layout(namespace), indent=2) + "\n"
 

@@ -52,10 +52,9 @@ class LiveView:
     server's), one while a client subscribes to it (raw CDR, best effort, keep-last 1), none
     otherwise; and ``/clock`` with ``sim`` (the log time).
 
-    :meth:`step` (called from the host's loop) opens and closes the subscriptions, takes what
-    waits in them and ticks the server. ``callbacks``: the node spins on an executor (the
-    composed process), which takes the messages and hands them to the subscriptions' callbacks
-    instead. A message is refused (counted in ``refused``, not shown) while its topic has more
+    Not on an executor (an executor would run a callback per message): :meth:`step` (called
+    from the host's loop) opens and closes the subscriptions, takes what waits in them and ticks
+    the server. A message is refused (counted in ``refused``, not shown) while its topic has more
     publishers than the run's graph file names (a foreign writer on the domain).
     """
 
@@ -65,11 +64,10 @@ class LiveView:
         server: LiveServer,
         sim: bool,
         topics: Sequence[str] | None = None,
-        callbacks: bool = False,
     ):
         from dualarm_msgs_util.guard import load_graph_publishers
 
-        self.node, self.server, self.sim, self.callbacks = node, server, sim, callbacks
+        self.node, self.server, self.sim = node, server, sim
         self.topics = tuple(server.channels if topics is None else topics)
         self.subs: dict[str, object] = {}
         expected = load_graph_publishers()
@@ -82,18 +80,14 @@ class LiveView:
 
             self._parse_clock, self._cdr_error = parse_clock_raw, MessageError
             self.clock_sub = self._subscribe(
-                TopicSpec(names.CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", QOS_CLOCK), self._on_clock
+                TopicSpec(names.CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", QOS_CLOCK)
             )
 
-    def _subscribe(self, spec: TopicSpec, on_raw=None):
-        if not self.callbacks:
-            on_raw = lambda _m: None  # noqa: E731 - never called: messages are taken in step()
-        elif on_raw is None:
-            on_raw = lambda raw, name=spec.name: self._on_message(name, None, raw)  # noqa: E731
-        sub = self.node.create_subscription(
-            _msg_class(spec.msgtype), spec.name, on_raw, _qos(spec.qos), raw=True
+    def _subscribe(self, spec: TopicSpec):
+        noop = lambda _m: None  # noqa: E731 - never called: messages are taken in step()
+        return self.node.create_subscription(
+            _msg_class(spec.msgtype), spec.name, noop, _qos(spec.qos), raw=True
         )
-        return sub
 
     def _on_clock(self, raw) -> None:
         try:
@@ -104,8 +98,7 @@ class LiveView:
 
     def _on_message(self, name: str, sub, raw) -> None:
         limit = self.expected.get(name)
-        sub = sub if sub is not None else self.subs.get(name)
-        if limit is not None and sub is not None and sub.get_publisher_count() > limit:
+        if limit is not None and sub.get_publisher_count() > limit:
             self.refused[name] = self.refused.get(name, 0) + 1
             return
         self.server.offer(name, raw, self.now_ns())
@@ -130,13 +123,12 @@ class LiveView:
     def step(self, now_s: float) -> int:
         """One loop at wall time ``now_s`` (monotonic s); returns the messages sent."""
         self._follow_clients()
-        if not self.callbacks:
-            if self.clock_sub is not None:
-                for raw in self._take(self.clock_sub):
-                    self._on_clock(raw)
-            for name, sub in self.subs.items():
-                for raw in self._take(sub):
-                    self._on_message(name, sub, raw)
+        if self.clock_sub is not None:
+            for raw in self._take(self.clock_sub):
+                self._on_clock(raw)
+        for name, sub in self.subs.items():
+            for raw in self._take(sub):
+                self._on_message(name, sub, raw)
         return self.server.tick(now_s, self.clock_ns if self.sim else None)
 
     def close(self) -> None:

@@ -254,10 +254,13 @@ def bench_lockstep(files, repeat: int, plant: str, controller: str) -> dict:
 
 # -- live view ----------------------------------------------------------------------------------
 LIVE_SHAPES = (("per_joint", False), ("manager", True))
+#: The clients of the live part: none (the baseline), Foxglove showing the layout of
+#: docs/foxglove/ (it subscribes to the topics the panels read), and one subscribed to every topic.
+LIVE_CLIENTS = ("none", "layout", "all")
 
 
-def _watch(address_file: Path, clients: list, stop: threading.Event) -> None:
-    """Connect one client subscribed to everything as soon as the live view listens."""
+def _watch(address_file: Path, topics, clients: list, stop: threading.Event) -> None:
+    """Connect one client as soon as the live view listens (``topics``: None = every one)."""
     from tools.foxglove_client import FoxgloveClient
 
     while not stop.is_set() and not address_file.exists():
@@ -265,7 +268,7 @@ def _watch(address_file: Path, clients: list, stop: threading.Event) -> None:
     if stop.is_set():
         return
     c = FoxgloveClient(json.loads(address_file.read_text())["url"])
-    c.subscribe()
+    c.subscribe(topics)
     clients.append(c)
 
 
@@ -273,6 +276,7 @@ def bench_live(files, repeat: int, plant: str, controller: str) -> dict:
     import socket
 
     from dualarm_bringup.orchestrator import run_ros_graph
+    from dualarm_recording.foxglove import layout_topics
     from dualarm_recording.live import LiveAddress
 
     ov = node_overrides(plant, controller)
@@ -281,18 +285,24 @@ def bench_live(files, repeat: int, plant: str, controller: str) -> dict:
     rows = []
     for rep in range(repeat):
         for i, (controllers, composed) in enumerate(LIVE_SHAPES):
-            for live in (False, True):
+            for j, client in enumerate(LIVE_CLIENTS):
                 with tempfile.TemporaryDirectory() as tmp:
                     clients: list = []
                     stop = threading.Event()
                     address = None
-                    if live:
+                    if client != "none":
                         with socket.socket() as sk:
                             sk.bind(("127.0.0.1", 0))
                             address = LiveAddress("127.0.0.1", sk.getsockname()[1])
+                        topics = layout_topics() if client == "layout" else None
                         watcher = threading.Thread(
                             target=_watch,
-                            args=(Path(tmp) / "logs" / controller / "live.json", clients, stop),
+                            args=(
+                                Path(tmp) / "logs" / controller / "live.json",
+                                topics,
+                                clients,
+                                stop,
+                            ),
                             daemon=True,
                         )
                         watcher.start()
@@ -306,7 +316,7 @@ def bench_live(files, repeat: int, plant: str, controller: str) -> dict:
                             composed=composed,
                             record=False,
                             progress=False,
-                            domain_id=_domain(30 + 4 * rep + 2 * i + live),
+                            domain_id=_domain(30 + 6 * rep + 3 * i + j),
                             controllers=controllers,
                             live=address,
                         )
@@ -315,34 +325,37 @@ def bench_live(files, repeat: int, plant: str, controller: str) -> dict:
                         got = sum(len(c.received(t)) for c in clients for t in c.topics())
                         for c in clients:
                             c.close()
+                cpu = r.info["ros"].get("cpu_s") or {}
                 rows.append(
                     {
                         "shape": f"{controllers} {'composed' if composed else 'separate'}",
-                        "live": live,
-                        "client_messages": got if live else None,
+                        "client": client,
+                        "client_messages": got,
                         "loop_wall_s": r.wall_s,
+                        "cpu_s_total": sum(v for v in cpu.values() if v is not None),
                         "load": _load(),
                         "max_diff": _same(r.series, ref),
-                        "cpu_s": r.info["ros"].get("cpu_s"),
                     }
                 )
                 print(
-                    f"  {rows[-1]['shape']}, live {live}: {n / r.wall_s:.0f} steps/s"
-                    + (f", the client got {got} messages" if live else "")
-                    + f", load {rows[-1]['load']}",
+                    f"  {rows[-1]['shape']}, client {client}: {n / r.wall_s:.0f} steps/s, "
+                    f"{rows[-1]['cpu_s_total']:.1f} s CPU, the client got {got} messages, "
+                    f"load {rows[-1]['load']}",
                     flush=True,
                 )
     summary = {}
     for shape in {r["shape"] for r in rows}:
-        best = {
-            live: min(r["loop_wall_s"] for r in rows if r["shape"] == shape and r["live"] == live)
-            for live in (False, True)
+        mine = [r for r in rows if r["shape"] == shape]
+        best = {c: min(r["loop_wall_s"] for r in mine if r["client"] == c) for c in LIVE_CLIENTS}
+        cpu = {
+            c: float(np.median([r["cpu_s_total"] for r in mine if r["client"] == c]))
+            for c in LIVE_CLIENTS
         }
         summary[shape] = {
-            "steps_per_s": n / best[False],
-            "steps_per_s_live": n / best[True],
-            "cost_fraction": 1.0 - best[False] / best[True],
-            "max_diff": max(r["max_diff"] for r in rows if r["shape"] == shape),
+            "steps_per_s": {c: n / best[c] for c in LIVE_CLIENTS},
+            "cost_fraction": {c: 1.0 - best["none"] / best[c] for c in LIVE_CLIENTS[1:]},
+            "cpu_s_median": cpu,
+            "max_diff": max(r["max_diff"] for r in mine),
         }
     return {"steps": n, "summary": summary, "runs": rows}
 
@@ -544,23 +557,36 @@ def markdown(doc: dict) -> str:
     lv = doc.get("live")
     if lv:
         L += [
-            f"Live view with one client subscribed to every topic, {lv['steps']} lockstep steps, "
-            f"best of {doc['repeat']} (target: <= "
-            f"{TARGETS['live_cost_fraction']:.0%} fewer steps/s):",
+            f"Live view, {lv['steps']} lockstep steps, best of {doc['repeat']} (target: <= "
+            f"{TARGETS['live_cost_fraction']:.0%} fewer steps/s with one client); client "
+            "'layout' subscribes to the topics of docs/foxglove/dualarm.json, 'all' to every "
+            "topic; CPU: the graph's processes, median:",
             "",
         ]
-        rows = [
-            (
-                shape,
-                f"{r['steps_per_s']:.0f}",
-                f"{r['steps_per_s_live']:.0f}",
-                f"{r['cost_fraction']:.1%}",
-                f"{r['max_diff']:.1e}",
+        rows = []
+        for shape, r in sorted(lv["summary"].items()):
+            sps, cost, cpu = r["steps_per_s"], r["cost_fraction"], r["cpu_s_median"]
+            rows.append(
+                (
+                    shape,
+                    f"{sps['none']:.0f}",
+                    f"{sps['layout']:.0f} ({cost['layout']:.1%})",
+                    f"{sps['all']:.0f} ({cost['all']:.1%})",
+                    " / ".join(f"{cpu[c]:.1f}" for c in LIVE_CLIENTS),
+                    f"{r['max_diff']:.1e}",
+                )
             )
-            for shape, r in sorted(lv["summary"].items())
-        ]
         L += table(
-            ("graph", "steps/s", "steps/s with --live", "cost", "max diff"), rows, align="lrrrr"
+            (
+                "graph",
+                "steps/s, no --live",
+                "layout client (cost)",
+                "all-topics client (cost)",
+                "CPU s none / layout / all",
+                "max diff",
+            ),
+            rows,
+            align="lrrrrr",
         )
         L += [""]
     ls = doc.get("lockstep")

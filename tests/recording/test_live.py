@@ -261,6 +261,11 @@ def test_a_watched_lockstep_run_equals_the_inprocess_engine_and_shows_its_own_da
     layout = json.loads((ROOT / "docs" / "foxglove" / "dualarm.json").read_text())
     paths = _layout_paths(layout)
     assert paths
+    from dualarm_recording.foxglove import layout_topics
+
+    markers = "/" + names.MARKERS_TOPIC
+    assert markers in layout["configById"]["3D!markers"]["topics"]
+    assert set(layout_topics()) == {p.partition(".")[0] for p in paths} | {markers}
     for path in paths:
         topic, _, field = path.partition(".")
         assert topic in served, path
