@@ -273,6 +273,54 @@ def test_a_watched_lockstep_run_equals_the_inprocess_engine_and_shows_its_own_da
         _field(early.decoder(topic)(data), field)
 
 
+@pytest.mark.ros
+def test_a_watched_composed_run_with_the_manager_equals_the_inprocess_engine(tmp_path, ros_domain):
+    """--composed --controllers manager: the collector takes its messages in executor callbacks
+    (another path to the view); a client on every topic, one stalled: still the same bits, and
+    the manager's effort vector reaches the client as the run's own commands."""
+    from dualarm_bringup.orchestrator import run_ros_graph
+    from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
+
+    files = default_param_files("paper_1khz")
+    ov = node_overrides("paper", "pi_pd", 1.0)
+    ref = run_inprocess(Components.from_files(files, ov))
+    watchers = Watchers(tmp_path / "logs" / "pi_pd" / "live.json", late_at_s=None)
+    watchers.start()
+    try:
+        res = run_ros_graph(
+            files,
+            "paper",
+            "pi_pd",
+            tmp_path,
+            overrides=ov,
+            domain_id=ros_domain,
+            composed=True,
+            controllers="manager",
+            record=False,
+            progress=False,
+            live=LiveAddress("127.0.0.1", free_port()),
+        )
+        watchers.join(timeout=10)
+        if watchers.error is not None:
+            raise watchers.error
+        client = watchers.early
+        time.sleep(0.3)
+    finally:
+        watchers.close()
+    for c, x in ref.series.items():
+        assert np.array_equal(np.asarray(res.series[c]), np.asarray(x), equal_nan=True), c
+    cmd = "/" + names.EFFORT_COMMANDS_TOPIC
+    js = "/" + names.JOINT_STATES_TOPIC
+    client.wait_for(cmd)
+    for topic in (js, "/" + names.ARM1_TIP_WRENCH_TOPIC, "/" + names.MARKERS_TOPIC, cmd):
+        assert client.received(topic), topic
+    # each effort vector shown is one the manager sent: u of some row of the run
+    u = np.column_stack([ref.series[f"u_{j}"] for j in names.JOINT_NAMES])
+    for _t, data in client.received(cmd):
+        v = np.asarray(client.decoder(cmd)(data).data)
+        assert np.any(np.all(u == v, axis=1)), v
+
+
 def _layout_paths(node) -> list[str]:
     out = []
     if isinstance(node, dict):
