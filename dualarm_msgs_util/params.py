@@ -31,6 +31,10 @@ import yaml
 
 WILDCARD = "/**"
 
+#: libyaml's safe loader when PyYAML has it (the same YAML, about 10 times faster than the
+#: pure-Python one), else the pure-Python one.
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 KINDS = (
     "double",
     "int",
@@ -176,7 +180,7 @@ def parse_params_text(text: str, name: str) -> dict[str, dict[str, Any]]:
     {dotted_name: value}}``, as :func:`read_params_file`."""
     path = name
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=SAFE_LOADER)
     except yaml.YAMLError as exc:
         raise ParamError(f"{path}: not valid YAML: {exc}") from None
     if doc is None:
@@ -254,16 +258,17 @@ def _document(text: str, name: str, parse_name: str, cache: bool) -> ParamDocume
 
 
 def load_documents(
-    files: Iterable[str | Path | ParamDocument], cache: bool = False
+    files: Iterable[str | Path | ParamDocument], cache: bool = True
 ) -> tuple[ParamDocument, ...]:
     """Read and parse each of ``files`` once, in order; a :class:`ParamDocument` is taken as it
-    is. Errors (:class:`ParamError`) name the file, as :func:`read_params_file`'s do. ``cache``:
-    a file whose text this process parsed before is not parsed again (it is still read, so a
-    changed file is parsed anew)."""
+    is. Errors (:class:`ParamError`) name the file, as :func:`read_params_file`'s do. ``cache``
+    (the default): a file whose text this process parsed before is not parsed again (it is still
+    read, so a changed file is parsed anew; ``dualarm-run`` resolved a run's files ~140 times,
+    1.7 s of YAML parsing per run, before every path went through the cache)."""
     return tuple(_documents(files, cache))
 
 
-def _documents(files, cache: bool = False):
+def _documents(files, cache: bool = True):
     """The documents of ``files`` one at a time (a path is read and parsed when its turn comes,
     so errors come in file order)."""
     for f in files:

@@ -314,9 +314,11 @@ def bag_counts(bag: str | Path) -> dict[str, int]:
     every checkpoint); {} while the bag does not exist yet."""
     import yaml
 
+    from dualarm_msgs_util.params import SAFE_LOADER
+
     meta = Path(bag) / "metadata.yaml"
     try:
-        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+        info = yaml.load(meta.read_text(), Loader=SAFE_LOADER)["rosbag2_bagfile_information"]
     except (FileNotFoundError, TypeError, KeyError):
         return {}
     return {
@@ -331,8 +333,10 @@ def bag_lost(bag: str | Path) -> dict[str, int] | None:
     dualarm-record)."""
     import yaml
 
+    from dualarm_msgs_util.params import SAFE_LOADER
+
     try:
-        info = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())[
+        info = yaml.load((Path(bag) / "metadata.yaml").read_text(), Loader=SAFE_LOADER)[
             "rosbag2_bagfile_information"
         ]
         text = (info.get("custom_data") or {}).get(LOST_KEY)

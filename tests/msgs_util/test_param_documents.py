@@ -47,10 +47,10 @@ def test_load_documents_parses_each_file_once_and_the_cache_once_per_text(tmp_pa
         text, name))  # fmt: skip
     f = tmp_path / "a.yaml"
     f.write_text("/**:\n  ros__parameters: {dt_s: 0.001}\n")
-    docs = load_documents([f, f])
+    docs = load_documents([f, f], cache=False)
     assert parsed == [str(f), str(f)]  # no cache: each entry parsed, once
     parsed.clear()
-    d1 = load_documents([f], cache=True)[0]
+    d1 = load_documents([f])[0]  # the cache is the default
     d2 = load_documents([f], cache=True)[0]
     assert d1 is d2 and parsed == [str(f)]
     f.write_text("/**:\n  ros__parameters: {dt_s: 0.002}\n")  # a changed file is parsed anew
