@@ -351,9 +351,16 @@ def bench_live(files, repeat: int, plant: str, controller: str) -> dict:
             c: float(np.median([r["cpu_s_total"] for r in mine if r["client"] == c]))
             for c in LIVE_CLIENTS
         }
+        med = {
+            c: float(np.median([r["loop_wall_s"] for r in mine if r["client"] == c]))
+            for c in LIVE_CLIENTS
+        }
         summary[shape] = {
             "steps_per_s": {c: n / best[c] for c in LIVE_CLIENTS},
             "cost_fraction": {c: 1.0 - best["none"] / best[c] for c in LIVE_CLIENTS[1:]},
+            # this VM's speed swings by up to 2x from run to run: the medians say more
+            "steps_per_s_median": {c: n / med[c] for c in LIVE_CLIENTS},
+            "cost_fraction_median": {c: 1.0 - med["none"] / med[c] for c in LIVE_CLIENTS[1:]},
             "cpu_s_median": cpu,
             "max_diff": max(r["max_diff"] for r in mine),
         }
@@ -565,17 +572,23 @@ def markdown(doc: dict) -> str:
         ]
         rows = []
         for shape, r in sorted(lv["summary"].items()):
-            sps, cost, cpu = r["steps_per_s"], r["cost_fraction"], r["cpu_s_median"]
-            rows.append(
-                (
-                    shape,
-                    f"{sps['none']:.0f}",
-                    f"{sps['layout']:.0f} ({cost['layout']:.1%})",
-                    f"{sps['all']:.0f} ({cost['all']:.1%})",
-                    " / ".join(f"{cpu[c]:.1f}" for c in LIVE_CLIENTS),
-                    f"{r['max_diff']:.1e}",
+            cpu = r["cpu_s_median"]
+            for how, sps, cost in (
+                ("best", r["steps_per_s"], r["cost_fraction"]),
+                ("median", r.get("steps_per_s_median"), r.get("cost_fraction_median")),
+            ):
+                if sps is None:
+                    continue
+                rows.append(
+                    (
+                        f"{shape}, {how}",
+                        f"{sps['none']:.0f}",
+                        f"{sps['layout']:.0f} ({cost['layout']:.1%})",
+                        f"{sps['all']:.0f} ({cost['all']:.1%})",
+                        " / ".join(f"{cpu[c]:.1f}" for c in LIVE_CLIENTS),
+                        f"{r['max_diff']:.1e}",
+                    )
                 )
-            )
         L += table(
             (
                 "graph",
