@@ -273,19 +273,54 @@ def test_a_watched_lockstep_run_equals_the_inprocess_engine_and_shows_its_own_da
         _field(early.decoder(topic)(data), field)
 
 
+class Leaver(threading.Thread):
+    """A client on every topic that leaves once it saw sim time ``leave_at_s``, then a second
+    one that comes after it (the view drops its subscriptions and makes them again mid-run)."""
+
+    def __init__(self, address_file: Path, leave_at_s: float):
+        super().__init__(daemon=True)
+        self.address_file, self.leave_at_s = address_file, leave_at_s
+        self.first = self.second = None
+        self.left_at_ns = None
+        self.error: BaseException | None = None
+
+    def run(self):
+        try:
+            deadline = time.monotonic() + 120
+            while not self.address_file.exists():
+                assert time.monotonic() < deadline, "the live view never listened"
+                time.sleep(0.05)
+            url = json.loads(self.address_file.read_text())["url"]
+            self.first = FoxgloveClient(url)
+            self.first.subscribe()
+            while not (
+                (got := self.first.received(names.CLOCK_TOPIC))
+                and got[-1][0] >= self.leave_at_s * 1e9
+            ):
+                assert time.monotonic() < deadline, "sim time never reached the leave"
+                time.sleep(0.02)
+            self.left_at_ns = got[-1][0]
+            self.first.close()
+            time.sleep(0.3)  # a few display periods with nobody watching
+            self.second = FoxgloveClient(url)
+            self.second.subscribe()
+        except BaseException as exc:  # noqa: BLE001 - re-raised by the test
+            self.error = exc
+
+
 @pytest.mark.ros
 def test_a_watched_composed_run_with_the_manager_equals_the_inprocess_engine(tmp_path, ros_domain):
     """--composed --controllers manager: the collector takes its messages in executor callbacks
-    (another path to the view); a client on every topic, one stalled: still the same bits, and
-    the manager's effort vector reaches the client as the run's own commands."""
+    (another path to the view). A client on every topic leaves mid-run and another comes: still
+    the same bits, and the manager's effort vectors reach the clients as the run's own."""
     from dualarm_bringup.orchestrator import run_ros_graph
     from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
 
     files = default_param_files("paper_1khz")
-    ov = node_overrides("paper", "pi_pd", 1.0)
+    ov = node_overrides("paper", "pi_pd", 1.5)
     ref = run_inprocess(Components.from_files(files, ov))
-    watchers = Watchers(tmp_path / "logs" / "pi_pd" / "live.json", late_at_s=None)
-    watchers.start()
+    clients = Leaver(tmp_path / "logs" / "pi_pd" / "live.json", leave_at_s=0.4)
+    clients.start()
     try:
         res = run_ros_graph(
             files,
@@ -300,25 +335,28 @@ def test_a_watched_composed_run_with_the_manager_equals_the_inprocess_engine(tmp
             progress=False,
             live=LiveAddress("127.0.0.1", free_port()),
         )
-        watchers.join(timeout=10)
-        if watchers.error is not None:
-            raise watchers.error
-        client = watchers.early
+        clients.join(timeout=10)
+        if clients.error is not None:
+            raise clients.error
         time.sleep(0.3)
     finally:
-        watchers.close()
+        for c in (clients.first, clients.second):
+            if c is not None:
+                c.close()
     for c, x in ref.series.items():
         assert np.array_equal(np.asarray(res.series[c]), np.asarray(x), equal_nan=True), c
     cmd = "/" + names.EFFORT_COMMANDS_TOPIC
-    js = "/" + names.JOINT_STATES_TOPIC
-    client.wait_for(cmd)
-    for topic in (js, "/" + names.ARM1_TIP_WRENCH_TOPIC, "/" + names.MARKERS_TOPIC, cmd):
-        assert client.received(topic), topic
-    # each effort vector shown is one the manager sent: u of some row of the run
+    tip = "/" + names.ARM1_TIP_WRENCH_TOPIC  # one of the view's own subscriptions
     u = np.column_stack([ref.series[f"u_{j}"] for j in names.JOINT_NAMES])
-    for _t, data in client.received(cmd):
-        v = np.asarray(client.decoder(cmd)(data).data)
-        assert np.any(np.all(u == v, axis=1)), v
+    for client in (clients.first, clients.second):
+        for topic in ("/" + names.JOINT_STATES_TOPIC, tip, "/" + names.MARKERS_TOPIC, cmd):
+            assert client.received(topic), topic
+        # each effort vector shown is one the manager sent: u of some row of the run
+        for _t, data in client.received(cmd):
+            v = np.asarray(client.decoder(cmd)(data).data)
+            assert np.any(np.all(u == v, axis=1)), v
+    # the second client's tip wrenches come from the subscription made again after the leave
+    assert min(t for t, _ in clients.second.received(tip)) > clients.left_at_ns
 
 
 def _layout_paths(node) -> list[str]:
