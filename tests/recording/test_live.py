@@ -470,3 +470,26 @@ def test_the_hardware_engine_serves_the_robots_states_live_in_wall_time(
     assert len(client.decoder(cmd)(client.wait_for(cmd)[-1][1]).data) == 4
     log = (tmp_path / "run" / "logs" / "pi_pd" / "live_view.log").read_text()
     assert "forwarded" in log and "wall time" in log
+
+
+def test_dualarm_live_refuses_a_bad_or_busy_address_naming_it(tmp_path, ros_env):
+    bad = subprocess.run(
+        [str(BIN / "dualarm-live"), "--address", "host:port"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert bad.returncode == 2 and "'host:port': the port 'port' is not a number" in bad.stderr
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        busy = subprocess.run(
+            [str(BIN / "dualarm-live"), "--address", str(port)],
+            env=ros_env,  # it fails before its node exists; on a domain of its own regardless
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    assert busy.returncode == 2, busy.stderr
+    assert f"dualarm-live: cannot listen on 127.0.0.1:{port}" in busy.stderr
