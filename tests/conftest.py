@@ -321,6 +321,8 @@ WALLCLOCK_TESTS = {
     "test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped",
     "test_realtime_composed_with_the_manager_runs_to_t_end_with_the_watchdog_quiet",
     "test_hardware_stand_in_tracks_the_free_running_robot",
+    # a free-running robot beside the live view: beside a graph test its states stalled 50 ms
+    "test_the_hardware_engine_serves_the_robots_states_live_in_wall_time",
 }
 
 
