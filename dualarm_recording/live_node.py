@@ -70,6 +70,7 @@ class LiveView:
         self.node, self.server, self.sim = node, server, sim
         self.topics = tuple(server.channels if topics is None else topics)
         self.subs: dict[str, object] = {}
+        self._next_follow_s = -1.0  # who subscribes is checked once per display period
         expected = load_graph_publishers()
         self.expected = {t: len(v) for t, v in (expected or {}).items()}
         self.refused: dict[str, int] = {}
@@ -122,7 +123,9 @@ class LiveView:
 
     def step(self, now_s: float) -> int:
         """One loop at wall time ``now_s`` (monotonic s); returns the messages sent."""
-        self._follow_clients()
+        if now_s >= self._next_follow_s:
+            self._next_follow_s = now_s + self.server.sampler.period_s
+            self._follow_clients()
         if self.clock_sub is not None:
             for raw in self._take(self.clock_sub):
                 self._on_clock(raw)

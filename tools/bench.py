@@ -261,13 +261,12 @@ LIVE_CLIENTS = ("none", "layout", "all")
 
 def _watch(address_file: Path, topics, clients: list, stop: threading.Event) -> None:
     """Connect one client as soon as the live view listens (``topics``: None = every one)."""
-    from tools.foxglove_client import FoxgloveClient
+    from tools.foxglove_client import FoxgloveClient, wait_for_url
 
-    while not stop.is_set() and not address_file.exists():
-        time.sleep(0.02)
-    if stop.is_set():
+    url = wait_for_url(address_file, stop=stop)
+    if url is None:
         return
-    c = FoxgloveClient(json.loads(address_file.read_text())["url"])
+    c = FoxgloveClient(url)
     c.subscribe(topics)
     clients.append(c)
 

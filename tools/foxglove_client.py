@@ -124,6 +124,17 @@ class FoxgloveClient:
             time.sleep(0.02)
         raise TimeoutError(f"{topic}: {len(self.received(topic))} of {n} messages")
 
+    def wait_for_clock(self, t_s: float, timeout_s: float = 120.0) -> int:
+        """Wait until a ``/clock`` message of sim time >= ``t_s`` (s) arrived; its log time
+        (ns)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            got = self.received("/clock")
+            if got and got[-1][0] >= t_s * 1e9:
+                return got[-1][0]
+            time.sleep(0.02)
+        raise TimeoutError(f"/clock never reached {t_s:g} s")
+
     def close(self) -> None:
         self._stop.set()
         try:
@@ -132,6 +143,22 @@ class FoxgloveClient:
             pass
         if self._reader.is_alive():
             self._reader.join(timeout=2.0)
+
+
+def wait_for_url(address_file, timeout_s: float = 120.0, stop=None) -> str | None:
+    """The ``url`` of a live view's address file (``live.json``) once it exists; None when
+    ``stop`` (a threading.Event) is set first; TimeoutError after ``timeout_s``."""
+    from pathlib import Path
+
+    path = Path(address_file)
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        if stop is not None and stop.is_set():
+            return None
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{path}: the live view never listened")
+        time.sleep(0.02)
+    return json.loads(path.read_text())["url"]
 
 
 def main(argv=None) -> int:

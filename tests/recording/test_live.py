@@ -38,7 +38,7 @@ from dualarm_recording.live import (
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
-from tools.foxglove_client import FoxgloveClient  # noqa: E402
+from tools.foxglove_client import FoxgloveClient, wait_for_url  # noqa: E402
 
 BIN = Path(sys.executable).parent
 
@@ -143,24 +143,14 @@ class Watchers(threading.Thread):
 
     def run(self):
         try:
-            deadline = time.monotonic() + 120
-            while not self.address_file.exists():
-                assert time.monotonic() < deadline, "the live view never listened"
-                time.sleep(0.05)
-            url = json.loads(self.address_file.read_text())["url"]
+            url = wait_for_url(self.address_file)
             self.early = FoxgloveClient(url)
             self.early.subscribe()
             self.stalled = FoxgloveClient(url, stall=True)
             self.stalled.subscribe()
-            while self.late_at_s is not None:
-                got = self.early.received(names.CLOCK_TOPIC)
-                if got and got[-1][0] >= self.late_at_s * 1e9:
-                    self.late_joined_at_ns = got[-1][0]
-                    break
-                assert time.monotonic() < deadline, "sim time never reached the late join"
-                time.sleep(0.02)
-            else:
+            if self.late_at_s is None:
                 return
+            self.late_joined_at_ns = self.early.wait_for_clock(self.late_at_s)
             self.late = FoxgloveClient(url)
             self.late.subscribe()
         except BaseException as exc:  # noqa: BLE001 - re-raised by the test
@@ -286,20 +276,10 @@ class Leaver(threading.Thread):
 
     def run(self):
         try:
-            deadline = time.monotonic() + 120
-            while not self.address_file.exists():
-                assert time.monotonic() < deadline, "the live view never listened"
-                time.sleep(0.05)
-            url = json.loads(self.address_file.read_text())["url"]
+            url = wait_for_url(self.address_file)
             self.first = FoxgloveClient(url)
             self.first.subscribe()
-            while not (
-                (got := self.first.received(names.CLOCK_TOPIC))
-                and got[-1][0] >= self.leave_at_s * 1e9
-            ):
-                assert time.monotonic() < deadline, "sim time never reached the leave"
-                time.sleep(0.02)
-            self.left_at_ns = got[-1][0]
+            self.left_at_ns = self.first.wait_for_clock(self.leave_at_s)
             self.first.close()
             time.sleep(0.3)  # a few display periods with nobody watching
             self.second = FoxgloveClient(url)
