@@ -5,6 +5,7 @@ rclpy-free)."""
 
 from __future__ import annotations
 
+import re
 import sys
 
 from dualarm_msgs_util.params import yaml_text  # noqa: F401 - re-exported
@@ -65,22 +66,83 @@ TABLE_HEADER = (
 )
 
 
-#: Plain scalars YAML 1.1 (PyYAML, rcl) reads as bool or null.
+#: Longest line of a generated block and longest description cell of a table (characters): a
+#: longer description is cut at a clause boundary, the rest goes to a numbered note below the
+#: table (tests/architecture/test_doc_lines.py holds every doc line to LINE_MAX).
+LINE_MAX = 300
+DESCRIPTION_CELL_MAX = 200
+#: Width the notes below a table are wrapped to.
+NOTE_WIDTH = 100
+NOTE_MARK = " (continued in note {n})"
+#: Where a description may be cut, best first: after a clause, then after a comma, then anywhere
+#: between words; outside parentheses if at all possible. A cut leaves at least MIN_HEAD
+#: characters in the cell.
+CUT_AFTER = ((";", "."), (":", " --"), (",",), ("",))
+MIN_HEAD = 30
 
 
 def _cell(text: str) -> str:
     return " ".join(str(text).split()).replace("|", "\\|")
 
 
+def _cut(text: str, limit: int) -> tuple[str, str]:
+    """(head, tail) of ``text`` cut at a space so that ``head`` is at most ``limit`` characters,
+    at the best clause boundary there is; ``head + " " + tail == text``."""
+    spaces = [i for i in range(MIN_HEAD, min(limit, len(text) - 1) + 1) if text[i] == " "]
+    depth = {i: text[:i].count("(") - text[:i].count(")") for i in spaces}
+    for outside in (True, False):
+        for marks in CUT_AFTER:
+            cuts = [
+                i
+                for i in spaces
+                if (depth[i] == 0 or not outside) and any(text[:i].endswith(m) for m in marks)
+            ]
+            if cuts:
+                return text[: cuts[-1]], text[cuts[-1] + 1 :]
+    raise ValueError(f"cannot cut {text[:40]!r}... into {limit} characters")
+
+
+def _wrap(text: str, lead: str) -> list[str]:
+    """``text`` as the lines of a list item starting with ``lead``, at most NOTE_WIDTH wide where
+    the words allow; no continuation line starts with what markdown would read as a new block
+    (a list marker, a heading, a quote, a table row)."""
+    block_start = re.compile(r"^([-+*>#|]|\d+[.)])$")
+    lines: list[list[str]] = [[]]
+    width = len(lead)
+    for word in text.split(" "):
+        if lines[-1] and width + 1 + len(word) > NOTE_WIDTH:
+            moved = []
+            while block_start.match(word if not moved else moved[0]) and len(lines[-1]) > 1:
+                moved.insert(0, lines[-1].pop())
+            lines.append(moved)
+            width = len(lead) + len(" ".join(moved))
+        width += (1 if lines[-1] else 0) + len(word)
+        lines[-1].append(word)
+    indent = " " * len(lead)
+    return [(lead if i == 0 else indent) + " ".join(ws) for i, ws in enumerate(lines)]
+
+
 def param_rows(specs) -> str:
     """The markdown table of ``specs`` (header included), one row per parameter, in schema
-    order."""
-    rows = [TABLE_HEADER]
+    order; a description too long for its cell ends in "(continued in note N)", and the notes
+    follow the table as a numbered list (``N. `name`, continued: ...``, wrapped)."""
+    rows, notes = [TABLE_HEADER], []
     for s in specs:
-        rows.append(
+        start = (
             f"| `{_cell(s.name)}` | {s.kind} | `{_cell(yaml_text(s.default))}` | "
-            f"{_cell(s.range_text) or '-'} | {_cell(s.description)} |"
+            f"{_cell(s.range_text) or '-'} | "
         )
+        desc = _cell(s.description)
+        room = min(DESCRIPTION_CELL_MAX, LINE_MAX - len(start) - len(" |"))
+        if len(desc) > room:
+            head, tail = _cut(desc, room - len(NOTE_MARK.format(n=len(notes) + 1)))
+            notes.append((s.name, tail))
+            desc = head + NOTE_MARK.format(n=len(notes))
+        rows.append(f"{start}{desc} |")
+    if notes:
+        rows.append("")
+    for n, (name, tail) in enumerate(notes, 1):
+        rows += _wrap(f"`{name}`, continued: {tail}", f"{n}. ")
     return "\n".join(rows)
 
 
@@ -144,8 +206,6 @@ def update_markdown(text: str) -> str:
     generated
     any more (the sections around the tables are written by hand, so they must be added or removed
     by hand too)."""
-    import re
-
     blocks = markdown_blocks()
     found = re.findall(r"<!-- BEGIN GENERATED parameters: (.+?) -->", text)
     if set(found) != set(blocks) or len(found) != len(blocks):

@@ -1,12 +1,14 @@
 """docs/interfaces.md is the graph's interface contract; these tests keep it true. No rclpy needed.
 
-* every topic of ``dualarm_msgs_util/names.py`` is in the topic tables, and nothing else is;
+* every topic of ``dualarm_msgs_util/names.py`` is in the topic table and has its subsection (rate,
+  stamp, fields, semantics), in the table's order, and nothing else is there;
 * each topic's QoS in the table is the profile of ``dualarm_msgs_util/qos.py`` it names, and the
   profile every ``create_publisher`` / ``create_subscription`` of the code uses for that topic (the
   sources are read with ``ast``, nothing is started); message types and publishers/subscribers too;
 * the labelled layouts are listed with the labels of ``layouts.py``, in order;
 * every parameter of every node in ``graph_schemas()`` is in that node's section with the schema's
-  type, default, range and description (the markdown tables are parsed, not compared as text);
+  type, default, range and description (the markdown tables are parsed, not compared as text; a
+  description cut into a cell and a note below the table is joined again);
 * the documented command ``python -m dualarm_engine.schemas --markdown`` prints exactly the
   tables that are in the doc;
 * the rejection reasons and exit codes in the doc are those of the code.
@@ -38,8 +40,10 @@ ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "interfaces.md"
 JOINT = "<joint>"
 
-TOPIC_HEADER = ["topic", "type", "QoS", "publisher(s)", "subscriber(s)", "rate", "header stamp"]
-CONTENT_HEADER = ["topic", "fields and units", "semantics"]
+TOPIC_HEADER = ["topic", "type", "QoS", "publisher(s)", "subscriber(s)"]
+#: The bullets of a topic's subsection ("* **Rate:** ..."): these always, Endpoints where needed.
+TOPIC_KEYS = ("Rate", "Stamp", "Fields", "Semantics")
+TOPIC_OPTIONAL_KEYS = ("Endpoints",)
 REASON_HEADER = ["reason", "what is rejected", "where it is checked"]
 EXIT_HEADER = ["code", "meaning"]
 PARAM_HEADER = ["parameter", "type", "default", "range", "description"]
@@ -94,6 +98,44 @@ def by_topic(rows: list[list[str]]) -> dict[str, list[str]]:
         assert len(spans) == 1, f"topic cell {r[0]!r} must hold one `topic`"
         assert spans[0] not in out, f"topic {spans[0]} listed twice"
         out[spans[0]] = r
+    return out
+
+
+def topic_sections(text: str) -> dict[str, dict[str, str]]:
+    """{topic: {key: text}} of the per-topic subsections of section 2: a heading ``#### `topic```
+    then bullets ``* **Key:** text`` (continuation lines, nested bullets included, joined), in doc
+    order."""
+    sec = text.split("\n## 2. Topics\n", 1)[1].split("\n## ", 1)[0]
+    out: dict[str, dict[str, str]] = {}
+    cur: dict[str, str] | None = None
+    key = None
+    for line in sec.splitlines():
+        if line.startswith("#"):
+            h = re.fullmatch(r"#### `([^`]+)`", line)
+            cur, key = None, None
+            if h:
+                assert h[1] not in out, f"topic {h[1]}: two subsections"
+                cur = out[h[1]] = {}
+            continue
+        if cur is None or not line.strip():
+            continue
+        m = re.fullmatch(r"\* \*\*(\w+):\*\*(.*)", line)
+        if m:
+            key = m[1]
+            assert key not in cur, f"{list(out)[-1]}: {key} twice"
+            cur[key] = m[2].strip()
+        else:
+            assert key is not None and line.startswith(" "), (
+                f"{list(out)[-1]}: a line outside the bullets: {line!r}"
+            )
+            cur[key] += " " + line.strip()
+    for topic, items in out.items():
+        missing = set(TOPIC_KEYS) - set(items)
+        extra = set(items) - set(TOPIC_KEYS) - set(TOPIC_OPTIONAL_KEYS)
+        assert not missing and not extra, (
+            f"{topic}: bullets {sorted(missing)} missing, {sorted(extra)} unknown"
+        )
+        assert all(items.values()), f"{topic}: an empty bullet"
     return out
 
 
@@ -263,14 +305,12 @@ def test_every_topic_of_names_is_in_the_topic_tables():
     text = doc_text()
     want = graph_topics()
     assert len(want) >= 12
-    for header in (TOPIC_HEADER, CONTENT_HEADER):
-        got = set(by_topic(table_with(text, header)))
-        assert got - want == set(), (
-            f"{header[1]} table: topics not in names.py: {sorted(got - want)}"
-        )
-        assert want - got == set(), (
-            f"{header[1]} table: topics of names.py missing: {sorted(want - got)}"
-        )
+    table = list(by_topic(table_with(text, TOPIC_HEADER)))
+    sections = list(topic_sections(text))
+    for where, got in (("topic table", set(table)), ("topic subsections", set(sections))):
+        assert got - want == set(), f"{where}: topics not in names.py: {sorted(got - want)}"
+        assert want - got == set(), f"{where}: topics of names.py missing: {sorted(want - got)}"
+    assert sections == table, "the topic subsections are not in the table's order"
 
 
 QOS_CELL = re.compile(
@@ -306,6 +346,7 @@ def test_topic_qos_equals_the_profile_in_qos_py():
 def test_topic_qos_and_type_equal_what_the_nodes_use():
     doc = doc_qos()
     rows = by_topic(table_with(doc_text(), TOPIC_HEADER))
+    sections = topic_sections(doc_text())
     calls = code_endpoints()
     assert len(calls) >= 20, (
         f"only {len(calls)} endpoints found in the code; is the ast reader broken?"
@@ -315,13 +356,15 @@ def test_topic_qos_and_type_equal_what_the_nodes_use():
         assert c["topic"] in doc, f"{where}: topic not in the doc's table"
         if isinstance(c["qos"], tuple):
             # a reader choosing its profile: the doc's is one of them, the others are named in
-            # the topic's row (e.g. a keep-last-1 reader of the newest state only)
+            # the topic's row or subsection (e.g. a keep-last-1 reader of the newest state only)
             assert doc[c["topic"]][4] in c["qos"], (
                 f"{where} uses {c['qos']}, the doc says {doc[c['topic']][4]}"
             )
+            said = " ".join(rows[c["topic"]] + list(sections[c["topic"]].values()))
             for other in set(c["qos"]) - {doc[c["topic"]][4]}:
-                assert f"`{other}`" in " ".join(rows[c["topic"]]), (
-                    f"{where} may use {other}; the doc's row for {c['topic']} does not say so"
+                assert f"`{other}`" in said, (
+                    f"{where} may use {other}; the doc's row and subsection for {c['topic']} "
+                    "do not say so"
                 )
             continue
         assert c["qos"] == doc[c["topic"]][4], (
@@ -390,13 +433,13 @@ LABELLED = {
 
 
 def test_labelled_layouts_are_listed_in_order():
-    rows = by_topic(table_with(doc_text(), CONTENT_HEADER))
+    sections = topic_sections(doc_text())
     assert set(layouts.LAYOUTS.values()) == set(LABELLED.values()), (
         "a layout of layouts.py has no topic here"
     )
     for topic, fields in LABELLED.items():
-        assert layouts.label(fields) in code_spans(rows[topic][1]), (
-            f"{topic}: label {layouts.label(fields)!r} not in {rows[topic][1]!r}"
+        assert layouts.label(fields) in code_spans(sections[topic]["Fields"]), (
+            f"{topic}: label {layouts.label(fields)!r} not in {sections[topic]['Fields']!r}"
         )
 
 
@@ -417,18 +460,52 @@ def doc_blocks() -> dict[str, str]:
     return dict(found)
 
 
+CONTINUED = re.compile(r"(.*) \(continued in note (\d+)\)")
+NOTE = re.compile(r"(\d+)\. `(\w+)`, continued: (.*)")
+
+
+def block_notes(block: str) -> dict[int, tuple[str, str]]:
+    """{n: (parameter, text)} of the numbered notes below a block's table (``N. `name`,
+    continued: text``, continuation lines indented and joined)."""
+    notes: dict[int, list[str]] = {}
+    cur = None
+    for line in block.splitlines():
+        m = NOTE.fullmatch(line)
+        if m:
+            cur = int(m[1])
+            assert cur not in notes, f"note {cur} twice"
+            notes[cur] = [m[2], m[3]]
+        elif cur is not None and line.startswith(" ") and line.strip():
+            notes[cur][1] += " " + line.strip()
+        else:
+            cur = None
+    assert list(notes) == list(range(1, len(notes) + 1)), f"notes numbered {list(notes)}"
+    return {n: (p, t.replace("\\|", "|")) for n, (p, t) in notes.items()}
+
+
 def parse_block(block: str) -> tuple[list[str], dict[str, list[str]]]:
     """(shared groups the block's text links to, {parameter: [type, default, range,
-    description]})."""
+    description]}); a description cell ending in "(continued in note N)" is joined with its
+    note."""
     shared = re.findall(r"\[(\w+)\]\(#(\w+)-parameters\)", block)
     assert all(a == b for a, b in shared), shared
     rows = table_with(block, PARAM_HEADER)
+    notes = block_notes(block)
+    used: set[int] = set()
     params: dict[str, list[str]] = {}
     for r in rows:
         spans = code_spans(r[0])
         assert len(spans) == 1, r[0]
         assert spans[0] not in params, f"parameter {spans[0]} twice in one table"
+        m = CONTINUED.fullmatch(r[4])
+        if m:
+            n = int(m[2])
+            assert n in notes and n not in used, f"{spans[0]}: no note {n}, or it is taken"
+            assert notes[n][0] == spans[0], f"note {n} is of {notes[n][0]}, not {spans[0]}"
+            used.add(n)
+            r = r[:4] + [f"{m[1]} {notes[n][1]}"]
         params[spans[0]] = r[1:]
+    assert used == set(notes), f"notes no row continues in: {sorted(set(notes) - used)}"
     return [a for a, _ in shared], params
 
 
