@@ -33,14 +33,13 @@ run: $(STAMP)
 	$(BIN)/dualarm-report $(OUT)
 	$(BIN)/dualarm-fuzzy-surface --out $(OUT)/surfaces
 
-# The suite in two parts: the deterministic tests on two pytest-xdist workers (a graph test waits on
-# DDS and on its processes much of the time; each worker's graphs on DDS domain ids of its own),
-# then the tests that assert on wall-clock behaviour one at a time (marker wallclock,
-# tests/conftest.py says which and why).
+# The suite in two streams at once (tools/suite.py): the tests that assert on wall-clock behaviour
+# one at a time at normal priority (marker wallclock, tests/conftest.py says which and why), and
+# beside them every other test on two pytest-xdist workers at nice 19, so that those take only the
+# CPU the wall-clock tests leave (each session's graphs on DDS domain ids of its own).
 TEST_JOBS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(TEST_JOBS) -m "not wallclock"
-	$(BIN)/python -m pytest -q -m wallclock
+	$(BIN)/python -m tools.suite --jobs $(TEST_JOBS)
 
 # The long fault-injection cases (every garbage mode, separate and composed), then the memory
 # benchmark: 10 min of sim time per mode at dt = 1 ms, RSS growth of every process after the first minute

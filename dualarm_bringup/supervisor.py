@@ -7,7 +7,9 @@ pid), it does not get the terminal's Ctrl-C (the orchestrator decides), and a si
 reaches anything the child started. Stopping is a bounded escalation SIGINT -> SIGTERM -> SIGKILL;
 a second Ctrl-C during the stop (:class:`SignalCounter`) skips to the next stage instead of cutting
 the stop short. When the orchestrator itself dies, even by SIGKILL, its children follow it
-(``dualarm_msgs_util.lifeline``: ``PR_SET_PDEATHSIG`` and a watchdog of the parent pid).
+(``dualarm_msgs_util.lifeline``: ``PR_SET_PDEATHSIG`` and a watchdog of the parent pid). A
+niced orchestrator's children stay as nice, their own sessions notwithstanding
+(:func:`keep_niceness`).
 """
 
 from __future__ import annotations
@@ -60,6 +62,24 @@ class Child:
         return lines[-1].strip() if lines else ""
 
 
+def keep_niceness(pid: int) -> None:
+    """Give the session that process ``pid`` leads this process's niceness.
+
+    With Linux's autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``, on by default
+    in many distributions) a process that starts a session gets a task group of its own, at nice 0,
+    that competes with the rest of the machine as one. A niceness given to the orchestrator
+    (``nice dualarm-run``) would then not reach a graph whose children each lead their own session;
+    writing it to the child's ``/proc/<pid>/autogroup`` keeps it. Nothing to do at nice 0 or below
+    (raising a priority needs privileges), or where the kernel has no autogroups."""
+    nice = os.getpriority(os.PRIO_PROCESS, 0)
+    if nice <= 0:
+        return
+    try:
+        Path(f"/proc/{pid}/autogroup").write_text(str(nice))
+    except OSError:  # no autogroup support, or the process is gone already
+        pass
+
+
 def start(child: Child, env: dict[str, str], cwd: str | Path | None = None) -> Child:
     """Start ``child`` in its own session; stdout to a pipe (``stdout_pipe``) or its log, stderr
     to its log."""
@@ -76,6 +96,7 @@ def start(child: Child, env: dict[str, str], cwd: str | Path | None = None) -> C
         text=child.stdout_pipe,
         bufsize=1 if child.stdout_pipe else -1,
     )
+    keep_niceness(child.proc.pid)
     return child
 
 

@@ -264,11 +264,16 @@ def no_process_left_behind():
     )
 
 
-# Integration tests over real DDS on a shared 2-core machine fail now and then for reasons outside
-# the code under test (seen: a participant's clean-up blocking while a SIGKILLed peer's lease runs,
-# a scheduler stall of a whole graph). Each such test gets two more tries (pytest-rerunfailures);
-# a real bug fails all three. Reruns are reported in the summary ("R"), so flakiness stays visible.
-ROS_RERUNS = 2
+# Reruns, and why. A test that asserts on wall-clock behaviour (marker wallclock) measures a
+# non-real-time OS: a scheduler stall of a whole graph (seen: a free-running robot paused 333 ms on
+# an idle machine, a bridge's stop past its 4 s) fails it without a fault of the code, so it gets
+# two more tries (pytest-rerunfailures); a real bug fails all three. A test of the lockstep stream
+# (`make test` runs it at nice 19) is rerun once only when the harness's own wall-clock deadline
+# expired (a subprocess or a wait timed out while the stream was starved of CPU); a failed
+# assertion there is never rerun. Reruns are listed in the summary ("why tests were rerun").
+WALLCLOCK_RERUNS = 2
+STARVED_RERUNS = 1
+STARVED = [r"TimeoutExpired", r"timed out", r"Timeout"]
 
 
 #: Test modules that start rclpy processes (every test in them may get the reruns).
@@ -298,10 +303,11 @@ def pytest_sessionstart(session):
 
 
 #: Modules whose tests assert on wall-clock behaviour (a robot's rate, a recorder's log times, how
-#: soon a graph stops, timeouts, realtime periods). Two xdist workers' graphs on two cores stretch
-#: those and such tests then fail for the load, not the code (seen: a free-running robot's
-#: catch-up burst read as 1786 Hz, a SIGINT stop past its 15 s): `make test` runs them after the
-#: parallel part, one at a time (`-m wallclock`).
+#: soon a graph stops, timeouts, realtime periods). Beside other graphs on two cores such tests
+#: fail for the load, not the code (seen: a free-running robot's catch-up burst read as 1786 Hz, a
+#: SIGINT stop past its 15 s). `make test` (tools/suite.py) runs them one at a time at normal
+#: priority (`-m wallclock`), while every other test runs on two xdist workers at nice 19, taking
+#: only the CPU these leave.
 WALLCLOCK_MODULES = {
     "test_realtime",
     "test_record",
@@ -310,11 +316,16 @@ WALLCLOCK_MODULES = {
     "test_free_running",
     "test_hardware_swap",
     "test_stamp_relay",
-    "test_faults",
-    "test_nodes",
 }
 #: Single tests of other modules that do (the rest of their module is deterministic lockstep).
 WALLCLOCK_TESTS = {
+    # test_faults: how soon a graph stops, and a collector SIGSTOPped for 3 s while the plant runs
+    "test_sigkill_of_dualarm_run_ends_the_whole_graph_and_the_bag_stays_readable",
+    "test_two_ctrl_c_shorten_the_stop_and_still_stop_everything_recorder_included",
+    "test_a_collector_that_falls_behind_holds_the_plant_and_nothing_is_lost",
+    "test_without_the_window_a_collector_that_falls_behind_loses_messages_and_says_so",
+    "test_lifeline_survives_the_wheels_reexec_and_ends_the_child_with_its_parent",
+    # test_ros_graph
     "test_cli_sigint_mid_run_stops_the_whole_graph",
     "test_cli_sigterm_mid_run_stops_the_whole_graph",
     "test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_logs",
@@ -323,6 +334,9 @@ WALLCLOCK_TESTS = {
     "test_hardware_stand_in_tracks_the_free_running_robot",
     # a free-running robot beside the live view: beside a graph test its states stalled 50 ms
     "test_the_hardware_engine_serves_the_robots_states_live_in_wall_time",
+    # a node alone whose wall-clock timeouts (lockstep_timeout_s, command_timeout_s) are the test
+    "test_plant_node_alone_without_trigger_resends_t0_then_times_out_naming_what_is_missing",
+    "test_effort_bridge_rejects_and_counts_malformed_commands_and_never_sends_them",
 }
 
 
@@ -338,10 +352,17 @@ def pytest_collection_modifyitems(config, items):
             or {"procs", "ros_env", "ros_domain"} & set(getattr(item, "fixturenames", ()))
         )
         module = item.module.__name__.split(".")[-1]
-        if module in WALLCLOCK_MODULES or item.originalname in WALLCLOCK_TESTS:
+        wallclock = module in WALLCLOCK_MODULES or item.originalname in WALLCLOCK_TESTS
+        if wallclock:
             item.add_marker(pytest.mark.wallclock)
-        if uses_ros and item.get_closest_marker("flaky") is None:
-            item.add_marker(pytest.mark.flaky(reruns=ROS_RERUNS, reruns_delay=1))
+        if not uses_ros or item.get_closest_marker("flaky") is not None:
+            continue
+        if wallclock:
+            item.add_marker(pytest.mark.flaky(reruns=WALLCLOCK_RERUNS, reruns_delay=1))
+        else:
+            item.add_marker(
+                pytest.mark.flaky(reruns=STARVED_RERUNS, reruns_delay=1, only_rerun=STARVED)
+            )
 
 
 # A failed graph test shows the end of every log its processes wrote (tmp_path/**/*.log): in CI the

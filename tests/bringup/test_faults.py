@@ -4,8 +4,9 @@ results equal to a clean run, never with a wrong exit 0 or a process left behind
 * bad options and unusable run directories: exit 2 and one line naming option, key and value,
   before anything starts (in-process calls of ``run.main``, nothing is started);
 * the orchestrator SIGKILLed, or interrupted twice: every process of its graph ends (<= 5 s);
-* a second graph, or any other participant, on the run's domain: refused before the start, or both
-  runs fail loudly naming the foreign node -- and the run that was alone stays bit-identical;
+* a second run, or any other participant, on the run's domain: refused before the start, and the
+  run that was there stays bit-identical; a second graph's node that no lock or probe kept out
+  (another tool's): a running graph fails naming it, and so does a graph started beside it;
 * foreign publishers of well-formed commands and states (stamped now, ahead, behind, past t_end):
   the run fails (exit 1) naming the foreign node and topic.
 
@@ -31,6 +32,9 @@ import pytest
 from dualarm_msgs_util import lifeline
 from dualarm_bringup import run as run_cli
 from dualarm_bringup.preflight import DOMAIN_MAX, fastdds_ports
+from dualarm_bringup.supervisor import keep_niceness
+
+from conftest import stop_process
 
 BIN = Path(sys.executable).parent
 TESTS = Path(__file__).resolve().parents[1]
@@ -74,6 +78,7 @@ class Run:
             text=True,
             start_new_session=True,
         )
+        keep_niceness(self.p.pid)  # its own session: keep the suite's nice (tools/suite.py)
         procs.append(self.p)
         self.err: list[str] = []
         self.progressed = threading.Event()
@@ -392,7 +397,7 @@ def test_without_the_window_a_collector_that_falls_behind_loses_messages_and_say
     from dualarm_bringup.orchestrator import GraphError
 
     with pytest.raises(GraphError, match="never completed: missing|no progress for"):
-        _paused_collector_run(tmp_path, ros_domain, 0, stall_timeout_s=20.0)
+        _paused_collector_run(tmp_path, ros_domain, 0, stall_timeout_s=8.0)
 
 
 @pytest.mark.ros
@@ -402,7 +407,8 @@ def test_a_second_run_on_a_busy_domain_is_refused_and_the_first_stays_bit_identi
     a = Run(
         procs,
         ros_env,
-        *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "1.0", "--no-record"),
+        # 2 s of sim time: a still runs when b, started once a steps, checks the domain's lock
+        *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "2.0", "--no-record"),
     )
     assert a.progressed.wait(60.0), "".join(a.err)[-2000:]
     b = Run(
@@ -416,7 +422,7 @@ def test_a_second_run_on_a_busy_domain_is_refused_and_the_first_stays_bit_identi
     assert not (tmp_path / "b").exists()
     code_a, err_a = a.wait(120)
     assert code_a == 0, err_a[-2000:]
-    ref = _inprocess_csv(tmp_path, "pi_pd", "1.0")
+    ref = _inprocess_csv(tmp_path, "pi_pd", "2.0")
     assert (tmp_path / "a" / "timeseries_pi_pd.csv").read_bytes() == ref
 
 
@@ -447,55 +453,86 @@ def test_a_domain_with_another_participant_is_refused(tmp_path, ros_env, ros_dom
     assert not (tmp_path / "run").exists()
 
 
+def _foreign_trajectory(procs, env) -> subprocess.Popen:
+    """A second graph's first node: the graph's own trajectory node, same name, same params, on
+    the same domain -- what two independent tools on one domain would start. It stays up (it only
+    answers states) until the test stops it, so the meeting is certain, not a race."""
+    from dualarm_msgs_util.param_files import default_param_files
+
+    cmd = [str(BIN / "trajectory_node"), "--ros-args"]
+    for f in default_param_files("paper"):
+        cmd += ["--params-file", str(f)]
+    p = subprocess.Popen(
+        cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    procs.append(p)
+    return p
+
+
+def _seen_on(domain: int, env: dict, wait_s: float = 30.0) -> list[str]:
+    """The nodes the domain probe sees on ``domain`` (it returns at the first node it sees)."""
+    out = subprocess.run(
+        [sys.executable, "-m", "dualarm_bringup.domain_probe", "--wait-s", str(wait_s)]
+        + [str(domain)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=wait_s + 30,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout)[str(domain)]
+
+
 @pytest.mark.ros
-def test_two_graphs_that_meet_on_a_domain_fail_naming_the_foreign_node_or_stay_exact(
+def test_a_running_graph_that_meets_another_graphs_node_fails_naming_it(
     tmp_path, ros_env, ros_domain, procs
 ):
-    """No lock, no probe (run_ros_graph directly, as two independent tools would): the guards.
-    Whichever graph sees the other first fails, naming a foreign node; the other may then find the
-    domain empty again before it seals (graph a, sealed and running, usually notices graph b's
-    nodes and stops within a second, while b's are still starting), and run alone. Each graph
-    therefore ends with a failure naming the foreign node, or exit 0 with results bit-identical to
-    the in-process engine; never a wrong exit 0. At least one of them fails: they met."""
-    from dualarm_msgs_util.param_files import default_param_files
-    from dualarm_engine.inprocess import node_overrides
-    from dualarm_bringup.orchestrator import GraphError, run_ros_graph
-    from dualarm_engine.timeseries import read_csv
-
+    """No lock, no probe can stop a second tool that starts nodes on a running graph's domain:
+    the guards do. A node of a second graph (named like the run's own: the guards tell publishers
+    apart by GID, not by name) joins while the run steps, and the run fails, naming it."""
     a = Run(
         procs,
         ros_env,
-        # 4 s of sim time: graph a still runs when graph b's nodes come up
-        *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "4.0", "--no-record"),
+        # 8 s of sim time (about 12 s of wall time): certainly still stepping when the foreign node
+        # is up (1-3 s); the guards end the run at once, so the horizon costs nothing
+        *cli(ros_domain, tmp_path / "a", "--controller", "pd", "--t-end", "8.0", "--no-record"),
     )
     assert a.progressed.wait(60.0), "".join(a.err)[-2000:]
-    b_failed, res_b = False, None
+    other = _foreign_trajectory(procs, ros_env)
+    code, err = a.wait(120)
+    stop_process(other)
+    assert code == 1, err[-2000:]
+    assert "foreign publisher node '/trajectory'" in err, err[-2000:]
+    assert not (tmp_path / "a" / "metrics.json").exists()
+
+
+@pytest.mark.ros
+def test_a_graph_started_beside_another_graphs_node_fails_naming_it(
+    tmp_path, ros_env, ros_domain, procs
+):
+    """run_ros_graph directly (no lock, no probe, as an independent tool would): a graph whose
+    domain already holds another graph's node fails before a result is written, naming it."""
+    from dualarm_msgs_util.param_files import default_param_files
+    from dualarm_engine.inprocess import node_overrides
+    from dualarm_bringup.orchestrator import GraphError, run_ros_graph
+
+    other = _foreign_trajectory(procs, ros_env)
+    assert "/trajectory" in _seen_on(ros_domain, ros_env)
     try:
-        res_b = run_ros_graph(
-            default_param_files("paper"),
-            "paper",
-            "pd",
-            tmp_path / "b",
-            overrides=node_overrides("paper", "pd", 1.0),
-            domain_id=ros_domain,
-            record=False,
-            progress=False,
-        )
-    except GraphError as exc:
-        assert "foreign publisher node '/" in str(exc), exc
-        b_failed = True
-    code_a, err_a = a.wait(120)
-    if code_a == 0:
-        assert (tmp_path / "a" / "timeseries_pi_pd.csv").read_bytes() == _inprocess_csv(
-            tmp_path, "pi_pd", "4.0"
-        )
-    else:
-        assert code_a == 1, err_a[-2000:]
-        assert "foreign publisher node '/" in err_a, err_a[-2000:]
-    if not b_failed:
-        ref = read_csv(_inprocess_csv_path(tmp_path, "pd", "1.0"))
-        assert all(np.array_equal(res_b.series[c], ref[c], equal_nan=True) for c in ref)
-    assert b_failed or code_a == 1, "the two graphs never met"
+        with pytest.raises(GraphError, match="foreign publisher node '/trajectory'"):
+            run_ros_graph(
+                default_param_files("paper"),
+                "paper",
+                "pd",
+                tmp_path / "b",
+                overrides=node_overrides("paper", "pd", 1.0),
+                domain_id=ros_domain,
+                record=False,
+                progress=False,
+            )
+    finally:
+        stop_process(other)
+    assert not (tmp_path / "b" / "metrics.json").exists()
 
 
 # ---- foreign publishers ---------------------------------------------------------------------
@@ -507,13 +544,16 @@ ALL_GARBAGE = ("cmd_now", "cmd_future", "cmd_past", "state_future", "state_far")
 
 
 def _garbage(tmp_path, ros_env, ros_domain, procs, mode: str, composed: bool = False):
-    extra = ["--controller", "pd", "--t-end", "1.0", "--no-record"]
+    # 8 s of sim time (about 12 s of wall time): the run certainly still steps when the intruder
+    # is up and publishing (1-3 s after it starts), so it must fail; the guards end it at once, so
+    # the horizon costs nothing.
+    extra = ["--controller", "pd", "--t-end", "8.0", "--no-record"]
     if composed:
         extra.append("--composed")
     run = Run(procs, ros_env, *cli(ros_domain, tmp_path / "run", *extra))
     assert run.progressed.wait(60.0), "".join(run.err)[-2000:]
     bad = subprocess.Popen(
-        [sys.executable, str(INTRUDER), mode, "--t-end", "1.0", "--count", "200"],
+        [sys.executable, str(INTRUDER), mode, "--t-end", "8.0", "--count", "200"],
         env=ros_env,
         stdout=subprocess.PIPE,
         text=True,
@@ -522,16 +562,11 @@ def _garbage(tmp_path, ros_env, ros_domain, procs, mode: str, composed: bool = F
     code, err = run.wait(120)
     # The run is over: the intruder has nothing left to do, so stop it rather than wait for it.
     # It may still be waiting for its first state -- the guards fail the run as soon as discovery
-    # shows its publisher, often before any state reached it, or the run ended before it joined
-    # -- and would wait its --timeout-s (120 s) for a graph that is gone (that wait, not the run,
-    # was the state_future "hang").
+    # shows its publisher, often before any state reached it -- and would wait its --timeout-s
+    # (120 s) for a graph that is gone.
     bad.kill()
     bad.wait(5)
     topic = "/joint_states" if mode.startswith("state") else "/fuzzy/arm1_joint1/command"
-    if code == 0:  # the run ended before the intruder got in: it must equal a clean run
-        ref = _inprocess_csv(tmp_path, "pd", "1.0")
-        assert (tmp_path / "run" / "timeseries_pd.csv").read_bytes() == ref
-        return
     assert code == 1, err[-2000:]
     assert "foreign publisher node '/intruder'" in err and f"on topic {topic}" in err, err[-2000:]
     assert not (tmp_path / "run" / "metrics.json").exists()

@@ -21,6 +21,7 @@ from dualarm_msgs_util.robot import TaskParams
 from dualarm_studies.sweep.results import ResultsStore, columns
 from dualarm_studies.sweep.runner import METRIC_COLUMNS, flat_metrics
 from dualarm_studies.sweep.cli import main
+from dualarm_bringup.supervisor import keep_niceness
 
 VENV_BIN = Path(sys.executable).parent
 T_END = 2.2  # past the grasp (2 s): friction margins, slips and the elastic element's onset exist
@@ -187,6 +188,7 @@ def test_killed_sweep_resumes_to_the_uninterrupted_table(local, spec_file, tmp_p
     p = subprocess.Popen(
         cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
+    keep_niceness(p.pid)  # its own session: keep the suite's nice (tools/suite.py)
     try:
         deadline = time.monotonic() + 120
         while _count_rows(out / "results.csv") < 6:
@@ -220,7 +222,9 @@ def test_another_sweep_in_the_same_out_is_refused(local, spec_file, tmp_path, ca
 
 def _start(cmd, log: Path) -> subprocess.Popen:
     fh = log.open("w")
-    return subprocess.Popen(cmd, start_new_session=True, stdout=fh, stderr=subprocess.STDOUT)
+    p = subprocess.Popen(cmd, start_new_session=True, stdout=fh, stderr=subprocess.STDOUT)
+    keep_niceness(p.pid)  # its own session: keep the suite's nice (tools/suite.py)
+    return p
 
 
 def _stop(p: subprocess.Popen) -> None:
