@@ -9,7 +9,13 @@ anything starts. No rclpy at import (only the node modules import it).
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .orchestrator import GraphError, run_ros_graph
-from .hardware import run_hardware_graph
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = ["GraphError", "run_ros_graph", "run_hardware_graph"]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".orchestrator": ("GraphError", "run_ros_graph"),
+        ".hardware": ("run_hardware_graph",),
+    },
+)

@@ -17,6 +17,7 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dualarm_msgs_util.names import CONTROLLER_TYPES, PLANT_MODELS
 from dualarm_msgs_util.names import check_namespace, run_name
@@ -24,10 +25,12 @@ from dualarm_msgs_util.params import ParamError, load_documents
 from dualarm_msgs_util.progress import Bar
 from dualarm_msgs_util.param_files import default_param_files
 
-from dualarm_engine.config import RunConfig, check_documents
-from dualarm_engine.inprocess import Components, EngineResult, node_overrides, run_inprocess
+from dualarm_engine.config import RunConfig, check_documents, node_overrides
 from dualarm_engine.metrics import build_metrics, run_metrics, run_metrics_csv, write_metrics
 from dualarm_engine.timeseries import write_csv, write_events
+
+if TYPE_CHECKING:
+    from dualarm_engine.inprocess import EngineResult
 
 
 def graph_schemas() -> dict:
@@ -311,6 +314,9 @@ def run_one(
     if args.real_time_factor is not None:
         overrides.setdefault("plant", {})["real_time_factor"] = float(args.real_time_factor)
     if engine == "inprocess":
+        # the compiled core (numba) only for an in-process run: a graph's runs do without it
+        from dualarm_engine.inprocess import Components, run_inprocess
+
         if config is None:
             config = RunConfig.from_files(files, overrides, grip=grip, cache=True)
         comp = Components.from_config(config)

@@ -11,24 +11,17 @@ resolves it.
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .config import RunConfig
-from .inprocess import Components, EngineResult, node_overrides, run_inprocess
-from .metrics import build_metrics, run_metrics
-from .schemas import graph_schemas
-from .simulate import Simulation, simulate
-from .timeseries import read_csv, write_csv
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = [
-    "RunConfig",
-    "Components",
-    "EngineResult",
-    "node_overrides",
-    "run_inprocess",
-    "build_metrics",
-    "run_metrics",
-    "graph_schemas",
-    "Simulation",
-    "simulate",
-    "read_csv",
-    "write_csv",
-]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".config": ("RunConfig", "node_overrides"),
+        ".inprocess": ("Components", "EngineResult", "run_inprocess"),
+        ".metrics": ("build_metrics", "run_metrics"),
+        ".schemas": ("graph_schemas",),
+        ".simulate": ("Simulation", "simulate"),
+        ".timeseries": ("read_csv", "write_csv"),
+    },
+)

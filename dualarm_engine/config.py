@@ -54,6 +54,31 @@ from dualarm_trajectory.params import TRAJECTORY_SCHEMA, TrajectoryParams
 Overrides = Mapping[str, Mapping[str, Any]]
 
 
+def node_overrides(
+    plant_model: str | None = None,
+    controller: str | None = None,
+    t_end: float | None = None,
+    grip: bool = False,
+) -> dict[str, dict[str, Any]]:
+    """Per-node parameter overrides of a run (``'/**'`` for all nodes): what ``dualarm-run``
+    options change. The orchestrator passes the same values as ``-p name:=value`` to each
+    process. ``grip``: grip-force control on: the trajectory's open-loop grip feed-forward is
+    then off (the grip controller sets the squeeze), and the plant adds the grip torques (in the
+    graph it waits for them, so the orchestrator starts the grip controller's node)."""
+    out: dict[str, dict[str, Any]] = {}
+    if grip:
+        out["trajectory"] = {"grip_feedforward_enabled": False}
+        out["plant"] = {"grip_torques_enabled": True}
+    if t_end is not None:
+        out[WILDCARD] = {"t_end_s": float(t_end)}
+    if plant_model is not None:
+        out.setdefault("plant", {})["model"] = plant_model
+    if controller is not None:
+        for n in CONTROLLER_NODES:
+            out[n] = {"controller_type": controller}
+    return out
+
+
 def overrides_for(node: str, overrides: Overrides) -> dict[str, Any]:
     """The overrides that apply to ``node``: the wildcard ones, then its own."""
     return {**overrides.get(WILDCARD, {}), **overrides.get(node, {})}

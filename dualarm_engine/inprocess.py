@@ -17,8 +17,7 @@ import numpy as np
 from dualarm_fuzzy_control.controller import FuzzyJointController
 from dualarm_fuzzy_control.grip_control import GripController, sensor_to_world
 from dualarm_fuzzy_control.params import ControllerParams, GripParams
-from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES
-from dualarm_msgs_util.params import WILDCARD
+from dualarm_msgs_util.names import JOINT_NAMES
 from dualarm_msgs_util.robot import RobotParams, TaskParams
 from dualarm_msgs_util.timing import step_time
 from dualarm_sim.disturbances import DisturbanceGenerator, DisturbanceParams
@@ -28,33 +27,8 @@ from dualarm_trajectory.params import TrajectoryParams
 from dualarm_trajectory.reference import TrajectoryGenerator
 
 from . import fused
-from .config import RunConfig, overrides_for  # noqa: F401 - overrides_for: re-exported
+from .config import RunConfig, node_overrides, overrides_for  # noqa: F401 - re-exported
 from .timeseries import COLUMNS, TimeSeriesBuilder
-
-
-def node_overrides(
-    plant_model: str | None = None,
-    controller: str | None = None,
-    t_end: float | None = None,
-    grip: bool = False,
-) -> dict[str, dict[str, Any]]:
-    """Per-node parameter overrides of a run (``'/**'`` for all nodes): what ``dualarm-run``
-    options change. The orchestrator passes the same values as ``-p name:=value`` to each
-    process. ``grip``: grip-force control on: the trajectory's open-loop grip feed-forward is
-    then off (the grip controller sets the squeeze), and the plant adds the grip torques (in the
-    graph it waits for them, so the orchestrator starts the grip controller's node)."""
-    out: dict[str, dict[str, Any]] = {}
-    if grip:
-        out["trajectory"] = {"grip_feedforward_enabled": False}
-        out["plant"] = {"grip_torques_enabled": True}
-    if t_end is not None:
-        out[WILDCARD] = {"t_end_s": float(t_end)}
-    if plant_model is not None:
-        out.setdefault("plant", {})["model"] = plant_model
-    if controller is not None:
-        for n in CONTROLLER_NODES:
-            out[n] = {"controller_type": controller}
-    return out
 
 
 def add_cli_overrides(overrides: dict[str, dict[str, Any]], items) -> dict[str, dict[str, Any]]:

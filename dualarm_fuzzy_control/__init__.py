@@ -4,17 +4,15 @@ rclpy; the node is fuzzy_controller_node).
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .fuzzy import FuzzySystem
-from .controller import ControlOutput, FuzzyJointController
-from .params import ControllerParams, GripParams
-from .grip_control import GripController, GripOutput
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = [
-    "FuzzySystem",
-    "ControlOutput",
-    "FuzzyJointController",
-    "ControllerParams",
-    "GripParams",
-    "GripController",
-    "GripOutput",
-]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".fuzzy": ("FuzzySystem",),
+        ".controller": ("ControlOutput", "FuzzyJointController"),
+        ".params": ("ControllerParams", "GripParams"),
+        ".grip_control": ("GripController", "GripOutput"),
+    },
+)

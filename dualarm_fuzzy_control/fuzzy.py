@@ -32,7 +32,11 @@ from typing import Sequence
 
 import numpy as np
 
-from . import kernels
+from dualarm_msgs_util.lazy import lazy_module
+
+# numba's import (and scipy's, through it) only when a kernel is first called: a process that only
+# reads this module's parameters (the orchestrator) does without them.
+kernels = lazy_module("dualarm_fuzzy_control.kernels", globals(), "kernels")
 
 #: Labels of the five input terms (e_N and de_N), in order of their centres.
 INPUT_LABELS = ("NB", "NS", "Z", "PS", "PB")

@@ -4,17 +4,14 @@ controller_manager_node, effort_bridge_node and stamp_relay_node).
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .controller_manager import ControllerManager, ManagerSetup, check_robot_rate
-from .effort_bridge import CommandGatherer, EffortVector, joint_order
-from .stamp_relay import StampRelay, hardware_joints
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = [
-    "ControllerManager",
-    "ManagerSetup",
-    "check_robot_rate",
-    "CommandGatherer",
-    "EffortVector",
-    "joint_order",
-    "StampRelay",
-    "hardware_joints",
-]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".controller_manager": ("ControllerManager", "ManagerSetup", "check_robot_rate"),
+        ".effort_bridge": ("CommandGatherer", "EffortVector", "joint_order"),
+        ".stamp_relay": ("StampRelay", "hardware_joints"),
+    },
+)

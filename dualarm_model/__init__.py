@@ -4,24 +4,22 @@ dynamics and the scene's markers (no rclpy).
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .closed_chain import ClosedChainModel
-from .kinematics import WorkspaceError, fk, ik, jacobian, jacobian_dot
-from .load_reference import LoadReference, min_grip_forces
-from .scene import FRAME_ID, NAMESPACES, Marker, SceneBuilder, friction_state, marker_steps
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = [
-    "WorkspaceError",
-    "fk",
-    "ik",
-    "jacobian",
-    "jacobian_dot",
-    "LoadReference",
-    "min_grip_forces",
-    "FRAME_ID",
-    "NAMESPACES",
-    "Marker",
-    "SceneBuilder",
-    "friction_state",
-    "marker_steps",
-    "ClosedChainModel",
-]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".kinematics": ("WorkspaceError", "fk", "ik", "jacobian", "jacobian_dot"),
+        ".load_reference": ("LoadReference", "min_grip_forces"),
+        ".scene": (
+            "FRAME_ID",
+            "NAMESPACES",
+            "Marker",
+            "SceneBuilder",
+            "friction_state",
+            "marker_steps",
+        ),
+        ".closed_chain": ("ClosedChainModel",),
+    },
+)

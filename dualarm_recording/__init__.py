@@ -7,7 +7,13 @@ rebuilds a run's time series from it; ``foxglove`` writes the Foxglove layout of
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .bag import BagWriter, graph_topics
-from .reader import read_bag, series_from_bag
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = ["BagWriter", "graph_topics", "read_bag", "series_from_bag"]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".bag": ("BagWriter", "graph_topics"),
+        ".reader": ("read_bag", "series_from_bag"),
+    },
+)

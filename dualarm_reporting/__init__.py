@@ -9,23 +9,16 @@ rclpy.
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .markdown import table
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = ["ReportError", "build_report", "load_run", "table", "save_all", "save_grip_figure"]
-#: name -> the module that defines it; these import matplotlib, so each is loaded on first use
-#: and the table helper does not load it.
-_LAZY = {
-    "ReportError": "report",
-    "build_report": "report",
-    "load_run": "report",
-    "save_all": "figures",
-    "save_grip_figure": "grip_figures",
-}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy): report, figures
+# and grip_figures import matplotlib, the table helper does not.
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".report": ("ReportError", "build_report", "load_run"),
+        ".markdown": ("table",),
+        ".figures": ("save_all",),
+        ".grip_figures": ("save_grip_figure",),
+    },
+)

@@ -4,27 +4,17 @@ disturbance_node).
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .params import PlantParams
-from .plant import Event, Interaction, Plant, PlantState
-from .plants import make_plant
-from .disturbances import DisturbanceGenerator, DisturbanceOutput, DisturbanceParams
-from .mujoco_plant import MujocoPlant, build_mjcf
-from .sensing import TIP_FRAMES, TipWrenchSensor, sensor_to_world, world_to_sensor
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = [
-    "PlantParams",
-    "Event",
-    "Interaction",
-    "Plant",
-    "PlantState",
-    "make_plant",
-    "DisturbanceGenerator",
-    "DisturbanceOutput",
-    "DisturbanceParams",
-    "MujocoPlant",
-    "build_mjcf",
-    "TIP_FRAMES",
-    "TipWrenchSensor",
-    "sensor_to_world",
-    "world_to_sensor",
-]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".params": ("PlantParams",),
+        ".plant": ("Event", "Interaction", "Plant", "PlantState"),
+        ".plants": ("make_plant",),
+        ".disturbances": ("DisturbanceGenerator", "DisturbanceOutput", "DisturbanceParams"),
+        ".mujoco_plant": ("MujocoPlant", "build_mjcf"),
+        ".sensing": ("TIP_FRAMES", "TipWrenchSensor", "sensor_to_world", "world_to_sensor"),
+    },
+)

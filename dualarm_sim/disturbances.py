@@ -33,7 +33,11 @@ from dualarm_msgs_util.params import ParamSpec, merge_schemas, resolve_node_para
 from dualarm_msgs_util.robot import ROBOT_SCHEMA, TASK_SCHEMA, RobotParams, TaskParams
 from dualarm_msgs_util.timing import step_time
 
-from . import kernels
+from dualarm_msgs_util.lazy import lazy_module
+
+# numba's import (and scipy's, through it) only when a kernel is first called: a process that only
+# reads this module's parameters (the orchestrator) does without them.
+kernels = lazy_module("dualarm_sim.kernels", globals(), "kernels")
 
 DISTURBANCE_SCHEMA = (
     ParamSpec(

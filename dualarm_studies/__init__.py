@@ -8,8 +8,14 @@ imports dask and optuna (only inside the functions that use them).
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .sweep.spec import Spec, SpecError, load_spec
-from .sweep.cli import run_sweep
-from .sweep.summary import build_summary
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = ["Spec", "SpecError", "load_spec", "run_sweep", "build_summary"]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".sweep.spec": ("Spec", "SpecError", "load_spec"),
+        ".sweep.cli": ("run_sweep",),
+        ".sweep.summary": ("build_summary",),
+    },
+)

@@ -4,14 +4,14 @@ the node is trajectory_node).
 The public API, as docs/architecture.md ("Public API") lists it.
 """
 
-from .params import TrajectoryParams
-from .reference import Reference, TrajectoryError, TrajectoryGenerator
-from .grip import GripFeedForward
+from dualarm_msgs_util.lazy import lazy_exports
 
-__all__ = [
-    "TrajectoryParams",
-    "Reference",
-    "TrajectoryError",
-    "TrajectoryGenerator",
-    "GripFeedForward",
-]
+# Each name is imported from its module on first use (dualarm_msgs_util.lazy).
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        ".params": ("TrajectoryParams",),
+        ".reference": ("Reference", "TrajectoryError", "TrajectoryGenerator"),
+        ".grip": ("GripFeedForward",),
+    },
+)
