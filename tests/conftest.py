@@ -339,6 +339,14 @@ WALLCLOCK_TESTS = {
     "test_effort_bridge_rejects_and_counts_malformed_commands_and_never_sends_them",
 }
 
+#: Tests that do not depend on speed but run in the serial stream all the same (marker serial), to
+#: even out the two streams' lengths (the parallel one is the longer): two graphs' worth of
+#: processes each, a few seconds at normal priority.
+SERIAL_TESTS = {
+    "test_a_running_graph_that_meets_another_graphs_node_fails_naming_it",
+    "test_a_graph_started_beside_another_graphs_node_fails_naming_it",
+}
+
 
 def pytest_collection_modifyitems(config, items):
     # Long fault-injection cases and the soak run only when asked for (`make soak`: -m soak).
@@ -355,6 +363,8 @@ def pytest_collection_modifyitems(config, items):
         wallclock = module in WALLCLOCK_MODULES or item.originalname in WALLCLOCK_TESTS
         if wallclock:
             item.add_marker(pytest.mark.wallclock)
+        elif item.originalname in SERIAL_TESTS:
+            item.add_marker(pytest.mark.serial)
         if not uses_ros or item.get_closest_marker("flaky") is not None:
             continue
         if wallclock:

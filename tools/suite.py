@@ -2,7 +2,8 @@
 
 * **wall-clock**: the tests marked ``wallclock`` (tests/conftest.py says which and why: they assert
   on a robot's rate, a recorder's log times, how soon a graph stops, timeouts, realtime periods),
-  one at a time, at normal priority;
+  one at a time, at normal priority, and with them the few marked ``serial`` (deterministic, run
+  here to even out the two streams' lengths);
 * **lockstep**: every other test, on ``--jobs`` pytest-xdist workers at ``nice`` 19. Their results
   do not depend on how fast they run (lockstep graphs, in-process numerics), so they take the CPU
   the wall-clock stream leaves: the kernel's scheduler gives a nice-0 process about 68 times the
@@ -36,8 +37,8 @@ from dualarm_msgs_util.lifeline import set_pdeathsig
 #: The two sessions: (tag, niceness, marker expression, uses the xdist workers, verbosity). The
 #: wall-clock stream prints a line per test (its tests take seconds each), the other a dot.
 STREAMS = (
-    ("lockstep ", 19, "not wallclock", True, "-q"),
-    ("wallclock", 0, "wallclock", False, "-v"),
+    ("lockstep ", 19, "not wallclock and not serial", True, "-q"),
+    ("wallclock", 0, "wallclock or serial", False, "-v"),
 )
 
 _lock = threading.Lock()

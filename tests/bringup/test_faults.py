@@ -407,8 +407,7 @@ def test_a_second_run_on_a_busy_domain_is_refused_and_the_first_stays_bit_identi
     a = Run(
         procs,
         ros_env,
-        # 2 s of sim time: a still runs when b, started once a steps, checks the domain's lock
-        *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "2.0", "--no-record"),
+        *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "1.0", "--no-record"),
     )
     assert a.progressed.wait(60.0), "".join(a.err)[-2000:]
     b = Run(
@@ -422,7 +421,7 @@ def test_a_second_run_on_a_busy_domain_is_refused_and_the_first_stays_bit_identi
     assert not (tmp_path / "b").exists()
     code_a, err_a = a.wait(120)
     assert code_a == 0, err_a[-2000:]
-    ref = _inprocess_csv(tmp_path, "pi_pd", "2.0")
+    ref = _inprocess_csv(tmp_path, "pi_pd", "1.0")
     assert (tmp_path / "a" / "timeseries_pi_pd.csv").read_bytes() == ref
 
 

@@ -104,7 +104,7 @@ def graph_processes(domain: int) -> dict[int, str]:
 def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plant, controller):
     """The full 4 s scenario through seven node processes gives the in-process engine's metrics (to
     1e-12), its events and its time series (max abs diff <= 1e-12, NaN in the same places); every
-    child is reaped afterwards."""
+    child ends by itself on the stop request, leaves its log and is reaped afterwards."""
     from dualarm_bringup.orchestrator import run_ros_graph
 
     ov = node_overrides(plant, controller, None)
@@ -122,8 +122,23 @@ def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plan
         progress=False,
         on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}),
     )
-    assert len(pids) == 8 and "plant" in pids and "collector" in pids  # 7 nodes + the collector
+    assert set(pids) == {
+        "collector",
+        "plant",
+        "trajectory",
+        "disturbance",
+        "arm1_joint1_controller",
+        "arm1_joint2_controller",
+        "arm2_joint1_controller",
+        "arm2_joint2_controller",
+    }
     assert_reaped(pids)
+    assert graph_processes(ros_domain) == {}
+    # every node ended by itself on the stop request (no SIGKILL needed), and each wrote its log
+    assert all(how in ("SIGINT", "exited 0") for how in res.info["ros"]["stopped"].values()), (
+        res.info["ros"]["stopped"]
+    )
+    assert {p.stem for p in (tmp_path / "logs" / controller).glob("*.log")} >= set(pids)
     assert (
         res.info["ros"]["domain_id"] == ros_domain and res.info["ros"]["timing_mode"] == "lockstep"
     )
@@ -473,43 +488,6 @@ def test_a_namespaced_run_equals_the_inprocess_engine_and_its_bag_holds_namespac
     assert topics <= {t.name for t in graph_topics("/cell1")}
     series, _events = series_from_bag(tmp_path / "bag" / "pi_pd", comp.robot, comp.task)
     assert np.array_equal(series["q_arm1_joint1"], ref.series["q_arm1_joint1"])
-
-
-@pytest.mark.ros
-def test_every_child_is_reaped_after_a_normal_short_run(tmp_path, ros_domain):
-    from dualarm_bringup.orchestrator import run_ros_graph
-
-    pids: dict[str, int] = {}
-    res = run_ros_graph(
-        FILES,
-        "paper",
-        "pd",
-        tmp_path,
-        overrides=node_overrides("paper", "pd", 0.05),
-        domain_id=ros_domain,
-        record=False,
-        progress=False,
-        on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}),
-    )
-    assert len(res.series["t_s"]) == 51
-    assert set(pids) == {
-        "collector",
-        "plant",
-        "trajectory",
-        "disturbance",
-        "arm1_joint1_controller",
-        "arm1_joint2_controller",
-        "arm2_joint1_controller",
-        "arm2_joint2_controller",
-    }
-    assert_reaped(pids)
-    assert graph_processes(ros_domain) == {}
-    # every node ended by itself on the stop request (no SIGKILL needed)
-    assert all(how in ("SIGINT", "exited 0") for how in res.info["ros"]["stopped"].values()), (
-        res.info["ros"]["stopped"]
-    )
-    logs = tmp_path / "logs" / "pd"
-    assert {p.stem for p in logs.glob("*.log")} >= set(pids)
 
 
 # ---- the CLI
