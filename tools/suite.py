@@ -54,8 +54,8 @@ def _relay(tag: str, pipe) -> None:
 
 def _start(tag, nice, marks, xdist, verbosity, jobs: int, extra: list[str]):
     cmd = [sys.executable, "-m", "pytest", verbosity, "-m", marks, *extra]
-    if xdist:
-        cmd[3:3] = ["-n", str(jobs)]
+    if xdist:  # worksteal: a worker that runs dry takes tests queued for the other
+        cmd[3:3] = ["-n", str(jobs), "--dist", "worksteal"]
 
     def child_setup():
         set_pdeathsig(signal.SIGTERM)
