@@ -348,6 +348,9 @@ WALLCLOCK_TESTS = {
 SERIAL_TESTS = {
     "test_a_running_graph_that_meets_another_graphs_node_fails_naming_it",
     "test_a_graph_started_beside_another_graphs_node_fails_naming_it",
+    # two of the five full lockstep runs (item names: one parameter set each)
+    "test_lockstep_ros_run_equals_the_inprocess_engine[paper-pi_pd]",
+    "test_lockstep_ros_run_equals_the_inprocess_engine[mujoco-pi_pd]",
 }
 
 
@@ -366,7 +369,7 @@ def pytest_collection_modifyitems(config, items):
         wallclock = module in WALLCLOCK_MODULES or item.originalname in WALLCLOCK_TESTS
         if wallclock:
             item.add_marker(pytest.mark.wallclock)
-        elif item.originalname in SERIAL_TESTS:
+        elif item.originalname in SERIAL_TESTS or item.name in SERIAL_TESTS:
             item.add_marker(pytest.mark.serial)
         if not uses_ros or item.get_closest_marker("flaky") is not None:
             continue
