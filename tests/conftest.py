@@ -319,6 +319,9 @@ WALLCLOCK_MODULES = {
 }
 #: Single tests of other modules that do (the rest of their module is deterministic lockstep).
 WALLCLOCK_TESTS = {
+    # the live view's throttle, checked against the run's wall time (at most 30 states a wall
+    # second, and fewer than the run's 2301): at nice 19 on a slow machine the run took 116 s
+    "test_a_watched_lockstep_run_equals_the_inprocess_engine_and_shows_its_own_data",
     # the recorder keeps up with a lockstep graph (> 90 % of the tip wrenches in the bag, the
     # rest reported lost): at nice 19 beside the wall-clock tests it lost 21 %
     "test_composed_mujoco_run_equals_the_inprocess_engine_and_records_the_tip_wrenches",
