@@ -31,7 +31,7 @@ import pytest
 
 from dualarm_msgs_util import lifeline
 from dualarm_bringup import run as run_cli
-from dualarm_bringup.preflight import DOMAIN_MAX, fastdds_ports
+from dualarm_bringup.preflight import DOMAIN_MAX, fastdds_ports, probe_domain
 from dualarm_bringup.supervisor import keep_niceness
 
 from conftest import stop_process
@@ -468,20 +468,6 @@ def _foreign_trajectory(procs, env) -> subprocess.Popen:
     return p
 
 
-def _seen_on(domain: int, env: dict, wait_s: float = 30.0) -> list[str]:
-    """The nodes the domain probe sees on ``domain`` (it returns at the first node it sees)."""
-    out = subprocess.run(
-        [sys.executable, "-m", "dualarm_bringup.domain_probe", "--wait-s", str(wait_s)]
-        + [str(domain)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=wait_s + 30,
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    return json.loads(out.stdout)[str(domain)]
-
-
 @pytest.mark.ros
 def test_a_running_graph_that_meets_another_graphs_node_fails_naming_it(
     tmp_path, ros_env, ros_domain, procs
@@ -516,7 +502,7 @@ def test_a_graph_started_beside_another_graphs_node_fails_naming_it(
     from dualarm_bringup.orchestrator import GraphError, run_ros_graph
 
     other = _foreign_trajectory(procs, ros_env)
-    assert "/trajectory" in _seen_on(ros_domain, ros_env)
+    assert "/trajectory" in probe_domain(ros_domain, ros_env, wait_s=30.0)  # returns at a node
     try:
         with pytest.raises(GraphError, match="foreign publisher node '/trajectory'"):
             run_ros_graph(
