@@ -261,6 +261,7 @@ class HardwareSide:
             MANAGER_NODE,
             cmd + ros_args(MANAGER_NODE, files, {}),
             self.log_dir / f"{MANAGER_NODE}.log",
+            module="dualarm_hardware.controller_manager_node",
         )
         self._monitor(relay=MANAGER_NODE, bridge=MANAGER_NODE, manage=[MANAGER_NODE])
 
@@ -284,7 +285,10 @@ class HardwareSide:
             self._monitor(relay=RELAY_NODE)
             for n, (_role, script, module) in HARDWARE_NODES.items():
                 self.children[n] = supervisor.Child(
-                    n, executable(script, module) + node_args[n], self.log_dir / f"{n}.log"
+                    n,
+                    executable(script, module) + node_args[n],
+                    self.log_dir / f"{n}.log",
+                    module=module,
                 )
             return
         self.monitor_cfg.update(relay=RELAY_NODE, dt_s=self.task.dt)

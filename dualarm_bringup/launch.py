@@ -36,6 +36,8 @@ from dualarm_msgs_util.progress import is_protocol, parse
 from dualarm_recording.live import DISPLAY_RATE_HZ, LiveAddress
 
 from . import supervisor
+from .forkserver import ForkServer, ForkServerError
+from .forkserver import enabled as forkserver_enabled
 
 RECORDER_NODE = "recorder"
 LIVE_NODE = "live_view"
@@ -310,11 +312,15 @@ class _Launch:
         done_path: Path | None = None
         failure: GraphError | None = None
         self.t_launch = time.monotonic()
+        server = None
         try:
+            server = self._fork_server(env)
             for n in sorted(self.children, key=lambda n: n not in first):
-                supervisor.start(self.children[n], env)
+                supervisor.start(self.children[n], env, server=server)
             Lines(self.children[self.protocol], self.lines).start()
             done_path = self._follow()
+        except ForkServerError as exc:
+            failure = GraphError("orchestrator", str(exc))
         except GraphError as exc:
             failure = exc
         finally:
@@ -325,12 +331,23 @@ class _Launch:
                 cpu = {n: supervisor.cpu_seconds(c) for n, c in self.children.items()}
                 complete = failure is None and done_path is not None
                 stopped = self._stop(sigs, catch_up if complete else None)
+                if server is not None:
+                    server.close()
                 self.bar.close()
             if sigs.count and failure is None:
                 raise KeyboardInterrupt
         if failure is not None:
             raise failure
         return LaunchOutcome(done_path, self.t_launch, self.t_started, t_end_loop, cpu, stopped)
+
+    def _fork_server(self, env) -> ForkServer | None:
+        """The launch's fork server (forkserver.py), when a child can be forked and it is on."""
+        if not forkserver_enabled(env) or not any(
+            c.module and not c.stdout_pipe for c in self.children.values()
+        ):
+            return None
+        log_dir = self.log_dir or next(iter(self.children.values())).log_path.parent
+        return ForkServer(env, Path(log_dir) / "forkserver.log").start()
 
     def _follow(self) -> Path:
         """Protocol lines, children and timeouts until the result is there."""

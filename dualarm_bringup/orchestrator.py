@@ -590,8 +590,9 @@ def graph_children(
             log_dir / f"{COLLECTOR_NODE}.log",
         )
         for n in run.nodes:
+            script, module = NODE_EXECUTABLES[n]
             children[n] = supervisor.Child(
-                n, executable(*NODE_EXECUTABLES[n]) + node_args[n], log_dir / f"{n}.log"
+                n, executable(script, module) + node_args[n], log_dir / f"{n}.log", module=module
             )
         protocol = COLLECTOR_NODE
     if run.record:

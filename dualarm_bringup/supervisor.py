@@ -30,9 +30,11 @@ class Child:
     name: str
     cmd: list[str]
     log_path: Path
-    proc: subprocess.Popen | None = None
+    proc: subprocess.Popen | None = None  # or a forkserver.ForkedProcess
     log: IO | None = None
     stdout_pipe: bool = False
+    #: The module whose ``main()`` the command runs: a fork server may start it (forkserver.py).
+    module: str | None = None
     stopped_by_us: bool = False
     extra: dict = field(default_factory=dict)
 
@@ -80,10 +82,14 @@ def keep_niceness(pid: int) -> None:
         pass
 
 
-def start(child: Child, env: dict[str, str], cwd: str | Path | None = None) -> Child:
+def start(child: Child, env: dict[str, str], cwd: str | Path | None = None, server=None) -> Child:
     """Start ``child`` in its own session; stdout to a pipe (``stdout_pipe``) or its log, stderr
-    to its log."""
+    to its log. With a ``server`` (:class:`~dualarm_bringup.forkserver.ForkServer`), a child that
+    names its ``module`` and writes no pipe is forked from it instead of exec'd."""
     child.log_path.parent.mkdir(parents=True, exist_ok=True)
+    if server is not None and child.module and not child.stdout_pipe:
+        child.proc = server.spawn(child.cmd, child.module, env, child.log_path, cwd)
+        return child
     child.log = child.log_path.open("w")
     child.proc = subprocess.Popen(
         child.cmd,

@@ -58,6 +58,7 @@ OUR_PROGRAMS = (
     "ros_probe.py",
     "intruder.py",
     "dualarm_bringup.domain_probe",
+    "dualarm_bringup.forkserver",  # the fork server, and the nodes forked from it
     "dualarm-sweep",
     "bin/dask ",
     "multiprocessing.spawn",

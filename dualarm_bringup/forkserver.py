@@ -1,0 +1,414 @@
+"""A graph's fork server: the node processes of one launch are forked from one process that has
+already loaded what every node loads, instead of each starting a new interpreter. No rclpy init.
+
+Why: a node process spends about 1.0 of the 1.2 CPU-s it takes to start on numba (its import,
+0.2 s; scipy.linalg, 0.24 s, which numba imports to check for BLAS; the target context's
+registries, 0.45 s, before the first cached kernel loads). Six of a graph's nine processes load it.
+The server pays that once per launch (about 1.3 CPU-s); each forked node then starts in about
+0.2 CPU-s. docs/results.md ("Running time") gives the measurements.
+
+What a forked node is: a process of its own, in a session and process group of its own, with its
+log on stdout and stderr, the graph's environment and its own ``sys.argv`` -- the command line
+:class:`~dualarm_bringup.supervisor.Child` would have run -- running the same ``main()`` the
+console script runs. Nothing in the node knows the difference. It is the fork server's child, so:
+
+* its lifeline (``dualarm_msgs_util.lifeline``) binds it to the server (``PR_SET_PDEATHSIG`` and
+  the pid watchdog), and the server is bound to the orchestrator the same way: when the
+  orchestrator dies, even by SIGKILL, the server dies and takes its children with it;
+* the server reaps it and reports its exit code; :class:`ForkedProcess` is the orchestrator's
+  handle on it, with the ``subprocess.Popen`` methods the supervisor uses (``poll``, ``wait``,
+  ``send_signal``, ``kill``, ``returncode``);
+* a niced orchestrator's niceness reaches it (its own session's autogroup gets the server's nice,
+  as :func:`~dualarm_bringup.supervisor.keep_niceness` does for a started child).
+
+Nothing is forked after ``rclpy.init``: the server imports rclpy but creates no context, so no
+middleware thread exists when it forks. The server has no thread of its own.
+
+The protocol, one JSON object per line. To the server (stdin): ``{"id", "argv", "module", "env",
+"cwd", "log"}``. From it (stdout): ``{"ready": pid}`` once loaded, ``{"id", "pid"}`` or ``{"id",
+"error"}`` per request, ``{"exit": pid, "code": c}`` when a child ends (``code`` as
+``Popen.returncode``: negative for a signal). At EOF on stdin the server kills what is left of its
+children (SIGKILL to each group), reaps them and exits.
+
+``DUALARM_FORK_SERVER=0`` in the orchestrator's environment starts every node as its own
+interpreter instead (:func:`enabled`).
+
+    python -m dualarm_bringup.forkserver [--preload MODULE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from dualarm_msgs_util import lifeline
+
+#: Environment variable that turns the fork server off (``0``); on by default.
+ENABLE_ENV = "DUALARM_FORK_SERVER"
+#: What the server loads before it forks: the modules of every node the launch forks.
+NODE_MODULES = (
+    "dualarm_sim.plant_node",
+    "dualarm_sim.disturbance_node",
+    "dualarm_trajectory.trajectory_node",
+    "dualarm_fuzzy_control.fuzzy_controller_node",
+    "dualarm_fuzzy_control.grip_controller_node",
+    "dualarm_hardware.controller_manager_node",
+    "dualarm_hardware.effort_bridge_node",
+    "dualarm_hardware.stamp_relay_node",
+)
+#: Period (s) of the server's check for ended children while it waits for requests.
+REAP_PERIOD_S = 0.02
+#: Wall time (s) the orchestrator waits for the server to load and answer.
+READY_TIMEOUT_S = 120.0
+
+
+def enabled(env: Mapping[str, str] | None = None) -> bool:
+    """Whether launches fork their nodes (``DUALARM_FORK_SERVER`` is not ``0``)."""
+    return (os.environ if env is None else env).get(ENABLE_ENV, "1") != "0"
+
+
+# ---- the server
+# --------------------------------------------------------------------------------------
+
+
+def warm(modules: Sequence[str]) -> None:
+    """Import ``modules`` and load numba's target context through one cached kernel, so that a
+    forked child finds both in place."""
+    for m in modules:
+        importlib.import_module(m)
+    if "numba" in sys.modules:
+        import numpy as np
+
+        from dualarm_fuzzy_control.kernels import pairwise_sum
+
+        pairwise_sum(np.zeros(2), 0, 2)  # loads from numba's cache: the registries come first
+
+
+def _child(req: dict, protocol_fd: int) -> None:
+    """In the forked child: become the node's process, run its main, never return."""
+    code = 1
+    try:
+        os.close(protocol_fd)  # the server's replies: its end alone (EOF when it ends)
+        os.setsid()
+        nice = os.getpriority(os.PRIO_PROCESS, 0)
+        if nice > 0:  # the new session's autogroup starts at nice 0
+            try:
+                Path("/proc/self/autogroup").write_text(str(nice))
+            except OSError:
+                pass
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGCHLD, signal.SIGPIPE, signal.SIGUSR1):
+            signal.signal(s, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        devnull = os.open(os.devnull, os.O_RDONLY)
+        log = os.open(req["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(devnull, 0)
+        os.dup2(log, 1)
+        os.dup2(log, 2)
+        os.close(devnull)
+        os.close(log)
+        sys.stdin = open(0, closefd=False)
+        sys.stdout = open(1, "w", buffering=1, closefd=False)
+        sys.stderr = open(2, "w", buffering=1, closefd=False)
+        os.environ.clear()
+        os.environ.update(req["env"])
+        if req.get("cwd"):
+            os.chdir(req["cwd"])
+        sys.argv = list(req["argv"])
+        main = importlib.import_module(req["module"]).main
+        code = main()
+        code = 0 if code is None else int(code)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except KeyboardInterrupt:
+        code = 130
+    except BaseException:  # noqa: BLE001 - the traceback goes to the node's log
+        import traceback
+
+        traceback.print_exc()
+        code = 1
+    finally:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(code)
+
+
+class _Server:
+    def __init__(self, out) -> None:
+        self.out = out
+        self.children: set[int] = set()
+
+    def send(self, doc: dict) -> None:
+        self.out.write(json.dumps(doc) + "\n")
+        self.out.flush()
+
+    def spawn(self, req: dict) -> None:
+        env = dict(req["env"])
+        env[lifeline.PARENT_ENV] = str(os.getpid())  # the child's lifeline: this server
+        req = {**req, "env": env}
+        sys.stdout.flush()
+        sys.stderr.flush()
+        try:
+            pid = os.fork()
+        except OSError as exc:
+            self.send({"id": req["id"], "error": f"fork: {exc}"})
+            return
+        if pid == 0:
+            _child(req, self.out.fileno())
+        self.children.add(pid)
+        self.send({"id": req["id"], "pid": pid})
+
+    def reap(self) -> None:
+        while self.children:
+            try:
+                pid, status = os.waitpid(-1, os.WNOHANG)
+            except ChildProcessError:
+                return
+            if pid == 0:
+                return
+            self.children.discard(pid)
+            self.send({"exit": pid, "code": os.waitstatus_to_exitcode(status)})
+
+    def shutdown(self) -> None:
+        for pid in list(self.children):
+            for kill in (os.killpg, os.kill):
+                try:
+                    kill(pid, signal.SIGKILL)
+                    break
+                except (ProcessLookupError, PermissionError):
+                    continue
+        deadline = time.monotonic() + 5.0
+        while self.children and time.monotonic() < deadline:
+            self.reap()
+            time.sleep(REAP_PERIOD_S)
+
+    def serve(self, fd: int) -> None:
+        buf = b""
+        while True:
+            ready, _, _ = select.select([fd], [], [], REAP_PERIOD_S)
+            if ready:
+                data = os.read(fd, 65536)
+                if not data:
+                    break
+                buf += data
+                while b"\n" in buf:
+                    line, buf = buf.split(b"\n", 1)
+                    if line.strip():
+                        self.spawn(json.loads(line))
+            self.reap()
+        self.shutdown()
+
+
+def serve(preload: Sequence[str]) -> int:
+    """The server's main loop (stdin: requests, stdout: replies); returns at EOF on stdin."""
+    parent = os.environ.pop(lifeline.PARENT_ENV, None)
+    if parent:  # no watchdog thread here (no thread in a process that forks): the signal only
+        lifeline.set_pdeathsig(signal.SIGKILL)
+        if os.getppid() != int(parent):
+            return 1
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the orchestrator decides when this ends
+    out = os.fdopen(os.dup(1), "w")
+    os.dup2(2, 1)  # what the loaded modules print goes to the server's log, not the protocol
+    warm(preload)
+    server = _Server(out)
+    server.send({"ready": os.getpid()})
+    server.serve(0)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dualarm_bringup.forkserver")
+    ap.add_argument(
+        "--preload", nargs="*", default=list(NODE_MODULES), help="modules loaded before forking"
+    )
+    args = ap.parse_args(argv)
+    return serve(args.preload)
+
+
+# ---- the orchestrator's side
+# -------------------------------------------------------------------------
+
+
+class ForkServerError(RuntimeError):
+    """The fork server did not start, or could not fork a child."""
+
+
+class ForkedProcess:
+    """The orchestrator's handle on a forked child: the ``subprocess.Popen`` methods the
+    supervisor uses. The exit code comes from the server, which reaps the child."""
+
+    stdin = stdout = stderr = None
+
+    def __init__(self, server: "ForkServer", pid: int, args: list[str]):
+        self._server, self.pid, self.args = server, pid, args
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            self.returncode = self._server.exit_code(self.pid)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._server.cond:
+            while self.poll() is None:
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    raise subprocess.TimeoutExpired(self.args, timeout)
+                self._server.cond.wait(left if left is None else min(left, 0.5))
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            os.kill(self.pid, sig)
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+class ForkServer:
+    """One launch's fork server: :meth:`start` it, :meth:`spawn` children, :meth:`close` it after
+    they are stopped (a context manager does both ends)."""
+
+    def __init__(
+        self, env: Mapping[str, str], log_path: Path, preload: Sequence[str] = NODE_MODULES
+    ):
+        self.env, self.log_path, self.preload = dict(env), Path(log_path), list(preload)
+        self.proc: subprocess.Popen | None = None
+        self.cond = threading.Condition()
+        self._codes: dict[int, int] = {}
+        self._replies: dict[int, dict] = {}
+        self._ready: int | None = None
+        self._gone = False
+        self._next_id = 0
+        self._lock = threading.Lock()  # one request at a time on the pipe
+
+    def start(self) -> "ForkServer":
+        """Start the server (its own session, the orchestrator's niceness, bound to us)."""
+        from .supervisor import keep_niceness
+
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        env = dict(self.env)
+        env[lifeline.PARENT_ENV] = str(os.getpid())
+        with self.log_path.open("w") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "dualarm_bringup.forkserver", "--preload", *self.preload],
+                env=env,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=log,
+                start_new_session=True,
+            )
+        keep_niceness(self.proc.pid)
+        threading.Thread(target=self._read, name="forkserver", daemon=True).start()
+        return self
+
+    def _read(self) -> None:
+        for raw in self.proc.stdout:
+            try:
+                doc = json.loads(raw)
+            except ValueError:
+                continue
+            with self.cond:
+                if "ready" in doc:
+                    self._ready = int(doc["ready"])
+                elif "exit" in doc:
+                    self._codes[int(doc["exit"])] = int(doc["code"])
+                elif "id" in doc:
+                    self._replies[int(doc["id"])] = doc
+                self.cond.notify_all()
+        with self.cond:
+            self._gone = True
+            self.cond.notify_all()
+
+    def exit_code(self, pid: int) -> int | None:
+        """The child's exit code once the server reported it (SIGKILL's when the server is gone
+        and so is the child, which then died with it)."""
+        with self.cond:
+            code = self._codes.get(pid)
+            if code is None and self._gone and not Path(f"/proc/{pid}").exists():
+                code = self._codes[pid] = -signal.SIGKILL
+            return code
+
+    def spawn(
+        self,
+        argv: Sequence[str],
+        module: str,
+        env: Mapping[str, str],
+        log_path: Path,
+        cwd: str | Path | None = None,
+    ) -> ForkedProcess:
+        """Fork a child that runs ``module.main()`` with ``sys.argv = argv``, ``env`` and its log
+        at ``log_path``."""
+        with self._lock:
+            self._next_id += 1
+            rid = self._next_id
+            req = {
+                "id": rid,
+                "argv": list(argv),
+                "module": module,
+                "env": dict(env),
+                "cwd": str(cwd) if cwd else None,
+                "log": str(log_path),
+            }
+            try:
+                self.proc.stdin.write((json.dumps(req) + "\n").encode())
+                self.proc.stdin.flush()
+            except (BrokenPipeError, OSError) as exc:
+                raise ForkServerError(f"the fork server is gone ({exc}); log: {self.log_path}")
+            deadline = time.monotonic() + READY_TIMEOUT_S
+            with self.cond:
+                while rid not in self._replies:
+                    if self._gone:
+                        raise ForkServerError(f"the fork server ended; log: {self.log_path}")
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        raise ForkServerError(
+                            f"the fork server did not answer within {READY_TIMEOUT_S:.0f} s; "
+                            f"log: {self.log_path}"
+                        )
+                    self.cond.wait(min(left, 0.5))
+                reply = self._replies.pop(rid)
+        if "error" in reply:
+            raise ForkServerError(f"{reply['error']} (log: {self.log_path})")
+        return ForkedProcess(self, int(reply["pid"]), list(argv))
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """End the server (EOF on its stdin: it kills what is left of its children) and reap
+        it."""
+        if self.proc is None:
+            return
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5.0)
+        self.proc.stdout.close()
+
+    def __enter__(self) -> "ForkServer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
