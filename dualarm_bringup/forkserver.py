@@ -55,7 +55,7 @@ from dualarm_msgs_util import lifeline
 
 #: Environment variable that turns the fork server off (``0``); on by default.
 ENABLE_ENV = "DUALARM_FORK_SERVER"
-#: What the server loads before it forks: the modules of every node the launch forks.
+#: What the server loads before it forks: the modules of every process the launch forks.
 NODE_MODULES = (
     "dualarm_sim.plant_node",
     "dualarm_sim.disturbance_node",
@@ -65,6 +65,7 @@ NODE_MODULES = (
     "dualarm_hardware.controller_manager_node",
     "dualarm_hardware.effort_bridge_node",
     "dualarm_hardware.stamp_relay_node",
+    "dualarm_recording.record_node",
 )
 #: Period (s) of the server's check for ended children while it waits for requests.
 REAP_PERIOD_S = 0.02

@@ -132,7 +132,12 @@ def recorder_child(
     if namespace is not None:
         cmd += ["-r", f"__ns:={namespace}"]
     cmd += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
-    return supervisor.Child(RECORDER_NODE, cmd, log_dir / f"{RECORDER_NODE}.log")
+    return supervisor.Child(
+        RECORDER_NODE,
+        cmd,
+        log_dir / f"{RECORDER_NODE}.log",
+        module="dualarm_recording.record_node",
+    )
 
 
 def check_live_address(address: LiveAddress) -> None:

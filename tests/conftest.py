@@ -352,9 +352,6 @@ WALLCLOCK_TESTS = {
 SERIAL_TESTS = {
     "test_a_running_graph_that_meets_another_graphs_node_fails_naming_it",
     "test_a_graph_started_beside_another_graphs_node_fails_naming_it",
-    # two of the five full lockstep runs (item names: one parameter set each)
-    "test_lockstep_ros_run_equals_the_inprocess_engine[paper-pi_pd]",
-    "test_lockstep_ros_run_equals_the_inprocess_engine[mujoco-pi_pd]",
 }
 
 

@@ -138,7 +138,8 @@ def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plan
     assert all(how in ("SIGINT", "exited 0") for how in res.info["ros"]["stopped"].values()), (
         res.info["ros"]["stopped"]
     )
-    assert {p.stem for p in (tmp_path / "logs" / controller).glob("*.log")} >= set(pids)
+    logs = {p.stem for p in (tmp_path / "logs" / controller).glob("*.log")}
+    assert logs >= set(pids) | {"forkserver"}  # the nodes were forked (forkserver.py)
     assert (
         res.info["ros"]["domain_id"] == ros_domain and res.info["ros"]["timing_mode"] == "lockstep"
     )
@@ -513,7 +514,7 @@ def test_cli_ros_run_writes_the_run_directory(tmp_path, ros_env, ros_domain, pro
     out = tmp_path / "run"
     p = dualarm_run(
         procs,
-        ros_env,
+        {**ros_env, "DUALARM_FORK_SERVER": "0"},  # every node its own interpreter, as by hand
         "--engine",
         "ros",
         "--plant",
@@ -545,6 +546,7 @@ def test_cli_ros_run_writes_the_run_directory(tmp_path, ros_env, ros_domain, pro
     ref = run_inprocess(Components.from_files(default, node_overrides("paper", "pd", 0.3)))
     assert_series_equal(read_csv(out / "timeseries_pd.csv"), ref.series)
     assert "results:" in stdout
+    assert not (out / "logs" / "pd" / "forkserver.log").exists()
 
 
 @pytest.mark.ros
@@ -571,7 +573,7 @@ def test_cli_refuses_a_bad_params_file_before_starting_anything(
     out = tmp_path / "run"
     p = dualarm_run(
         procs,
-        ros_env,
+        {**ros_env, "DUALARM_FORK_SERVER": "0"},  # every node its own interpreter, as by hand
         "--engine",
         "ros",
         "--plant",
@@ -608,7 +610,7 @@ def _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, sig) -> tuple[int, 
     out = tmp_path / "run"
     p = dualarm_run(
         procs,
-        ros_env,
+        {**ros_env, "DUALARM_FORK_SERVER": "0"},  # every node its own interpreter, as by hand
         "--engine",
         "ros",
         "--plant",
