@@ -70,7 +70,7 @@ from dualarm_msgs_util.params import WILDCARD, resolve_node_params
 from dualarm_msgs_util.progress import done_line, emit, failed_line, progress_line, started_line
 from dualarm_msgs_util.qos import DATA_QOS, DIAGNOSTICS_QOS, EVENTS_QOS, LATEST_QOS, START_QOS
 from dualarm_msgs_util.robot import RobotParams, TaskParams
-from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED
+from dualarm_msgs_util.runtime import EXIT_OK, EXIT_RUN_FAILED, exit_now
 from dualarm_msgs_util.timing import stamp_ns, step_index, step_time
 
 from dualarm_engine.schemas import graph_schemas
@@ -707,7 +707,7 @@ def main(argv=None) -> int:
     finally:
         col.destroy()
         rclpy.try_shutdown()
-    return code
+    exit_now(code)  # as the nodes do: no interpreter teardown (seconds on a loaded machine)
 
 
 if __name__ == "__main__":

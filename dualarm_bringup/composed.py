@@ -26,6 +26,7 @@ from dualarm_msgs_util.runtime import (
     EXIT_BAD_PARAMS,
     EXIT_OK,
     StopFlag,
+    exit_now,
     make_executor,
     run_nodes,
     shutdown_nodes,
@@ -148,7 +149,7 @@ def main(argv=None) -> int:
                 n.destroy()
         shutdown_nodes([n for n in nodes if isinstance(n, Node)], ex, drain_s=1.0)
         rclpy.try_shutdown()
-    return code
+    exit_now(code)  # as the nodes do: no interpreter teardown (seconds on a loaded machine)
 
 
 if __name__ == "__main__":

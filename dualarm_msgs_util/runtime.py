@@ -532,9 +532,14 @@ def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> in
         elif node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    # The node is cleaned up. What the interpreter's exit would still do -- tear down modules and
-    # run the shared libraries' C destructors (numba's LLVM: ~0.3 s of CPU, seconds of wall time
-    # on a loaded machine, past a supervisor's SIGINT grace period) -- serves nothing here.
+    exit_now(code)
+
+
+def exit_now(code: int) -> None:
+    """End the process with ``code`` once its node is cleaned up, after flushing Python's and C's
+    stdio, without the interpreter's own exit: tearing down modules and running the shared
+    libraries' C destructors (numba's LLVM: ~0.3 s of CPU, seconds of wall time on a loaded
+    machine, past a supervisor's SIGINT grace period) serves nothing there."""
     sys.stdout.flush()
     sys.stderr.flush()
     ctypes.CDLL(None).fflush(None)  # C stdio too (rcutils logging)
