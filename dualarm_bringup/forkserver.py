@@ -4,7 +4,7 @@ already loaded what every node loads, instead of each starting a new interpreter
 Why: a node process spends about 1.0 of the 1.2 CPU-s it takes to start on numba (its import,
 0.2 s; scipy.linalg, 0.24 s, which numba imports to check for BLAS; the target context's
 registries, 0.45 s, before the first cached kernel loads). Six of a graph's nine processes load it.
-The server pays that once per launch (about 1.3 CPU-s); each forked node then starts in about
+The server pays that once per launch (about 1.5 CPU-s); each forked node then starts in about
 0.2 CPU-s. docs/results.md ("Running time") gives the measurements.
 
 What a forked node is: a process of its own, in a session and process group of its own, with its
