@@ -53,6 +53,8 @@ from typing import Mapping, Sequence
 
 from dualarm_msgs_util import lifeline
 
+from .supervisor import keep_niceness
+
 #: Environment variable that turns the fork server off (``0``); on by default.
 ENABLE_ENV = "DUALARM_FORK_SERVER"
 #: What the server loads before it forks: the modules of every process the launch forks.
@@ -101,12 +103,7 @@ def _child(req: dict, protocol_fd: int) -> None:
     try:
         os.close(protocol_fd)  # the server's replies: its end alone (EOF when it ends)
         os.setsid()
-        nice = os.getpriority(os.PRIO_PROCESS, 0)
-        if nice > 0:  # the new session's autogroup starts at nice 0
-            try:
-                Path("/proc/self/autogroup").write_text(str(nice))
-            except OSError:
-                pass
+        keep_niceness(os.getpid())  # the new session's autogroup starts at nice 0
         for s in (signal.SIGINT, signal.SIGTERM, signal.SIGCHLD, signal.SIGPIPE, signal.SIGUSR1):
             signal.signal(s, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -138,11 +135,9 @@ def _child(req: dict, protocol_fd: int) -> None:
         traceback.print_exc()
         code = 1
     finally:
-        try:
-            sys.stdout.flush()
-            sys.stderr.flush()
-        finally:
-            os._exit(code)
+        from dualarm_msgs_util.runtime import exit_now  # rclpy: loaded by every forked node
+
+        exit_now(code)
 
 
 class _Server:
@@ -213,11 +208,7 @@ class _Server:
 
 def serve(preload: Sequence[str]) -> int:
     """The server's main loop (stdin: requests, stdout: replies); returns at EOF on stdin."""
-    parent = os.environ.pop(lifeline.PARENT_ENV, None)
-    if parent:  # no watchdog thread here (no thread in a process that forks): the signal only
-        lifeline.set_pdeathsig(signal.SIGKILL)
-        if os.getppid() != int(parent):
-            return 1
+    lifeline.install(signal.SIGKILL, watch=False)  # no thread in a process that forks
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the orchestrator decides when this ends
     out = os.fdopen(os.dup(1), "w")
     os.dup2(2, 1)  # what the loaded modules print goes to the server's log, not the protocol
@@ -267,7 +258,7 @@ class ForkedProcess:
                 left = None if deadline is None else deadline - time.monotonic()
                 if left is not None and left <= 0:
                     raise subprocess.TimeoutExpired(self.args, timeout)
-                self._server.cond.wait(left if left is None else min(left, 0.5))
+                self._server.cond.wait(None if left is None else min(left, 0.5))
         return self.returncode
 
     def send_signal(self, sig: int) -> None:
@@ -300,8 +291,6 @@ class ForkServer:
 
     def start(self) -> "ForkServer":
         """Start the server (its own session, the orchestrator's niceness, bound to us)."""
-        from .supervisor import keep_niceness
-
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         env = dict(self.env)
         env[lifeline.PARENT_ENV] = str(os.getpid())

@@ -254,14 +254,15 @@ class HardwareSide:
         files = self.files + [ov_file]
         setup = ManagerSetup.from_files(files)  # every value checked before anything starts
         self.task = setup.task
-        cmd = executable("controller_manager_node", "dualarm_hardware.controller_manager_node")
+        module = "dualarm_hardware.controller_manager_node"
+        cmd = executable("controller_manager_node", module)
         if fifo_priority > 0:
             cmd += ["--fifo-priority", str(int(fifo_priority))]
         self.children[MANAGER_NODE] = supervisor.Child(
             MANAGER_NODE,
             cmd + ros_args(MANAGER_NODE, files, {}),
             self.log_dir / f"{MANAGER_NODE}.log",
-            module="dualarm_hardware.controller_manager_node",
+            module=module,
         )
         self._monitor(relay=MANAGER_NODE, bridge=MANAGER_NODE, manage=[MANAGER_NODE])
 

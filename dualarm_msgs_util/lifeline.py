@@ -75,13 +75,19 @@ def _watch(parent: int, sig: int, grace_s: float, period_s: float) -> None:
 
 
 def install(
-    sig: int = signal.SIGKILL, *, grace_s: float = GRACE_S, period_s: float = WATCH_PERIOD_S
+    sig: int = signal.SIGKILL,
+    *,
+    grace_s: float = GRACE_S,
+    period_s: float = WATCH_PERIOD_S,
+    watch: bool = True,
 ) -> int | None:
     """Bind this process's life to the supervisor named by :data:`PARENT_ENV`; returns its pid, or
     None when there is none (nothing is done).
 
     sig: what the process gets when the supervisor dies: SIGKILL for graph nodes (nothing to
     save), SIGTERM for the recorder (its handler closes the bag; SIGKILL ``grace_s`` later).
+    watch: start the watchdog thread; False for a process that forks (the fork server), which
+    then has the kernel's signal only.
     """
     value = os.environ.pop(PARENT_ENV, None)
     if not value:
@@ -93,6 +99,8 @@ def install(
     set_pdeathsig(sig)
     if os.getppid() != parent:  # died before the prctl: the kernel will not tell us
         os._exit(1)
+    if not watch:
+        return parent
     threading.Thread(
         target=_watch, args=(parent, sig, grace_s, period_s), name="lifeline", daemon=True
     ).start()
