@@ -24,11 +24,18 @@ console script runs. Nothing in the node knows the difference. It is the fork se
 Nothing is forked after ``rclpy.init``: the server imports rclpy but creates no context, so no
 middleware thread exists when it forks. The server has no thread of its own.
 
+A child whose stdout the orchestrator reads (the collector, the composed process and the hardware
+monitor speak the ``@@`` protocol there, ``launch.py``) gets a pipe made before the server
+started: the server holds the write end of each (``--pipe-fds``), hands it to that child as its
+stdout and closes its own copy, and every other child closes the ones that are not its own, so
+that the orchestrator reads EOF when the child ends.
+
 The protocol, one JSON object per line. To the server (stdin): ``{"id", "argv", "module", "env",
-"cwd", "log"}``. From it (stdout): ``{"ready": pid}`` once loaded, ``{"id", "pid"}`` or ``{"id",
-"error"}`` per request, ``{"exit": pid, "code": c}`` when a child ends (``code`` as
-``Popen.returncode``: negative for a signal). At EOF on stdin the server kills what is left of its
-children (SIGKILL to each group), reaps them and exits.
+"cwd", "log", "stdout_fd"}`` (``stdout_fd``: one of the pipe ends, or null). From it (stdout):
+``{"ready": pid}`` once loaded, ``{"id", "pid"}`` or ``{"id", "error"}`` per request, ``{"exit":
+pid, "code": c}`` when a child ends (``code`` as ``Popen.returncode``: negative for a signal).
+At EOF on stdin the server kills what is left of its children (SIGKILL to each group), reaps them
+and exits.
 
 ``DUALARM_FORK_SERVER=0`` in the orchestrator's environment starts every node as its own
 interpreter instead (:func:`enabled`).
@@ -68,6 +75,10 @@ NODE_MODULES = (
     "dualarm_hardware.effort_bridge_node",
     "dualarm_hardware.stamp_relay_node",
     "dualarm_recording.record_node",
+    "dualarm_recording.live_node",
+    "dualarm_bringup.collector",
+    "dualarm_bringup.composed",
+    "dualarm_bringup.hardware_monitor",
 )
 #: Period (s) of the server's check for ended children while it waits for requests.
 REAP_PERIOD_S = 0.02
@@ -97,23 +108,30 @@ def warm(modules: Sequence[str]) -> None:
         pairwise_sum(np.zeros(2), 0, 2)  # loads from numba's cache: the registries come first
 
 
-def _child(req: dict, protocol_fd: int) -> None:
+def _child(req: dict, protocol_fd: int, pipe_fds: Sequence[int]) -> None:
     """In the forked child: become the node's process, run its main, never return."""
     code = 1
     try:
         os.close(protocol_fd)  # the server's replies: its end alone (EOF when it ends)
+        own = req.get("stdout_fd")
+        for fd in pipe_fds:  # another child's pipe held open here would hide its EOF
+            if fd != own:
+                os.close(fd)
         os.setsid()
         keep_niceness(os.getpid())  # the new session's autogroup starts at nice 0
         for s in (signal.SIGINT, signal.SIGTERM, signal.SIGCHLD, signal.SIGPIPE, signal.SIGUSR1):
             signal.signal(s, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         devnull = os.open(os.devnull, os.O_RDONLY)
-        log = os.open(req["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        # appended: the orchestrator adds a piped child's stray stdout lines to the same log
+        log = os.open(req["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
         os.dup2(devnull, 0)
-        os.dup2(log, 1)
+        os.dup2(log if own is None else own, 1)
         os.dup2(log, 2)
         os.close(devnull)
         os.close(log)
+        if own is not None:
+            os.close(own)
         sys.stdin = open(0, closefd=False)
         sys.stdout = open(1, "w", buffering=1, closefd=False)
         sys.stderr = open(2, "w", buffering=1, closefd=False)
@@ -141,9 +159,10 @@ def _child(req: dict, protocol_fd: int) -> None:
 
 
 class _Server:
-    def __init__(self, out) -> None:
+    def __init__(self, out, pipe_fds: Sequence[int] = ()) -> None:
         self.out = out
         self.children: set[int] = set()
+        self.pipe_fds = list(pipe_fds)  # write ends not handed to their child yet
 
     def send(self, doc: dict) -> None:
         self.out.write(json.dumps(doc) + "\n")
@@ -153,6 +172,10 @@ class _Server:
         env = dict(req["env"])
         env[lifeline.PARENT_ENV] = str(os.getpid())  # the child's lifeline: this server
         req = {**req, "env": env}
+        own = req.get("stdout_fd")
+        if own is not None and own not in self.pipe_fds:
+            self.send({"id": req["id"], "error": f"stdout_fd {own}: not a pipe of this server"})
+            return
         sys.stdout.flush()
         sys.stderr.flush()
         try:
@@ -161,7 +184,11 @@ class _Server:
             self.send({"id": req["id"], "error": f"fork: {exc}"})
             return
         if pid == 0:
-            _child(req, self.out.fileno())
+            _child(req, self.out.fileno(), self.pipe_fds)
+        own = req.get("stdout_fd")
+        if own is not None:  # the child's now: EOF reaches the orchestrator when it ends
+            os.close(own)
+            self.pipe_fds.remove(own)
         self.children.add(pid)
         self.send({"id": req["id"], "pid": pid})
 
@@ -206,14 +233,15 @@ class _Server:
         self.shutdown()
 
 
-def serve(preload: Sequence[str]) -> int:
-    """The server's main loop (stdin: requests, stdout: replies); returns at EOF on stdin."""
+def serve(preload: Sequence[str], pipe_fds: Sequence[int] = ()) -> int:
+    """The server's main loop (stdin: requests, stdout: replies); returns at EOF on stdin.
+    pipe_fds: write ends of the pipes of the children whose stdout the orchestrator reads."""
     lifeline.install(signal.SIGKILL, watch=False)  # no thread in a process that forks
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the orchestrator decides when this ends
     out = os.fdopen(os.dup(1), "w")
     os.dup2(2, 1)  # what the loaded modules print goes to the server's log, not the protocol
     warm(preload)
-    server = _Server(out)
+    server = _Server(out, pipe_fds)
     server.send({"ready": os.getpid()})
     server.serve(0)
     return 0
@@ -224,8 +252,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--preload", nargs="*", default=list(NODE_MODULES), help="modules loaded before forking"
     )
+    ap.add_argument(
+        "--pipe-fds", nargs="*", type=int, default=[], help="write ends of the children's pipes"
+    )
     args = ap.parse_args(argv)
-    return serve(args.preload)
+    return serve(args.preload, args.pipe_fds)
 
 
 # ---- the orchestrator's side
@@ -277,9 +308,16 @@ class ForkServer:
     they are stopped (a context manager does both ends)."""
 
     def __init__(
-        self, env: Mapping[str, str], log_path: Path, preload: Sequence[str] = NODE_MODULES
+        self,
+        env: Mapping[str, str],
+        log_path: Path,
+        preload: Sequence[str] = NODE_MODULES,
+        pipes: int = 0,
     ):
+        """pipes: how many children will have their stdout read (:meth:`spawn` with ``pipe``)."""
         self.env, self.log_path, self.preload = dict(env), Path(log_path), list(preload)
+        self.n_pipes = int(pipes)
+        self._pipes: list[tuple[int, int]] = []  # (read end here, write end in the server)
         self.proc: subprocess.Popen | None = None
         self.cond = threading.Condition()
         self._codes: dict[int, int] = {}
@@ -294,15 +332,23 @@ class ForkServer:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         env = dict(self.env)
         env[lifeline.PARENT_ENV] = str(os.getpid())
-        with self.log_path.open("w") as log:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "dualarm_bringup.forkserver", "--preload", *self.preload],
-                env=env,
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-                stderr=log,
-                start_new_session=True,
-            )
+        self._pipes = [os.pipe() for _ in range(self.n_pipes)]
+        ends = [w for _r, w in self._pipes]
+        cmd = [sys.executable, "-m", "dualarm_bringup.forkserver", "--preload", *self.preload]
+        try:
+            with self.log_path.open("w") as log:
+                self.proc = subprocess.Popen(
+                    cmd + (["--pipe-fds", *map(str, ends)] if ends else []),
+                    env=env,
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.PIPE,
+                    stderr=log,
+                    start_new_session=True,
+                    pass_fds=ends,
+                )
+        finally:
+            for w in ends:  # the server's and then the child's alone
+                os.close(w)
         keep_niceness(self.proc.pid)
         threading.Thread(target=self._read, name="forkserver", daemon=True).start()
         return self
@@ -341,45 +387,69 @@ class ForkServer:
         env: Mapping[str, str],
         log_path: Path,
         cwd: str | Path | None = None,
+        pipe: bool = False,
     ) -> ForkedProcess:
-        """Fork a child that runs ``module.main()`` with ``sys.argv = argv``, ``env`` and its log
-        at ``log_path``."""
+        """Fork a child that runs ``module.main()`` with ``sys.argv = argv`` (``python -m module
+        ARGS`` becomes ``[module, ARGS]``), ``env`` and its log at ``log_path``. pipe: its stdout
+        is one of the server's pipes, read through the handle's ``stdout`` (text, by line)."""
+        argv = list(argv)
+        if argv[1:2] == ["-m"]:
+            argv = argv[2:]
         with self._lock:
-            self._next_id += 1
-            rid = self._next_id
+            if pipe and not self._pipes:
+                raise ForkServerError(f"no pipe left for {module} (the server has {self.n_pipes})")
+            read_end, write_end = self._pipes.pop(0) if pipe else (None, None)
             req = {
-                "id": rid,
-                "argv": list(argv),
+                "argv": argv,
                 "module": module,
                 "env": dict(env),
                 "cwd": str(cwd) if cwd else None,
                 "log": str(log_path),
+                "stdout_fd": write_end,
             }
             try:
-                self.proc.stdin.write((json.dumps(req) + "\n").encode())
-                self.proc.stdin.flush()
-            except (BrokenPipeError, OSError) as exc:
-                raise ForkServerError(f"the fork server is gone ({exc}); log: {self.log_path}")
-            deadline = time.monotonic() + READY_TIMEOUT_S
-            with self.cond:
-                while rid not in self._replies:
-                    if self._gone:
-                        raise ForkServerError(f"the fork server ended; log: {self.log_path}")
-                    left = deadline - time.monotonic()
-                    if left <= 0:
-                        raise ForkServerError(
-                            f"the fork server did not answer within {READY_TIMEOUT_S:.0f} s; "
-                            f"log: {self.log_path}"
-                        )
-                    self.cond.wait(min(left, 0.5))
-                reply = self._replies.pop(rid)
+                pid = self._request(req)
+            except ForkServerError:
+                if read_end is not None:
+                    os.close(read_end)
+                raise
+        proc = ForkedProcess(self, pid, argv)
+        if read_end is not None:
+            proc.stdout = open(read_end, encoding="utf-8", errors="replace")
+        return proc
+
+    def _request(self, req: dict) -> int:
+        """Send one fork request and wait for its answer: the child's pid."""
+        self._next_id += 1
+        rid = req["id"] = self._next_id
+        try:
+            self.proc.stdin.write((json.dumps(req) + "\n").encode())
+            self.proc.stdin.flush()
+        except (BrokenPipeError, OSError) as exc:
+            raise ForkServerError(f"the fork server is gone ({exc}); log: {self.log_path}")
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        with self.cond:
+            while rid not in self._replies:
+                if self._gone:
+                    raise ForkServerError(f"the fork server ended; log: {self.log_path}")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise ForkServerError(
+                        f"the fork server did not answer within {READY_TIMEOUT_S:.0f} s; "
+                        f"log: {self.log_path}"
+                    )
+                self.cond.wait(min(left, 0.5))
+            reply = self._replies.pop(rid)
         if "error" in reply:
             raise ForkServerError(f"{reply['error']} (log: {self.log_path})")
-        return ForkedProcess(self, int(reply["pid"]), list(argv))
+        return int(reply["pid"])
 
     def close(self, timeout_s: float = 10.0) -> None:
         """End the server (EOF on its stdin: it kills what is left of its children) and reap
         it."""
+        for r, _w in self._pipes:  # never handed to a child
+            os.close(r)
+        self._pipes = []
         if self.proc is None:
             return
         try:

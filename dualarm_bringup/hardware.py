@@ -130,10 +130,11 @@ def run_hardware_graph(
     check_files(files, schemas)
     log_dir, result_path, bag_dir = run_dirs(out_dir, controller, record)
     side = HardwareSide(files, ov, log_dir, result_path, robot_timeout_s, final_wait_s)
+    observers = int(record) + int(live is not None)  # the run starts once they read the states
     if controllers == "manager":
-        side.manager(fifo_priority, record)
+        side.manager(fifo_priority, observers)
     else:
-        side.per_joint(schemas, composed, fifo_priority, record)
+        side.per_joint(schemas, composed, fifo_priority, observers)
     children = side.children
     if record:
         children[RECORDER_NODE] = recorder_child(bag_dir, log_dir, sim_time=False)
@@ -242,13 +243,15 @@ class HardwareSide:
             MONITOR, "dualarm_bringup.hardware_monitor", cfg_path, self.log_dir / f"{MONITOR}.log"
         )
 
-    def manager(self, fifo_priority: int, record: bool) -> None:
-        """``controller_manager_node`` (the lifecycle transitions from the monitor)."""
+    def manager(self, fifo_priority: int, observers: int) -> None:
+        """``controller_manager_node`` (the lifecycle transitions from the monitor); observers:
+        the recorder and the live view, as many as the run has."""
         from dualarm_hardware.controller_manager import ManagerSetup
 
         ov = self.ov
-        # k = 0 once the recorder reads the grid states: the bag holds the run from step 0 on
-        ov.setdefault(MANAGER_NODE, {}).setdefault("min_subscribers", 1 if record else 0)
+        # k = 0 once the recorder and the live view read the grid states: the bag holds the run
+        # from step 0 on, and a short run is not over before the live view has seen it
+        ov.setdefault(MANAGER_NODE, {}).setdefault("min_subscribers", observers)
         ov_file = self.log_dir / "overrides.yaml"
         ov_file.write_text(overrides_yaml(ov))
         files = self.files + [ov_file]
@@ -266,12 +269,13 @@ class HardwareSide:
         )
         self._monitor(relay=MANAGER_NODE, bridge=MANAGER_NODE, manage=[MANAGER_NODE])
 
-    def per_joint(self, schemas, composed: bool, fifo_priority: int, record: bool) -> None:
-        """The relay, the trajectory, the four controllers and the bridge."""
+    def per_joint(self, schemas, composed: bool, fifo_priority: int, observers: int) -> None:
+        """The relay, the trajectory, the four controllers and the bridge; observers: as in
+        :meth:`manager`."""
         ov, files = self.ov, self.files
         # k = 0 once the relay's state reaches the controllers, the trajectory, the bridge and
-        # (when recording) the recorder: discovery of another process can take a second or more.
-        ov.setdefault(RELAY_NODE, {}).setdefault("min_subscribers", 6 + (1 if record else 0))
+        # the observers: discovery of another process can take a second or more.
+        ov.setdefault(RELAY_NODE, {}).setdefault("min_subscribers", 6 + observers)
         values = {
             node: resolve_node_params(
                 files, node, schemas[node], _node_params(node, ov, schemas)

@@ -41,6 +41,10 @@ from .forkserver import enabled as forkserver_enabled
 
 RECORDER_NODE = "recorder"
 LIVE_NODE = "live_view"
+#: Fewest children a launch forks (forkserver.py): the server's own start (about 1.5 CPU-s) pays
+#: for itself from two on. Measured, a 10-step composed run: alone, 1.8-2.1 CPU-s forked against
+#: 1.6 exec'd; with the recorder, 2.4-2.6 forked against 2.6-2.9.
+MIN_FORKED = 2
 #: Children that watch the graph and are stopped after it (the recorder takes the tail).
 OBSERVERS = (RECORDER_NODE, LIVE_NODE)
 # : Default range of per-run domain ids (Fast DDS: 0..232; 0 is everyone's default, stay away from
@@ -118,7 +122,11 @@ def overrides_yaml(overrides: Mapping[str, Mapping[str, Any]]) -> str:
 def protocol_child(name: str, module: str, cfg_path: Path, log_path: Path) -> supervisor.Child:
     """The child that speaks the ``@@`` protocol on its stdout: ``python -m module CONFIG``."""
     return supervisor.Child(
-        name, [sys.executable, "-m", module, str(cfg_path)], log_path, stdout_pipe=True
+        name,
+        [sys.executable, "-m", module, str(cfg_path)],
+        log_path,
+        stdout_pipe=True,
+        module=module,
     )
 
 
@@ -185,7 +193,9 @@ def live_child(
     if namespace is not None:
         cmd += ["-r", f"__ns:={namespace}"]
     cmd += ["-p", f"use_sim_time:={'true' if sim_time else 'false'}"]
-    return supervisor.Child(LIVE_NODE, cmd, log_dir / f"{LIVE_NODE}.log")
+    return supervisor.Child(
+        LIVE_NODE, cmd, log_dir / f"{LIVE_NODE}.log", module="dualarm_recording.live_node"
+    )
 
 
 class Lines(threading.Thread):
@@ -346,13 +356,14 @@ class _Launch:
         return LaunchOutcome(done_path, self.t_launch, self.t_started, t_end_loop, cpu, stopped)
 
     def _fork_server(self, env) -> ForkServer | None:
-        """The launch's fork server (forkserver.py), when a child can be forked and it is on."""
-        if not forkserver_enabled(env) or not any(
-            c.module and not c.stdout_pipe for c in self.children.values()
-        ):
+        """The launch's fork server (forkserver.py), when it is on and has MIN_FORKED children
+        to fork."""
+        forked = [c for c in self.children.values() if c.module]
+        if not forkserver_enabled(env) or len(forked) < MIN_FORKED:
             return None
         log_dir = self.log_dir or next(iter(self.children.values())).log_path.parent
-        return ForkServer(env, Path(log_dir) / "forkserver.log").start()
+        pipes = sum(c.stdout_pipe for c in forked)
+        return ForkServer(env, Path(log_dir) / "forkserver.log", pipes=pipes).start()
 
     def _follow(self) -> Path:
         """Protocol lines, children and timeouts until the result is there."""

@@ -85,10 +85,14 @@ def keep_niceness(pid: int) -> None:
 def start(child: Child, env: dict[str, str], cwd: str | Path | None = None, server=None) -> Child:
     """Start ``child`` in its own session; stdout to a pipe (``stdout_pipe``) or its log, stderr
     to its log. With a ``server`` (:class:`~dualarm_bringup.forkserver.ForkServer`), a child that
-    names its ``module`` and writes no pipe is forked from it instead of exec'd."""
+    names its ``module`` is forked from it instead of exec'd (its pipe one of the server's)."""
     child.log_path.parent.mkdir(parents=True, exist_ok=True)
-    if server is not None and child.module and not child.stdout_pipe:
-        child.proc = server.spawn(child.cmd, child.module, env, child.log_path, cwd)
+    if server is not None and child.module:
+        child.proc = server.spawn(
+            child.cmd, child.module, env, child.log_path, cwd, pipe=child.stdout_pipe
+        )
+        if child.stdout_pipe:  # the lines of its stdout that are not the protocol's
+            child.log = child.log_path.open("a")
         return child
     child.log = child.log_path.open("w")
     child.proc = subprocess.Popen(

@@ -111,3 +111,39 @@ def test_a_child_whose_module_fails_exits_1_with_the_traceback_in_its_log(server
 def test_the_switch():
     assert enabled({}) and enabled({"DUALARM_FORK_SERVER": "1"})
     assert not enabled({"DUALARM_FORK_SERVER": "0"})
+
+
+def test_a_piped_childs_stdout_reaches_its_handle_and_ends_with_it_alone(tmp_path):
+    """Two piped children (the collector's and the composed process's case): each one's stdout
+    comes through its own handle, its stderr to its log, and its pipe reads EOF as soon as it
+    ends, while a sibling forked before it and one forked after it still run (neither holds its
+    pipe open). ``python -m module ARGS`` runs as ``sys.argv = [module, ARGS]``."""
+    server = ForkServer(_env(), tmp_path / "forkserver.log", pipes=2).start()
+    try:
+        sibling = server.spawn(["forked_child", "0", "30"], "forked_child", _env(), tmp_path / "s")
+        a = server.spawn(
+            [sys.executable, "-m", "forked_child", "0", "0.2"],
+            "forked_child",
+            _env(),
+            tmp_path / "a.log",
+            pipe=True,
+        )
+        b = server.spawn(
+            ["forked_child", "4", "30"], "forked_child", _env(), tmp_path / "b.log", pipe=True
+        )
+        t0 = time.monotonic()
+        lines = a.stdout.readlines()  # to EOF: a has ended, b and the sibling still run
+        assert time.monotonic() - t0 < 20
+        assert a.wait(10) == 0 and b.poll() is None and sibling.poll() is None
+        assert json.loads(lines[0])["argv"] == ["forked_child", "0", "0.2"]
+        assert (tmp_path / "a.log").read_text() == ""  # its stdout went to the pipe
+        assert json.loads(b.stdout.readline())["argv"] == ["forked_child", "4", "30"]
+        with pytest.raises(Exception, match="no pipe left"):
+            server.spawn(
+                ["forked_child", "0", "0"], "forked_child", _env(), tmp_path / "c", pipe=True
+            )
+        b.kill()
+        assert b.wait(10) == -signal.SIGKILL and b.stdout.read() == ""
+    finally:
+        server.close()
+    assert sibling.wait(10) == -signal.SIGKILL  # close() kills what is left
