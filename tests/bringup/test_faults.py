@@ -332,14 +332,21 @@ def _inprocess_csv_path(tmp_path, controller: str, t_end: str) -> Path:
 
 
 def _paused_collector_run(tmp_path, ros_domain, window: int | None, **kw):
-    """A lockstep run (separate processes, 2 s of the default scenario) whose collector is
-    SIGSTOPped for 3 s once sim time runs; ``window``: the plant's collector_window_steps (None:
-    what dualarm-run sets)."""
+    """A lockstep run (separate processes, 2 s of the default scenario: 4,000 steps) whose
+    collector is SIGSTOPped once sim time runs; ``window``: the plant's collector_window_steps
+    (None: what dualarm-run sets). With the window the pause lasts 3 s; without it, until the
+    plant has published its last step, so that the collector has more to take than the data
+    topics' 1000-sample history holds however fast the machine runs (a 3 s pause on a slow one
+    let the graph make fewer steps than that: nothing was lost)."""
     from dualarm_msgs_util.param_files import default_param_files
     from dualarm_engine.inprocess import node_overrides
     from dualarm_bringup.orchestrator import run_ros_graph
 
     paused = {}
+    plant_log = tmp_path / "run" / "logs" / "pd" / "plant.log"
+
+    def plant_done() -> bool:
+        return plant_log.exists() and "run complete" in plant_log.read_text(errors="replace")
 
     def on_started(children):
         def pause():
@@ -347,7 +354,13 @@ def _paused_collector_run(tmp_path, ros_domain, window: int | None, **kw):
             pid = children["collector"].pid
             os.kill(pid, signal.SIGSTOP)
             paused["t"] = time.monotonic()
-            time.sleep(3.0)
+            if window is None or window > 0:
+                time.sleep(3.0)
+            else:
+                deadline = time.monotonic() + 60.0
+                while not plant_done() and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                paused["plant_done"] = plant_done()
             os.kill(pid, signal.SIGCONT)
 
         threading.Thread(target=pause, daemon=True).start()
@@ -398,6 +411,8 @@ def test_without_the_window_a_collector_that_falls_behind_loses_messages_and_say
 
     with pytest.raises(GraphError, match="never completed: missing|no progress for"):
         _paused_collector_run(tmp_path, ros_domain, 0, stall_timeout_s=8.0)
+    log = (tmp_path / "run" / "logs" / "pd" / "plant.log").read_text(errors="replace")
+    assert "run complete: 4000 steps" in log  # all of them published while the collector slept
 
 
 @pytest.mark.ros
