@@ -459,7 +459,11 @@ def run_nodes(
 
 
 def shutdown_nodes(nodes: Sequence[Node], executor, drain_s: float = 1.0) -> None:
-    """Drain publishers (bounded, in total), destroy nodes, shut the executor down."""
+    """Drain publishers (bounded, in total), shut the executor down, then destroy the nodes.
+
+    The nodes go last, as in ros2/examples: a node destroyed while the executor still held its
+    entities has them destroyed by the executor's shutdown instead, and once that hung in a
+    QoS event handler's exit (``rclpy/event_handler.py``) until the clean-up limit cut it short."""
     deadline = time.monotonic() + drain_s
     for n in nodes:  # e.g. the effort bridge's safe command, before the publishers drain
         hook = getattr(n, "before_shutdown", None)
@@ -479,14 +483,15 @@ def shutdown_nodes(nodes: Sequence[Node], executor, drain_s: float = 1.0) -> Non
             executor.remove_node(n)
         except Exception:  # noqa: BLE001
             pass
-        try:
-            n.destroy_node()
-        except Exception:  # noqa: BLE001
-            pass
     try:
         executor.shutdown()
     except Exception:  # noqa: BLE001
         pass
+    for n in nodes:
+        try:
+            n.destroy_node()
+        except Exception:  # noqa: BLE001
+            pass
 
 
 def main_for(node_cls: type[GraphNode], argv: Sequence[str] | None = None) -> int:

@@ -111,9 +111,19 @@ def test_a_hung_controller_gets_zero_torque_from_the_bridge_watchdog(tmp_path, r
     robot = _robot(tmp_path, ros_env, procs, t_end=t_end, side="per_joint")
     stopped = {}
 
+    relay_log = tmp_path / "run" / "logs" / "pi_pd" / "stamp_relay.log"
+
     def on_started(children):
         def pause():
-            time.sleep(0.1)
+            # From the relay's k = 0 (its log line), not from @@started, which the monitor sends
+            # with the relay's once-a-second diagnostics: up to a second later. (What still fails
+            # it, about 1 run in 5 here alone: a stall of the whole machine, the robot's own
+            # period up to 334 ms, during the hang, when the bridge then finds every joint
+            # silent. The wall-clock reruns are for that.)
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline and "ready:" not in relay_log.read_text():
+                time.sleep(0.01)
+            time.sleep(0.3)
             c = children["arm2_joint1_controller"]
             os.kill(c.pid, signal.SIGSTOP)
             stopped["t"] = time.monotonic()
