@@ -331,8 +331,13 @@ def _inprocess_csv_path(tmp_path, controller: str, t_end: str) -> Path:
     return out / f"timeseries_{controller}.csv"
 
 
+#: Sim time (s) of the paused-collector runs: 2,000 steps at the default 0.5 ms, twice the data
+#: topics' 1000-sample history and four times the collector window.
+PAUSED_RUN_T_END = 1.0
+
+
 def _paused_collector_run(tmp_path, ros_domain, window: int | None, **kw):
-    """A lockstep run (separate processes, 2 s of the default scenario: 4,000 steps) whose
+    """A lockstep run (separate processes, 1 s of the default scenario: 2,000 steps) whose
     collector is SIGSTOPped once sim time runs; ``window``: the plant's collector_window_steps
     (None: what dualarm-run sets). With the window the pause lasts 3 s; without it, until the
     plant has published its last step, so that the collector has more to take than the data
@@ -365,7 +370,7 @@ def _paused_collector_run(tmp_path, ros_domain, window: int | None, **kw):
 
         threading.Thread(target=pause, daemon=True).start()
 
-    ov = node_overrides("paper", "pd", 2.0)
+    ov = node_overrides("paper", "pd", PAUSED_RUN_T_END)
     if window is not None:
         ov.setdefault("plant", {})["collector_window_steps"] = window
     res = run_ros_graph(
@@ -395,7 +400,7 @@ def test_a_collector_that_falls_behind_holds_the_plant_and_nothing_is_lost(
     from dualarm_engine.timeseries import read_csv
 
     res = _paused_collector_run(tmp_path, ros_domain, None)
-    ref = read_csv(_inprocess_csv_path(tmp_path, "pd", "2.0"))
+    ref = read_csv(_inprocess_csv_path(tmp_path, "pd", repr(PAUSED_RUN_T_END)))
     assert all(np.array_equal(res.series[c], ref[c], equal_nan=True) for c in ref)
     assert res.info["ros"]["lockstep_held_for_collector"] >= 1, res.info["ros"]
 
@@ -412,7 +417,7 @@ def test_without_the_window_a_collector_that_falls_behind_loses_messages_and_say
     with pytest.raises(GraphError, match="never completed: missing|no progress for"):
         _paused_collector_run(tmp_path, ros_domain, 0, stall_timeout_s=8.0)
     log = (tmp_path / "run" / "logs" / "pd" / "plant.log").read_text(errors="replace")
-    assert "run complete: 4000 steps" in log  # all of them published while the collector slept
+    assert "run complete: 2000 steps" in log  # all of them published while the collector slept
 
 
 @pytest.mark.ros
