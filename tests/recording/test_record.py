@@ -433,18 +433,19 @@ def test_sigint_mid_stream_keeps_everything_received(tmp_path, ros_env, procs):
 @pytest.mark.ros
 def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path, ros_env, procs):
     """A recorder stalled (SIGSTOP) while a stream runs misses what the writers' short queues
-    (depth
-    50) cannot hold for it. The bag says so: per reliable topic, recorded + lost = sent exactly,
-    and
-    the steps absent from the bag are as many as it reports lost."""
+    (depth 50) and its own socket cannot hold for it. The bag says so: per reliable topic,
+    recorded + lost = sent exactly, and the steps absent from the bag are as many as it reports
+    lost. The stall lasts 2 s: with 1 s, one run lost a single message (and one lost none),
+    where this test wants more than 100; what held the rest for the stalled recorder (its socket,
+    the writer) was not measured."""
     from dualarm_recording.bag import bag_lost
 
     bag = tmp_path / "bag"
     rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1")
     pub = start_publisher(procs, ros_env, "--steps", "3000", "--rate", "1000", "--depth", "50")
     _wait_metadata_count(bag, 500)
-    os.kill(rec.pid, signal.SIGSTOP)  # 1 s of a 1 kHz stream against 50-deep queues
-    time.sleep(1.0)
+    os.kill(rec.pid, signal.SIGSTOP)  # 2 s of a 1 kHz stream against 50-deep queues
+    time.sleep(2.0)
     os.kill(rec.pid, signal.SIGCONT)
     sent = wait_sent(pub)
     assert pub.wait(20) == 0
