@@ -349,7 +349,12 @@ def test_round_trip_sim_time(tmp_path, ros_env, procs):
     rec = start_recorder(procs, ros_env, bag, "--ros-args", "-p", "use_sim_time:=true")
     pub = start_publisher(procs, ros_env, "--steps", str(steps), "--rate", "500")
     sent = wait_sent(pub)
-    assert pub.wait(20) == 0
+    deadline = time.monotonic() + 30.0
+    events = "/plant/events"
+    while _metadata_topic_counts(bag).get(events, 0) < sent[events]:
+        assert time.monotonic() < deadline, (_metadata_topic_counts(bag), sent)
+        time.sleep(0.05)
+    assert stop(pub) == 0
     assert stop(rec) == 0
 
     assert sorted(p.name for p in bag.iterdir()) == ["bag.mcap", "metadata.yaml"]
@@ -437,18 +442,29 @@ def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path,
     recorded + lost = sent exactly, and the steps absent from the bag are as many as it reports
     lost. The stall lasts 2 s: with 1 s, one run lost a single message (and one lost none),
     where this test wants more than 100; what held the rest for the stalled recorder (its socket,
-    the writer) was not measured."""
+    the writer) was not measured. The publisher stays after its stream (``--hang``) until the
+    recorder has every event, which its writer still holds and reliable repair brings: a
+    publisher that ended 0.5 s or 1.5 s after the stall took 27 of 30 (36 of 40) events with it,
+    unrecorded, and the bag's lost count had none of them."""
     from dualarm_recording.bag import bag_lost
 
     bag = tmp_path / "bag"
     rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1")
-    pub = start_publisher(procs, ros_env, "--steps", "3000", "--rate", "1000", "--depth", "50")
+    steps_sent = 3000
+    pub = start_publisher(
+        procs, ros_env, "--steps", str(steps_sent), "--rate", "1000", "--depth", "50", "--hang"
+    )
     _wait_metadata_count(bag, 500)
     os.kill(rec.pid, signal.SIGSTOP)  # 2 s of a 1 kHz stream against 50-deep queues
     time.sleep(2.0)
     os.kill(rec.pid, signal.SIGCONT)
     sent = wait_sent(pub)
-    assert pub.wait(20) == 0
+    deadline = time.monotonic() + 30.0
+    events = "/plant/events"
+    while _metadata_topic_counts(bag).get(events, 0) < sent[events]:
+        assert time.monotonic() < deadline, (_metadata_topic_counts(bag), sent)
+        time.sleep(0.05)
+    assert stop(pub) == 0
     assert stop(rec) == 0
     out = rec.stdout.read()
     lost = bag_lost(bag)
@@ -468,7 +484,7 @@ def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path,
         for _t, m in read_any(bag)["/joint_states"]
     ]
     assert steps == sorted(set(steps))  # never reordered or repeated
-    assert 3000 - len(steps) == lost["/joint_states"]
+    assert steps_sent - len(steps) == lost["/joint_states"]
 
 
 @pytest.mark.ros
