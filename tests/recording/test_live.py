@@ -27,6 +27,7 @@ import pytest
 
 from dualarm_msgs_util import names
 from dualarm_msgs_util.param_files import default_param_files
+from dualarm_msgs_util.conversions import ns_of
 from dualarm_recording.bag import graph_topics
 from dualarm_recording.live import (
     DISPLAY_RATE_HZ,
@@ -335,8 +336,15 @@ def test_a_watched_composed_run_with_the_manager_equals_the_inprocess_engine(tmp
         for _t, data in client.received(cmd):
             v = np.asarray(client.decoder(cmd)(data).data)
             assert np.any(np.all(u == v, axis=1)), v
-    # the second client's tip wrenches come from the subscription made again after the leave
-    assert min(t for t, _ in clients.second.received(tip)) > clients.left_at_ns
+    # the second client's tip wrenches come from the subscription made again after the leave:
+    # each newer than the last the first client got. (By stamp: the log time is the last /clock
+    # received, so on a loaded machine the first wrench after the leave still had the leave's.)
+    dec = clients.first.decoder(tip)
+
+    def stamps(client):
+        return [ns_of(dec(data).header.stamp) for _t, data in client.received(tip)]
+
+    assert min(stamps(clients.second)) > max(stamps(clients.first))
 
 
 def _layout_paths(node) -> list[str]:
