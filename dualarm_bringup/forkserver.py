@@ -185,7 +185,6 @@ class _Server:
             return
         if pid == 0:
             _child(req, self.out.fileno(), self.pipe_fds)
-        own = req.get("stdout_fd")
         if own is not None:  # the child's now: EOF reaches the orchestrator when it ends
             os.close(own)
             self.pipe_fds.remove(own)

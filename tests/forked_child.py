@@ -11,13 +11,15 @@ import sys
 import time
 from pathlib import Path
 
+from dualarm_msgs_util.lifeline import PARENT_ENV
+
 
 def main() -> int:
     group = Path("/proc/self/autogroup")
     doc = {
         "argv": sys.argv,
         "probe": os.environ.get("FORKED_PROBE"),
-        "parent_env": os.environ.get("DUALARM_PARENT_PID"),
+        "parent_env": os.environ.get(PARENT_ENV),
         "pid": os.getpid(),
         "ppid": os.getppid(),
         "sid": os.getsid(0),

@@ -326,6 +326,16 @@ def _wait_metadata_count(bag: Path, at_least: int, timeout: float = 20.0) -> int
     )
 
 
+def _wait_events_recorded(bag: Path, sent: dict, timeout: float = 30.0) -> None:
+    """Poll metadata.yaml until the bag holds every /plant/events message the publisher sent
+    (``sent``: its counts), which reliable repair may bring after the stream ended."""
+    deadline = time.monotonic() + timeout
+    events = "/plant/events"
+    while _metadata_topic_counts(bag).get(events, 0) < sent[events]:
+        assert time.monotonic() < deadline, (_metadata_topic_counts(bag), sent)
+        time.sleep(0.05)
+
+
 def _metadata_topic_counts(bag: Path) -> dict:
     import yaml
 
@@ -349,11 +359,7 @@ def test_round_trip_sim_time(tmp_path, ros_env, procs):
     rec = start_recorder(procs, ros_env, bag, "--ros-args", "-p", "use_sim_time:=true")
     pub = start_publisher(procs, ros_env, "--steps", str(steps), "--rate", "500")
     sent = wait_sent(pub)
-    deadline = time.monotonic() + 30.0
-    events = "/plant/events"
-    while _metadata_topic_counts(bag).get(events, 0) < sent[events]:
-        assert time.monotonic() < deadline, (_metadata_topic_counts(bag), sent)
-        time.sleep(0.05)
+    _wait_events_recorded(bag, sent)
     assert stop(pub) == 0
     assert stop(rec) == 0
 
@@ -459,11 +465,7 @@ def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path,
     time.sleep(2.0)
     os.kill(rec.pid, signal.SIGCONT)
     sent = wait_sent(pub)
-    deadline = time.monotonic() + 30.0
-    events = "/plant/events"
-    while _metadata_topic_counts(bag).get(events, 0) < sent[events]:
-        assert time.monotonic() < deadline, (_metadata_topic_counts(bag), sent)
-        time.sleep(0.05)
+    _wait_events_recorded(bag, sent)
     assert stop(pub) == 0
     assert stop(rec) == 0
     out = rec.stdout.read()
