@@ -44,9 +44,7 @@ LIVE_NODE = "live_view"
 #: Fewest children a launch forks (forkserver.py); below, each is its own interpreter. The
 #: server's own start (about 1.5 CPU-s) pays for itself over a graph's seven nodes, not over a
 #: composed process: a 10-step composed run alone took 1.8-2.1 CPU-s forked against 1.6 exec'd,
-#: with the recorder 2.4-2.6 against 2.6-2.9. (With both forked, one suite run had two composed
-#: recorded runs fail: a recorder that never matched in 60 s and a bag short of 85 messages a
-#: topic. The cause is not established; with the composed process exec'd, neither was seen.)
+#: with the recorder 2.4-2.6 against 2.6-2.9.
 MIN_FORKED = 3
 #: Children that watch the graph and are stopped after it (the recorder takes the tail).
 OBSERVERS = (RECORDER_NODE, LIVE_NODE)

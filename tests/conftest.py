@@ -326,6 +326,9 @@ WALLCLOCK_TESTS = {
     # the recorder keeps up with a lockstep graph (> 90 % of the tip wrenches in the bag, the
     # rest reported lost): at nice 19 beside the wall-clock tests it lost 21 %
     "test_composed_mujoco_run_equals_the_inprocess_engine_and_records_the_tip_wrenches",
+    # the same for the closed chain (the bag complete): at nice 19 its recorder lost 85, and in
+    # another run 678, of each controller's 2300 commands, the composed process exec'd or forked
+    "test_composed_run_equals_the_inprocess_engine",
     # test_faults: how soon a graph stops, and a collector SIGSTOPped while the plant runs
     "test_sigkill_of_dualarm_run_ends_the_whole_graph_and_the_bag_stays_readable",
     "test_two_ctrl_c_shorten_the_stop_and_still_stop_everything_recorder_included",
