@@ -268,6 +268,9 @@ class Probe:
         self.proc.stdin.flush()
 
     def _expect_op(self, op: str, timeout: float) -> dict:
+        from patience import patient
+
+        timeout = patient(timeout)
         try:
             ev = self.events.get(timeout=timeout)
         except queue.Empty:
@@ -280,7 +283,11 @@ class Probe:
         return ev
 
     def wait_matched(self, pubs=None, subs=None, timeout: float = 20.0) -> None:
-        """Until every given publisher/subscription has the given number of matched peers."""
+        """Until every given publisher/subscription has the given number of matched peers
+        (``timeout`` in s, stretched by tests/patience.py)."""
+        from patience import patient
+
+        timeout = patient(timeout)
         self._send({"op": "wait", "pubs": pubs or {}, "subs": subs or {}, "timeout": timeout})
         ev = self.events.get(timeout=timeout + 10.0)
         assert ev["op"] == "ready", f"probe: endpoints not matched: {ev}"
@@ -294,8 +301,11 @@ class Probe:
             return [m for t, m in self.received if t == topic and (where is None or where(m))]
 
     def wait_for(self, topic: str, n: int = 1, where=None, timeout: float = 20.0) -> list[dict]:
-        """The messages on ``topic`` (satisfying ``where``) once at least ``n`` have come."""
-        deadline = time.monotonic() + timeout
+        """The messages on ``topic`` (satisfying ``where``) once at least ``n`` have come
+        (``timeout`` in s, stretched by tests/patience.py)."""
+        from patience import patient
+
+        deadline = time.monotonic() + patient(timeout)
         with self._cond:
             while True:
                 got = [m for t, m in self.received if t == topic and (where is None or where(m))]

@@ -9,6 +9,11 @@
   the wall-clock stream leaves: the kernel's scheduler gives a nice-0 process about 68 times the
   share of a nice-19 one, so the wall-clock tests see an almost idle machine.
 
+A test of the lockstep stream waits 3 times as long for an event (a graph's endpoints matched, a
+first progress line) before it calls it missing (tests/patience.py): at nice 19 on a busy machine
+its graphs may be starved for minutes. The last lines name each stream's failed tests again, since
+a CI page may show only the end of a long log.
+
 The two pytest sessions never share a DDS domain: each holds a lock file per domain id it uses
 (tests/conftest.py). Their output is interleaved line by line, each line tagged with its stream;
 the summary at the end gives each stream's exit code and wall time. The exit code is the first
@@ -34,14 +39,24 @@ import time
 
 from dualarm_msgs_util.lifeline import set_pdeathsig
 
-#: The two sessions: (tag, niceness, marker expression, uses the xdist workers, verbosity). The
-#: wall-clock stream prints a line per test (its tests take seconds each), the other a dot.
+#: The environment variable with a session's factor on its tests' event waits (tests/patience.py).
+PATIENCE_ENV = "DUALARM_TEST_PATIENCE"
+
+#: The two sessions: (tag, niceness, marker expression, uses the xdist workers, verbosity,
+#: patience). The wall-clock stream prints a line per test (its tests take seconds each), the
+#: other a dot. The nice-19 stream waits 3 times as long for an event before it calls it missing:
+#: it may get little CPU for minutes.
 STREAMS = (
-    ("lockstep ", 19, "not wallclock and not serial", True, "-q"),
-    ("wallclock", 0, "wallclock or serial", False, "-v"),
+    ("lockstep ", 19, "not wallclock and not serial", True, "-q", 3),
+    ("wallclock", 0, "wallclock or serial", False, "-v", 1),
 )
 
 _lock = threading.Lock()
+
+#: The lines of pytest's short summary that name a test that did not pass, per stream: printed
+#: again at the very end, so that the last lines of a long log (all a CI page may show) say which.
+_PROBLEM = ("FAILED ", "ERROR ")
+_problems: dict[str, list[str]] = {}
 
 
 def _relay(tag: str, pipe) -> None:
@@ -49,10 +64,12 @@ def _relay(tag: str, pipe) -> None:
         with _lock:
             sys.stdout.write(f"{tag} | {line}")
             sys.stdout.flush()
+            if line.startswith(_PROBLEM):
+                _problems.setdefault(tag, []).append(line.rstrip("\n")[:400])
     pipe.close()
 
 
-def _start(tag, nice, marks, xdist, verbosity, jobs: int, extra: list[str]):
+def _start(tag, nice, marks, xdist, verbosity, patience, jobs: int, extra: list[str]):
     cmd = [sys.executable, "-m", "pytest", verbosity, "-m", marks, *extra]
     if xdist:  # worksteal: a worker that runs dry takes tests queued for the other
         cmd[3:3] = ["-n", str(jobs), "--dist", "worksteal"]
@@ -62,7 +79,7 @@ def _start(tag, nice, marks, xdist, verbosity, jobs: int, extra: list[str]):
         if nice:
             os.nice(nice)
 
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", **{PATIENCE_ENV: str(patience)})
     p = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
@@ -111,6 +128,8 @@ def main(argv=None) -> int:
             ended.setdefault(tag, (p.returncode, time.monotonic() - t0))
     for tag, (code, took) in ended.items():
         print(f"suite: {tag.strip()} stream exit {code} after {took:.0f} s", flush=True)
+        for line in _problems.get(tag, []):
+            print(f"suite: {tag.strip()}: {line}", flush=True)
     print(f"suite: {time.monotonic() - t0:.0f} s in all", flush=True)
     codes = [ended[tag][0] for tag, *_ in STREAMS]
     return next((c for c in codes if c != 0), 0)

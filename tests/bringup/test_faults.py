@@ -35,6 +35,7 @@ from dualarm_bringup.preflight import DOMAIN_MAX, fastdds_ports, probe_domain
 from dualarm_bringup.supervisor import keep_niceness
 
 from conftest import stop_process
+from patience import patient
 
 BIN = Path(sys.executable).parent
 TESTS = Path(__file__).resolve().parents[1]
@@ -263,7 +264,7 @@ def test_sigkill_of_dualarm_run_ends_the_whole_graph_and_the_bag_stays_readable(
     tmp_path, ros_env, ros_domain, procs
 ):
     run = Run(procs, ros_env, *cli(ros_domain, tmp_path / "run", "--controller", "pd"))
-    assert run.progressed.wait(60.0), "".join(run.err)[-2000:]
+    assert run.progressed.wait(patient(60.0)), "".join(run.err)[-2000:]
     seen = graph_processes(ros_domain)
     assert len(seen) >= 9, seen  # dualarm-run, the collector, seven nodes, the recorder
     os.kill(run.p.pid, signal.SIGKILL)
@@ -283,7 +284,7 @@ def test_two_ctrl_c_shorten_the_stop_and_still_stop_everything_recorder_included
     tmp_path, ros_env, ros_domain, procs
 ):
     run = Run(procs, ros_env, *cli(ros_domain, tmp_path / "run", "--controller", "pd"))
-    assert run.progressed.wait(60.0), "".join(run.err)[-2000:]
+    assert run.progressed.wait(patient(60.0)), "".join(run.err)[-2000:]
     t0 = time.monotonic()
     os.kill(run.p.pid, signal.SIGINT)
     time.sleep(0.3)
@@ -434,7 +435,7 @@ def test_a_second_run_on_a_busy_domain_is_refused_and_the_first_stays_bit_identi
         ros_env,
         *cli(ros_domain, tmp_path / "a", "--controller", "pi_pd", "--t-end", "1.0", "--no-record"),
     )
-    assert a.progressed.wait(60.0), "".join(a.err)[-2000:]
+    assert a.progressed.wait(patient(60.0)), "".join(a.err)[-2000:]
     b = Run(
         procs,
         ros_env,
@@ -507,7 +508,7 @@ def test_a_running_graph_that_meets_another_graphs_node_fails_naming_it(
         # is up (1-3 s); the guards end the run at once, so the horizon costs nothing
         *cli(ros_domain, tmp_path / "a", "--controller", "pd", "--t-end", "8.0", "--no-record"),
     )
-    assert a.progressed.wait(60.0), "".join(a.err)[-2000:]
+    assert a.progressed.wait(patient(60.0)), "".join(a.err)[-2000:]
     other = _foreign_trajectory(procs, ros_env)
     code, err = a.wait(120)
     stop_process(other)
@@ -561,7 +562,7 @@ def _garbage(tmp_path, ros_env, ros_domain, procs, mode: str, composed: bool = F
     if composed:
         extra.append("--composed")
     run = Run(procs, ros_env, *cli(ros_domain, tmp_path / "run", *extra))
-    assert run.progressed.wait(60.0), "".join(run.err)[-2000:]
+    assert run.progressed.wait(patient(60.0)), "".join(run.err)[-2000:]
     bad = subprocess.Popen(
         [sys.executable, str(INTRUDER), mode, "--t-end", "8.0", "--count", "200"],
         env=ros_env,
