@@ -509,6 +509,14 @@ def test_stamp_relay_drives_the_unchanged_controllers_from_wall_clock_stamps(
                 str(out),
                 "--wait-subscribers",
                 "1",
+                # A lost k = 0 is never answered (seen in about one try in four beside the
+                # lockstep stream's graphs: "no command for step 0", the relay ready on its
+                # writer-side match of the five subscribers, one state forwarded), and the
+                # stand-in never resends a wall-stamped state, so that try fails; its rerun
+                # (conftest) starts afresh. 5 s, not the default 20 s, for an answer that takes
+                # milliseconds: a failed try costs 11 s, not 26 s.
+                "--step-timeout-s",
+                "5",
                 "--wall-stamps",
                 "--state-topic",
                 HARDWARE_JOINT_STATES_TOPIC,
