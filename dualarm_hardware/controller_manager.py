@@ -102,7 +102,7 @@ CONTROLLER_MANAGER_SCHEMA = (
         "max_rejected_states",
         "int",
         10,
-        "rejected robot states in a row (malformed, non-finite, stamp not newer) after which the "
+        "rejected robot states in a row (malformed, non-finite, stamp older) after which the "
         "manager sends the safe command and stops commanding",
         min=1,
     ),
@@ -430,6 +430,12 @@ class ControllerManager:
         else:
             r = self.relay.relay_values(in_stamp_ns, names, position, velocity, effort)
             if isinstance(r, Dropped):
+                if r.reason == "repeat":  # as a grid state seen again: the cached answer
+                    s.rejected_in_a_row = 0
+                    s.repeats += 1
+                    if self.last is None:  # not answered yet: the answer is still to come
+                        return r
+                    return self.last if self.last.repeat else _as_repeat(self.last)
                 if r.reason == "after_end":
                     s.after_end += 1
                     return r

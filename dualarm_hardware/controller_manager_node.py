@@ -481,7 +481,7 @@ class ControllerManagerNode(LifecycleNode):
             else:
                 r = mgr.accept(ns, names, pos, vel, eff)
             if isinstance(r, Dropped):
-                if r.reason not in ("after_end", "stale"):
+                if r.reason not in ("after_end", "stale", "repeat"):
                     self._log_reject(r)
                 continue
             if newest is not None:
@@ -495,6 +495,9 @@ class ControllerManagerNode(LifecycleNode):
                 )
             return
         cmd = newest if isinstance(newest, Command) else mgr.answer(newest)
+        # A repeat goes out again on the grid (stamped commands: a second copy is a duplicate),
+        # never to the robot's effort controller, whose vectors carry no stamp: there a second
+        # copy could be taken as the next step's.
         if not cmd.repeat or mgr.grid:
             self.write(cmd)
         dt_update = time.perf_counter() - t0

@@ -20,8 +20,15 @@ such state into the state our graph expects:
 * **rejected** (counted by reason, never forwarded, k does not advance): ``names`` (one of our
   joints missing), ``length`` (``position``/``velocity`` not one value per name, or an ``effort``
   that is neither empty nor one value per name), ``non_finite`` (NaN/inf in a used value of one of
-  our joints; other joints are not looked at; ``effort`` may be empty), ``stamp`` (not newer than
+  our joints; other joints are not looked at; ``effort`` may be empty), ``stamp`` (older than
   the last accepted state).
+* **repeat**: a state stamped exactly like the last accepted one is that state again (a lockstep
+  robot resends it when its command does not come, as the simulated plant does: DDS may lose the
+  first sample to a reader whose side of the match lags). It is ``Dropped("repeat")``, counted
+  as ``repeats``, not as a rejection, and k does not advance. The relay node publishes its last
+  state again (the controllers answer a state seen again from their cache, the effort bridge
+  drops a second answer as stale, so nothing is stepped or sent twice); the controller manager
+  counts it and neither steps nor writes again.
 * **end**: with ``stop_at_t_end`` (default) nothing is forwarded after k = N = round(t_end / dt)
   -- the trajectory ends there and the trajectory node refuses later stamps anyway; such states
   are counted as ``after_end``, not as rejections.
@@ -162,7 +169,8 @@ class RelayedState:
 
 @dataclass(frozen=True)
 class Dropped:
-    """A state not forwarded: ``reason`` one of :data:`REJECT_REASONS` or ``after_end``."""
+    """A state not forwarded: ``reason`` one of :data:`REJECT_REASONS`, ``after_end`` or
+    ``repeat`` (the last accepted state again)."""
 
     reason: str
     detail: str
@@ -177,6 +185,7 @@ class RelayStats:
     accepted: int = 0
     rejected: Counter = field(default_factory=Counter)
     after_end: int = 0
+    repeats: int = 0  # the last accepted state again (same stamp)
     periods: int = 0  # number of measured periods (accepted - 1)
     period_mean_s: float = math.nan
     period_m2: float = 0.0  # Welford sum of squared deviations
@@ -233,6 +242,7 @@ class RelayStats:
             "rejected": dict(self.rejected),
             "rejected_total": int(sum(self.rejected.values())),
             "after_end": self.after_end,
+            "repeats": self.repeats,
             "dt_s": self.dt_s,
             "period_tolerance_s": self.tolerance_s,
             "periods": self.periods,
@@ -368,10 +378,13 @@ class StampRelay:
             return self._reject(picked.reason, picked.detail)
         out = picked
         in_stamp_ns = int(in_stamp_ns)
-        if self._last_in is not None and in_stamp_ns <= self._last_in:
+        if in_stamp_ns == self._last_in:
+            self.stats.repeats += 1
+            return Dropped("repeat", f"stamp {in_stamp_ns} ns: step {self._next_k - 1} again")
+        if self._last_in is not None and in_stamp_ns < self._last_in:
             return self._reject(
                 "stamp",
-                f"stamp {in_stamp_ns} ns is not newer than the last accepted {self._last_in} ns",
+                f"stamp {in_stamp_ns} ns is older than the last accepted {self._last_in} ns",
             )
         if self.done:
             self.stats.after_end += 1

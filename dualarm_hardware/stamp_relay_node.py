@@ -88,6 +88,7 @@ class StampRelayNode(GraphNode):
         self.published = 0
         self._final_sent = False
         self._writer = JointStateCodec(JOINT_NAMES)
+        self._last_out: bytes | None = None  # published again for a repeated state
         # latest: states that queued up while the process was busy all count as steps (k follows
         # the
         # robot's updates), but only the newest is forwarded; the others are counted
@@ -172,6 +173,10 @@ class StampRelayNode(GraphNode):
                 continue
             r = self.relay.relay(ns, names, pos, vel, eff)
             if isinstance(r, Dropped):
+                if r.reason == "repeat":  # the robot resent its last state: so do we
+                    if newest is None and self._last_out is not None:
+                        self.state_pub.publish(self._last_out)
+                    continue
                 if r.reason != "after_end":
                     self.reject(HARDWARE_JOINT_STATES_TOPIC, MessageError(r.reason, r.detail))
                 continue
@@ -185,11 +190,10 @@ class StampRelayNode(GraphNode):
         r = newest
         if r.k % self.clock_every == 0 or self.relay.done:
             self.clock_pub.publish(clock_msg(r.stamp_ns))
-        self.state_pub.publish(
-            self._writer.encode(
-                r.stamp_ns, r.position, r.velocity, r.effort if r.effort.size else None
-            )
+        self._last_out = self._writer.encode(
+            r.stamp_ns, r.position, r.velocity, r.effort if r.effort.size else None
         )
+        self.state_pub.publish(self._last_out)
         self.published += 1
         self._win[0] += 1
         if self.relay.done and not self._final_sent:

@@ -17,12 +17,13 @@ as JSON: t (N+1,), q, dq (N+1, 4) and u (N, 4), the torque applied over [t_k, t_
 stamps it sent (ns).
 
 ``--wall-stamps`` makes it a *real* robot's broadcaster instead of a simulated one: each state is
-stamped with the wall clock (``time.time_ns()``, about 1.7e9 s, plus ``--stamp-offset-s``), no
-``/clock`` is published, and a state is never resent (a broadcaster never repeats a sample; with a
-fresh stamp a repeat would be a new state to the stamp relay). ``--state-topic`` moves the state
-(``/hardware/joint_states`` for the relay), ``--robot-names`` lists the joints as a broadcaster
-with
-its own order and an extra joint might (reversed, ``gripper_joint`` in the middle, its values NaN).
+stamped with the wall clock (``time.time_ns()``, about 1.7e9 s, plus ``--stamp-offset-s``) and no
+``/clock`` is published. A resent state keeps its stamp, so the stamp relay forwards it as the
+same step again (DDS may lose the first sample to a reader whose side of the match lags: seen as
+"no command for step 0" in about one run in four beside other graphs). ``--state-topic`` moves
+the state (``/hardware/joint_states`` for the relay), ``--robot-names`` lists the joints as a
+broadcaster with its own order and an extra joint might (reversed, ``gripper_joint`` in the
+middle, its values NaN).
 
     python dualarm_hardware/stand_in_robot.py --params-file F ... --t-end 0.5 --out result.json
     python dualarm_hardware/stand_in_robot.py ... --wall-stamps --state-topic
@@ -61,7 +62,7 @@ class StandInRobot(RobotProcess):
         ap.add_argument(
             "--wall-stamps",
             action="store_true",
-            help="stamp states with the wall clock (+ --stamp-offset-s), no /clock, no resends",
+            help="stamp states with the wall clock (+ --stamp-offset-s), no /clock",
         )
         ap.add_argument(
             "--stamp-offset-s", type=float, default=0.0, help="added to wall-clock stamps (s)"
@@ -111,7 +112,7 @@ class StandInRobot(RobotProcess):
         if args.robot_names:  # reversed, with a joint of the robot's own in the middle
             self.use_robot_names()
         self.offset_ns = int(round(args.stamp_offset_s * 1e9))
-        self.resend_s = math.inf if args.wall_stamps else args.resend_s
+        self.resend_s = args.resend_s
         self.inbox: list[np.ndarray] = []
         self.subscribe_commands(self.inbox.append)
 

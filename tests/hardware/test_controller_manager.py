@@ -109,16 +109,21 @@ def test_the_vector_follows_command_joints_and_the_reference_is_the_trajectory_c
     assert [t[3] for t in cmd.terms] == list(qr)
 
 
-def test_a_grid_state_seen_again_is_answered_again_without_stepping_the_controllers():
-    mgr = _manager(state_stamps="grid")
+@pytest.mark.parametrize("stamps, ns0", [("grid", 0), ("robot", 1_700_000_000_000_000_000)])
+def test_a_state_seen_again_is_answered_again_without_stepping_the_controllers(stamps, ns0):
+    """The same stamp twice, on the grid or from a robot's clock (the stamp relay's ``repeat``):
+    the cached answer, no second step; the next stamp is the next step."""
+    mgr = _manager(state_stamps=stamps)
     q = np.full(4, 0.1)
-    a = mgr.update(stamp_ns(0, mgr.dt), JOINT_NAMES, q, q)
+    a = mgr.update(ns0, JOINT_NAMES, q, q)
     u_pi = [c.u_pi for c in mgr.controllers]
-    b = mgr.update(stamp_ns(0, mgr.dt), JOINT_NAMES, q, q)
-    assert b.repeat and b.data == a.data
+    b = mgr.update(ns0, JOINT_NAMES, q, q)
+    assert b.repeat and b.data == a.data and b.k == a.k == 0
     assert [c.samples for c in mgr.controllers] == [1] * 4
     assert [c.u_pi for c in mgr.controllers] == u_pi
-    assert mgr.stats.repeats == 1
+    assert mgr.stats.repeats == 1 and mgr.stats.rejected == {}
+    c = mgr.update(ns0 + 1_000_000, JOINT_NAMES, q, q)
+    assert not c.repeat and c.k == 1 and [x.samples for x in mgr.controllers] == [2] * 4
 
 
 @pytest.mark.parametrize(

@@ -488,9 +488,10 @@ def test_stamp_relay_drives_the_unchanged_controllers_from_wall_clock_stamps(
                 [str(BIN / "fuzzy_controller_node")] + graph + ["-r", f"__node:={j}_controller"],
             )
         start("trajectory_node", [str(BIN / "trajectory_node")] + graph)
-        # The stand-in waits for each command vector and never resends a wall-stamped state, so the
-        # bridge must not give up on a stamp whose first commands are slow (the controllers' first
-        # publish waits for its subscribers to match); the timeout policy is tested elsewhere.
+        # The stand-in waits for each command vector (resending its state, same stamp, until one
+        # comes), so the bridge must not give up on a stamp whose first commands are slow (the
+        # controllers' first publish waits for its subscribers to match); the timeout policy is
+        # tested elsewhere.
         start(
             "effort_bridge_node",
             [str(BIN / "effort_bridge_node")] + graph + ["-p", "command_timeout_s:=5.0"],
@@ -509,14 +510,6 @@ def test_stamp_relay_drives_the_unchanged_controllers_from_wall_clock_stamps(
                 str(out),
                 "--wait-subscribers",
                 "1",
-                # A lost k = 0 is never answered (seen in about one try in four beside the
-                # lockstep stream's graphs: "no command for step 0", the relay ready on its
-                # writer-side match of the five subscribers, one state forwarded), and the
-                # stand-in never resends a wall-stamped state, so that try fails; its rerun
-                # (conftest) starts afresh. 5 s, not the default 20 s, for an answer that takes
-                # milliseconds: a failed try costs 11 s, not 26 s.
-                "--step-timeout-s",
-                "5",
                 "--wall-stamps",
                 "--state-topic",
                 HARDWARE_JOINT_STATES_TOPIC,
@@ -577,6 +570,9 @@ def test_stamp_relay_drives_the_unchanged_controllers_from_wall_clock_stamps(
         and final["done"]
     )
     assert final["rejected_total"] == 0 and final["rejected"] == {} and final["after_end"] == 0
+    # a state the stand-in resent (its command had not come in --resend-s) kept its stamp: the
+    # relay forwarded it as the same step again, never as a new one
+    assert final["repeats"] == len(hwrun["resends"])
     assert final["waiting"] == 0 and final["first_in_stamp_ns"] == int(stamps[0])
     assert final["last_in_stamp_ns"] == int(stamps[-1]) and final["periods"] == n
     assert final["period_mean_s"] == pytest.approx(periods.mean(), rel=1e-9)

@@ -8,6 +8,7 @@ parameters. The relay as a process in the hardware graph: tests/hardware/test_ha
 from __future__ import annotations
 
 import math
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -120,19 +121,20 @@ def test_rejections_are_counted_by_reason_and_do_not_advance_k():
         (ours(r, T0 + 1 * MS, q=np.array([0.1, math.nan, 0.3, 0.4])), "non_finite"),
         (ours(r, T0 + 1 * MS, dq=np.array([0.0, 0.0, math.inf, 0.0])), "non_finite"),
         (ours(r, T0 + 1 * MS, u=np.array([0.0, 0.0, 0.0, -math.inf])), "non_finite"),
-        (ours(r, T0), "stamp"),  # same stamp again
         (ours(r, T0 - 1), "stamp"),  # older
+        (ours(r, T0), "repeat"),  # the same stamp again: step 0 again, not a rejection
     ]
     for res, reason in bad:
         assert isinstance(res, Dropped) and res.reason == reason, (res, reason)
-    assert dict(r.stats.rejected) == {"names": 1, "length": 2, "non_finite": 3, "stamp": 2}
+    assert dict(r.stats.rejected) == {"names": 1, "length": 2, "non_finite": 3, "stamp": 1}
+    assert r.stats.repeats == 1 and r.stats.as_dict()["repeats"] == 1
     assert r.stats.accepted == 1 and r.next_k == 1 and r.stats.periods == 0
     s = ours(r, T0 + 2 * MS)
     assert s.k == 1 and s.stamp_ns == MS
     # the gap left by the rejected states shows in the period statistics
     assert r.stats.periods == 1 and r.stats.period_mean_s == pytest.approx(0.002)
     assert r.stats.periods_outside_tolerance == 1
-    assert r.stats.as_dict()["rejected_total"] == 8
+    assert r.stats.as_dict()["rejected_total"] == 7
 
 
 def test_period_statistics_mean_jitter_extremes_outside_tolerance_and_drift():
@@ -235,3 +237,55 @@ def test_relay_process_refuses_bad_joints_and_sim_time(tmp_path, ros_env):
     )
     assert r.returncode == 2, r.stderr
     assert "stamp_relay: error:" in r.stderr and "use_sim_time" in r.stderr
+
+
+def test_relay_process_publishes_a_repeated_state_again_as_the_same_step(ros_env, procs):
+    """A robot state sent again with its stamp (a lockstep robot's resend) goes out again as
+    k = 0, the next stamp as k = 1; the relay counts two states forwarded, not three."""
+    from dualarm_msgs_util.names import HARDWARE_JOINT_STATES_TOPIC, JOINT_STATES_TOPIC
+    from dualarm_msgs_util.param_files import default_param_files
+    from layout import ROOT
+    from ros_probe import Probe, joint_state
+
+    js = "sensor_msgs/msg/JointState"
+    files = [str(p) for p in default_param_files("paper_1khz")] + [
+        str(ROOT / "params/hardware.yaml")
+    ]
+    probe = Probe(
+        procs, ros_env, subs=[(JOINT_STATES_TOPIC, js)], pubs=[(HARDWARE_JOINT_STATES_TOPIC, js)]
+    )
+    relay = subprocess.Popen(
+        [str(BIN / "stamp_relay_node"), "--ros-args"]
+        + [a for f in files for a in ("--params-file", f)]
+        + ["-p", "min_subscribers:=1"],
+        env=ros_env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    procs.append(relay)
+    probe.wait_matched(pubs={HARDWARE_JOINT_STATES_TOPIC: 1}, subs={JOINT_STATES_TOPIC: 1})
+    q = [0.1, 0.2, 0.3, 0.4]
+    k0 = 1_700_000_000_000  # steps of 1 ms: about 1.7e9 s, a robot's wall clock
+    # Until the relay sees its subscriber matched, it drops states (its `waiting`): send the first
+    # one until k = 0 is out. Each send after the first accepted one is already a repeat.
+    for _ in range(50):
+        probe.publish(HARDWARE_JOINT_STATES_TOPIC, joint_state(k0, JOINT_NAMES, q, q))
+        try:
+            n0 = len(probe.wait_for(JOINT_STATES_TOPIC, 1, timeout=0.2))
+            break
+        except AssertionError:
+            continue
+    else:
+        raise AssertionError("the relay never forwarded k = 0")
+    probe.publish(HARDWARE_JOINT_STATES_TOPIC, joint_state(k0, JOINT_NAMES, q, q))
+    probe.publish(HARDWARE_JOINT_STATES_TOPIC, joint_state(k0 + 1, JOINT_NAMES, q, q))
+    got = probe.wait_for(JOINT_STATES_TOPIC, n0 + 2)
+    ns = [m["header"]["stamp"]["sec"] * 10**9 + m["header"]["stamp"]["nanosec"] for m in got]
+    assert ns == [0] * (len(ns) - 1) + [1_000_000] and len(ns) >= 3, ns
+    probe.close()
+    relay.send_signal(signal.SIGINT)
+    log, _ = relay.communicate(timeout=30)
+    assert relay.returncode == 0, log
+    assert "stopped: 2 states forwarded" in log, log
