@@ -237,11 +237,18 @@ def test_a_controller_killed_mid_run_is_named_and_every_child_is_reaped(tmp_path
     def on_started(children):
         pids.update({n: c.pid for n, c in children.items()})
 
-        def kill():  # mid-run: sim time has been running for a while
+        def kill():
+            # Mid-run: once the collector has streamed 300 rows of the 4,001 to its .part file (1 s
+            # after the start once left only 61 states in the bag, where the test wants over 100).
+            csv, deadline = tmp_path / "timeseries_pi_pd.csv.part", time.monotonic() + 60.0
+            while time.monotonic() < deadline:
+                if csv.exists() and csv.read_bytes().count(b"\n") > 300:
+                    break
+                time.sleep(0.02)
             os.killpg(children[victim].pid, signal.SIGKILL)
             killed.set()
 
-        threading.Timer(1.0, kill).start()
+        threading.Thread(target=kill, daemon=True).start()
 
     t0 = time.monotonic()
     with pytest.raises(GraphError) as err:
