@@ -329,6 +329,9 @@ WALLCLOCK_TESTS = {
     # the same for the closed chain (the bag complete): at nice 19 its recorder lost 85, and in
     # another run 678, of each controller's 2300 commands, the composed process exec'd or forked
     "test_composed_run_equals_the_inprocess_engine",
+    # and for the composed mujoco grip run (the bag complete): at nice 19 its recorder lost 61
+    # messages of each of four topics (the closed-chain variant, separate processes, stays)
+    "test_lockstep_grip_run_equals_the_inprocess_engine[mujoco-True-0.0]",
     # test_faults: how soon a graph stops, and a collector SIGSTOPped while the plant runs
     "test_sigkill_of_dualarm_run_ends_the_whole_graph_and_the_bag_stays_readable",
     "test_two_ctrl_c_shorten_the_stop_and_still_stop_everything_recorder_included",
@@ -373,7 +376,11 @@ def pytest_collection_modifyitems(config, items):
             or {"procs", "ros_env", "ros_domain"} & set(getattr(item, "fixturenames", ()))
         )
         module = item.module.__name__.split(".")[-1]
-        wallclock = module in WALLCLOCK_MODULES or item.originalname in WALLCLOCK_TESTS
+        wallclock = (
+            module in WALLCLOCK_MODULES
+            or item.originalname in WALLCLOCK_TESTS
+            or item.name in WALLCLOCK_TESTS
+        )
         if wallclock:
             item.add_marker(pytest.mark.wallclock)
         elif item.originalname in SERIAL_TESTS or item.name in SERIAL_TESTS:
