@@ -332,6 +332,10 @@ WALLCLOCK_TESTS = {
     # and for the composed mujoco grip run (the bag complete): at nice 19 its recorder lost 61
     # messages of each of four topics (the closed-chain variant, separate processes, stays)
     "test_lockstep_grip_run_equals_the_inprocess_engine[mujoco-True-0.0]",
+    # and for the read_bag example's composed recorded run (the bag's arrays equal the CSV): at
+    # nice 19 no column was equal. These are all the composed recorded runs of the suite: a
+    # composed process steps fast, and a recorder beside it keeps up only with a core to itself.
+    "test_read_bag_records_a_run_and_its_arrays_equal_the_csv",
     # test_faults: how soon a graph stops, and a collector SIGSTOPped while the plant runs
     "test_sigkill_of_dualarm_run_ends_the_whole_graph_and_the_bag_stays_readable",
     "test_two_ctrl_c_shorten_the_stop_and_still_stop_everything_recorder_included",
