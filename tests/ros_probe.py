@@ -268,9 +268,7 @@ class Probe:
         self.proc.stdin.flush()
 
     def _expect_op(self, op: str, timeout: float) -> dict:
-        from patience import patient
-
-        timeout = patient(timeout)
+        timeout = _patient(timeout)
         try:
             ev = self.events.get(timeout=timeout)
         except queue.Empty:
@@ -285,9 +283,7 @@ class Probe:
     def wait_matched(self, pubs=None, subs=None, timeout: float = 20.0) -> None:
         """Until every given publisher/subscription has the given number of matched peers
         (``timeout`` in s, stretched by tests/patience.py)."""
-        from patience import patient
-
-        timeout = patient(timeout)
+        timeout = _patient(timeout)
         self._send({"op": "wait", "pubs": pubs or {}, "subs": subs or {}, "timeout": timeout})
         ev = self.events.get(timeout=timeout + 10.0)
         assert ev["op"] == "ready", f"probe: endpoints not matched: {ev}"
@@ -303,9 +299,7 @@ class Probe:
     def wait_for(self, topic: str, n: int = 1, where=None, timeout: float = 20.0) -> list[dict]:
         """The messages on ``topic`` (satisfying ``where``) once at least ``n`` have come
         (``timeout`` in s, stretched by tests/patience.py)."""
-        from patience import patient
-
-        deadline = time.monotonic() + patient(timeout)
+        deadline = time.monotonic() + _patient(timeout)
         with self._cond:
             while True:
                 got = [m for t, m in self.received if t == topic and (where is None or where(m))]
@@ -326,6 +320,13 @@ class Probe:
             except (BrokenPipeError, OSError):
                 pass
         return self.proc.wait(timeout)
+
+
+def _patient(seconds: float) -> float:
+    # imported on the test's side only: the probe process gets its deadlines already stretched
+    from patience import patient
+
+    return patient(seconds)
 
 
 def stamp(k: int, dt: float = 0.001) -> dict:

@@ -245,7 +245,7 @@ def test_relay_process_publishes_a_repeated_state_again_as_the_same_step(ros_env
     from dualarm_msgs_util.names import HARDWARE_JOINT_STATES_TOPIC, JOINT_STATES_TOPIC
     from dualarm_msgs_util.param_files import default_param_files
     from layout import ROOT
-    from ros_probe import Probe, joint_state
+    from ros_probe import Probe, joint_state, stamp_k
 
     js = "sensor_msgs/msg/JointState"
     files = [str(p) for p in default_param_files("paper_1khz")] + [
@@ -282,8 +282,8 @@ def test_relay_process_publishes_a_repeated_state_again_as_the_same_step(ros_env
     probe.publish(HARDWARE_JOINT_STATES_TOPIC, joint_state(k0, JOINT_NAMES, q, q))
     probe.publish(HARDWARE_JOINT_STATES_TOPIC, joint_state(k0 + 1, JOINT_NAMES, q, q))
     got = probe.wait_for(JOINT_STATES_TOPIC, n0 + 2)
-    ns = [m["header"]["stamp"]["sec"] * 10**9 + m["header"]["stamp"]["nanosec"] for m in got]
-    assert ns == [0] * (len(ns) - 1) + [1_000_000] and len(ns) >= 3, ns
+    ks = [stamp_k(m) for m in got]
+    assert ks == [0] * (len(ks) - 1) + [1] and len(ks) >= 3, ks
     probe.close()
     relay.send_signal(signal.SIGINT)
     log, _ = relay.communicate(timeout=30)
