@@ -247,12 +247,14 @@ class Timeouts:
     """Wall-time limits of a launch (s; None: none). ``start_s``: from the launch to
     ``@@started``; ``stall_s``: from the last ``@@started`` / ``@@progress`` line (the stacks of
     every child are dumped to their logs first); ``run_s``: from the launch to the end;
-    ``t_end_s``: from ``@@started`` to the end."""
+    ``t_end_s``: from ``@@started`` to the end; ``stop_s``: each graph child's time to end by
+    itself on SIGINT, before SIGTERM (supervisor.stop)."""
 
     start_s: float | None = None
     stall_s: float | None = None
     run_s: float | None = None
     t_end_s: float | None = None
+    stop_s: float = supervisor.INT_TIMEOUT_S
 
 
 @dataclass(frozen=True)
@@ -432,9 +434,12 @@ class _Launch:
             # The publishers' queues go with them: let a lagging recorder take the tail first.
             catch_up(sigs)
         graph = [c for n, c in self.children.items() if n not in OBSERVERS]
-        how = supervisor.stop(graph, hurry=sigs)
+        grace = self.timeouts.stop_s
+        how = supervisor.stop(graph, int_timeout_s=grace, hurry=sigs)
         if LIVE_NODE in self.children:
-            how.update(supervisor.stop([self.children[LIVE_NODE]], hurry=sigs))
+            how.update(
+                supervisor.stop([self.children[LIVE_NODE]], int_timeout_s=grace, hurry=sigs)
+            )
         if recorder is not None:
             how.update(
                 supervisor.stop([recorder], int_timeout_s=20.0, term_timeout_s=5.0, hurry=sigs)

@@ -359,6 +359,7 @@ def run_ros_graph(
     connect_timeout_s: float = 60.0,
     run_timeout_s: float | None = None,
     stall_timeout_s: float = STALL_TIMEOUT_S,
+    stop_timeout_s: float = supervisor.INT_TIMEOUT_S,
     namespace: str = "/",
     on_started: Callable[[dict[str, supervisor.Child]], None] | None = None,
     load_series: bool = True,
@@ -382,6 +383,8 @@ def run_ros_graph(
     progress of sim time (once started) after which the run fails -- the plant's lockstep timeout
     names a missing answer much sooner, so this catches a process that hangs outright; before
     stopping, every child is asked to write the stacks of all its threads to its log (SIGUSR1).
+    stop_timeout_s: how long each node has to end by itself on the stop request (SIGINT) before
+    SIGTERM.
     namespace: ROS namespace of every node (``-r __ns:=``), so the graph's relative topic names
     resolve under it. on_started: called with the children once sim time started (tests use it
     to kill a node). run_name: the run's name in ``out_dir`` (logs, bag, time series; default
@@ -424,7 +427,10 @@ def run_ros_graph(
         run.result_path,
         bar,
         timeouts=Timeouts(
-            start_s=connect_timeout_s + 30.0, stall_s=stall_timeout_s, run_s=run_timeout_s
+            start_s=connect_timeout_s + 30.0,
+            stall_s=stall_timeout_s,
+            run_s=run_timeout_s,
+            stop_s=stop_timeout_s,
         ),
         on_started=on_started,
         log_dir=run.log_dir,

@@ -200,9 +200,17 @@ class SignalCounter:
         self._old = {}
 
 
+#: How long (s) a child has to end by itself on SIGINT before SIGTERM, as ros2 launch's
+#: ``sigterm_timeout``. A node's stop takes 0.2 s idle and 1.2 s at nice 19 beside two busy loops,
+#: but its clean-up is bounded at ``runtime.CLEANUP_LIMIT_S`` (4 s) because a destroy call can hang
+#: in the middleware (CI: ``destroy_node`` of a controller). This grace is longer, so such a node
+#: still ends by itself, its stacks in its log.
+INT_TIMEOUT_S = 5.0
+
+
 def stop(
     children: Sequence[Child],
-    int_timeout_s: float = 3.0,
+    int_timeout_s: float = INT_TIMEOUT_S,
     term_timeout_s: float = 2.0,
     hurry: Callable[[], int] | None = None,
 ) -> dict[str, str]:

@@ -27,7 +27,9 @@ import pytest
 from dualarm_msgs_util.param_files import default_param_files
 from dualarm_engine.inprocess import Components, node_overrides, run_inprocess
 from dualarm_engine.metrics import build_metrics, compare_metrics, run_metrics
+from dualarm_bringup import supervisor
 from dualarm_engine.timeseries import COLUMNS, read_csv
+from patience import patient
 
 BIN = Path(sys.executable).parent
 # The 1 kHz scenario: the same step count as before the default went to 0.5 ms (issue 9), so the
@@ -121,6 +123,9 @@ def test_lockstep_ros_run_equals_the_inprocess_engine(tmp_path, ros_domain, plan
         record=False,
         progress=False,
         on_started=lambda ch: pids.update({n: c.pid for n, c in ch.items()}),
+        # ending by itself is the property, not how fast: at nice 19 a node's clean-up waits for
+        # the CPU the wall-clock stream leaves
+        stop_timeout_s=patient(supervisor.INT_TIMEOUT_S),
     )
     assert set(pids) == {
         "collector",
