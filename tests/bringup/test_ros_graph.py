@@ -336,6 +336,8 @@ def test_a_hung_plant_ends_the_run_on_the_stall_timeout_with_every_stack_in_the_
             record=False,
             progress=False,
             stall_timeout_s=4.0,
+            # the stopped plant cannot take SIGINT: SIGTERM, then SIGKILL, is the path tested
+            stop_timeout_s=1.0,
             on_started=on_started,
         )
     took = time.monotonic() - t0
