@@ -111,14 +111,15 @@ CONTROLLER_MANAGER_SCHEMA = (
         "int",
         50,
         "robot states measured at activation (state_stamps robot): activation is refused when "
-        "their mean period is off dt_s by more than rate_tolerance; 0 = no check",
+        "their period (fitted to their stamps) is off dt_s by more than rate_tolerance; "
+        "0 = no check",
         min=0,
     ),
     ParamSpec(
         "rate_tolerance",
         "double",
         0.1,
-        "relative tolerance of the robot's mean period against dt_s at activation",
+        "relative tolerance of the robot's fitted period against dt_s at activation",
         min=0.0,
         exclusive_min=True,
         max=1.0,
@@ -515,18 +516,21 @@ def _as_repeat(c: Command) -> Command:
 def check_robot_rate(stamps_ns: Sequence[int], dt_s: float, tolerance: float) -> str | None:
     """Why the robot's stamps do not fit dt_s (a message naming both rates), or None.
 
-    stamps_ns: robot stamps (ns) of consecutive states as they arrived; the median of their
-    differences is the robot's period (a state lost or a burst after a descheduled reader does
-    not move it). tolerance: relative."""
+    stamps_ns: robot stamps (ns) of consecutive states as they arrived. The robot's period is the
+    slope of the straight line fitted (least squares) to the stamps against their index: a loop
+    that was descheduled and then bursts to catch up keeps its rate (the median single period
+    read such bursts as 3,083 Hz), jitter averages out, and a state lost in 50 moves it by 2 %.
+    tolerance: relative."""
     if len(stamps_ns) < 2:
         return None
-    d = np.diff(np.asarray(stamps_ns, dtype=np.int64)) * 1e-9
-    period = float(np.median(d))
+    t = np.asarray(stamps_ns, dtype=np.int64)
+    k = np.arange(len(t), dtype=float)
+    period = float(np.polyfit(k, (t - t[0]) * 1e-9, 1)[0])
     if period <= 0.0 or abs(period - dt_s) > tolerance * dt_s:
         hz = 1.0 / period if period > 0 else float("inf")
         return (
-            f"the robot publishes at {hz:.1f} Hz (median period {period * 1e3:.4f} ms over "
-            f"{len(d)} periods), dt_s = {dt_s:g} s wants {1.0 / dt_s:.1f} Hz: set the robot's "
-            f"update_rate to {1.0 / dt_s:g} Hz or use a scenario for its rate"
+            f"the robot publishes at {hz:.1f} Hz (period {period * 1e3:.4f} ms, fitted over "
+            f"{len(t) - 1} periods), dt_s = {dt_s:g} s wants {1.0 / dt_s:.1f} Hz: set the "
+            f"robot's update_rate to {1.0 / dt_s:g} Hz or use a scenario for its rate"
         )
     return None

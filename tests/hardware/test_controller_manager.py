@@ -4,6 +4,8 @@ closed loop: its fused, compiled loop) and against the stamp relay's rules."""
 
 from __future__ import annotations
 
+import re
+
 import math
 
 import numpy as np
@@ -177,6 +179,34 @@ def test_robot_rate_check_names_both_rates_and_tolerates_jitter_and_a_lost_state
     slow = list(np.arange(60) * 2_000_000)
     why = check_robot_rate(slow, dt, 0.1)
     assert "500.0 Hz" in why and "1000.0 Hz" in why
+    assert "over 59 periods" in why
+
+
+def _catching_up_loop(n: int, period_ns: int, stalls: dict[int, int]) -> list[int]:
+    """Stamps of a loop that runs update k at k * period, or as soon as it can after a stall:
+    ``stalls`` {update: ns the process was descheduled}; it catches up 0.1 ms per update, as
+    free_running_robot (up to 5 periods) and a ros2_control loop do."""
+    t, ready = [], 0
+    for k in range(n):
+        if k in stalls:
+            ready = max(ready, k * period_ns) + stalls[k]
+        now = max(k * period_ns, ready)
+        t.append(now)
+        ready = now + 100_000
+    return t
+
+
+def test_robot_rate_check_keeps_the_rate_of_a_loop_that_bursts_to_catch_up():
+    """A 1 kHz loop descheduled for 4.5 ms every 8 updates: most single periods are the bursts'
+    0.1 ms (the median of single periods reads 10 kHz), yet it makes 1,000 updates a second."""
+    dt = 0.001
+    t = _catching_up_loop(51, 1_000_000, {k: 4_500_000 for k in range(0, 51, 8)})
+    assert np.median(np.diff(t)) <= 100_000
+    assert check_robot_rate(t, dt, 0.02) is None  # within 2 %
+    t2 = _catching_up_loop(51, 500_000, {k: 2_250_000 for k in range(0, 51, 8)})
+    why = check_robot_rate(t2, dt, 0.1)  # the same loop at 2 kHz: refused, named
+    hz = float(re.search(r"publishes at ([0-9.]+) Hz", why).group(1))
+    assert abs(hz - 2000.0) < 0.02 * 2000.0 and "wants 1000.0 Hz" in why, why
 
 
 def test_a_bad_value_in_a_controller_section_names_the_file_key_and_value(tmp_path):

@@ -209,14 +209,25 @@ while True:
 
 def _second_side(procs, env) -> subprocess.Popen:
     p = _start(procs, [sys.executable, "-c", _SECOND_SIDE], env, stdin=subprocess.PIPE)
-    assert "up" in p.stdout.readline()
+    _read_until(p, "up")
     return p
 
 
 def _publish(p: subprocess.Popen) -> None:
     p.stdin.write("go\n")
     p.stdin.flush()
-    assert "publisher" in p.stdout.readline()
+    _read_until(p, "publisher")
+
+
+def _read_until(p: subprocess.Popen, word: str) -> None:
+    """The helper's stdout up to its line ``word``: its stderr shares the pipe, and Fast DDS may
+    log a line first (seen: an SHM port error, harmless with the UDPv4 transport)."""
+    seen = []
+    for line in p.stdout:
+        if line.strip() == word:
+            return
+        seen.append(line)
+    raise AssertionError(f"no {word!r} from the second controller side: {''.join(seen)[-2000:]}")
 
 
 def _wait_active(mgr: subprocess.Popen, lines: list, timeout_s: float = 30.0) -> None:
