@@ -347,10 +347,13 @@ class Collector:
         if self.guard is not None:
             # every node (and the collector) holds its publishers' endpoint GIDs before the start
             if not self.guard.sealed:
-                out.append("collector: the publishers of its subscriptions are not sealed yet")
+                why = f" ({self.guard.waiting})" if self.guard.waiting else ""
+                out.append(f"collector: the publishers of its subscriptions are not sealed{why}")
             for n in self.cfg.get("diagnostics_from", ()):
-                if not self.diagnostics.get(n, {}).get("sealed"):
-                    out.append(f"{n}: the publishers of its subscriptions are not sealed yet")
+                d = self.diagnostics.get(n, {})
+                if not d.get("sealed"):
+                    why = f" ({d['waiting']})" if d.get("waiting") else ""
+                    out.append(f"{n}: the publishers of its subscriptions are not sealed{why}")
         # the writers' side, as each node reports it on /diagnostics: every reader the run needs
         ours = {sub.topic_name for sub, _ in self.data_subs + self.msg_subs}
         for topic, spec in self.cfg["expect"].items():

@@ -679,7 +679,10 @@ class ControllerManagerNode(LifecycleNode):
     def _hk_guard(self, now: float) -> None:
         if self.guard is None:
             return
+        was = self.guard.sealed
         failure = self.guard.check()
+        if failure is None and self.guard.sealed and not was:
+            self.publish_diagnostics(message="sealed")  # the collector starts on it (as a node)
         if failure is not None and not self.fault:
             if self.active:
                 self.fail_run(failure)

@@ -93,6 +93,8 @@ class PublisherGuard:
         self._base_total: dict[str, int] = {}
         self._suspect: dict[str, float] = {}  # topic -> since when something foreign is unnamed
         self._keys: dict[str, str] = {}
+        #: What sealing still waits for (for /diagnostics and the collector's connect timeout).
+        self.waiting = ""
 
     def key(self, topic: str) -> str:
         """``topic`` fully qualified in the node's namespace (memoized: :meth:`admit` asks once per
@@ -158,6 +160,7 @@ class PublisherGuard:
         ns = self.node.get_namespace()
         if not self.sealed:
             ready = True
+            waiting = []
             for topic, sub in self.subs.items():
                 pubs = self._publishers(sub)
                 want = self.expected[topic]
@@ -165,6 +168,7 @@ class PublisherGuard:
                 for gid, pns, name in pubs:
                     if name == UNKNOWN_NAME:  # discovery has the writer but not yet its node
                         ready = False
+                        waiting.append(f"{topic}: a publisher whose node is not named yet")
                         continue
                     key = _fmt_node(pns, name)
                     seen[key] = seen.get(key, 0) + 1
@@ -178,8 +182,14 @@ class PublisherGuard:
                             f"foreign publisher node '{key}' on topic {topic}: two publishers of "
                             "that name (a second graph on this ROS domain?)"
                         )
-                if len(pubs) != len(want) or sub.get_publisher_count() != len(want):
+                matched = sub.get_publisher_count()
+                if len(pubs) != len(want) or matched != len(want):
                     ready = False
+                    waiting.append(
+                        f"{topic}: publishers {sorted(seen)} in the graph, {matched} matched, "
+                        f"expected {sorted(want)}"
+                    )
+            self.waiting = "; ".join(waiting)
             if ready:
                 self.gids = {
                     t: frozenset(g for g, _, _ in self._publishers(s))
@@ -237,6 +247,7 @@ class PublisherGuard:
         """For ``/diagnostics``: sealed, failure, refused messages per topic."""
         return {
             "sealed": self.sealed,
+            "waiting": "" if self.sealed else self.waiting,
             "foreign": self.failure or "",
             "refused_foreign": dict(self.refused),
         }
