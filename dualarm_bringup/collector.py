@@ -140,6 +140,7 @@ class Collector:
         self.node_events: list[dict] = []
         self.plant_report: dict | None = None
         self.diagnostics: dict[str, dict] = {}
+        self.diag_t: dict[str, float] = {}  # when each node last reported (monotonic s)
         self.next_row = 0
         #: realtime: the plant does not wait, so a controller may skip states; a row's torque is
         #: then the one the plant applied over [t_k, t_k+1) (the effort of state k+1), and the
@@ -352,7 +353,12 @@ class Collector:
             for n in self.cfg.get("diagnostics_from", ()):
                 d = self.diagnostics.get(n, {})
                 if not d.get("sealed"):
-                    why = f" ({d['waiting']})" if d.get("waiting") else ""
+                    why = [d["waiting"]] if d.get("waiting") else []
+                    t = self.diag_t.get(n)
+                    why.append(
+                        f"its last report {time.monotonic() - t:.1f} s ago" if t else "no report"
+                    )
+                    why = f" ({', '.join(why)})"
                     out.append(f"{n}: the publishers of its subscriptions are not sealed{why}")
         # the writers' side, as each node reports it on /diagnostics: every reader the run needs
         ours = {sub.topic_name for sub, _ in self.data_subs + self.msg_subs}
@@ -503,6 +509,7 @@ class Collector:
                 "final"
             ):  # the final one stays
                 self.diagnostics[st.name] = d
+            self.diag_t[st.name] = time.monotonic()
 
     # -- rows
     # --------------------------------------------------------------------------------------
