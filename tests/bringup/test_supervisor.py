@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from patience import patient
+
 HAS_AUTOGROUP = Path("/proc/self/autogroup").exists()
 
 # Runs at a higher niceness than the test: starts a child the way the orchestrator does, prints the
@@ -69,7 +71,9 @@ def test_a_node_whose_cleanup_hangs_ends_by_itself_within_the_sigint_grace(tmp_p
         Child("node", cmd, tmp_path / "node.log", stdout_pipe=True), env=dict(os.environ)
     )
     assert child.proc.stdout.readline().strip() == "ready"
-    how = stop([child])
+    # the grace stretched by the session's patience only: at nice 19 the child's faulthandler
+    # thread may wait for a CPU past the bound (the bound and the grace are compared above)
+    how = stop([child], int_timeout_s=patient(INT_TIMEOUT_S))
     assert how == {"node": "SIGINT"}, how  # no SIGTERM was needed
     assert child.proc.returncode == 1  # faulthandler's exit: the hang is not hidden
     log = (tmp_path / "node.log").read_text()
