@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -110,16 +110,16 @@ CONTROLLER_MANAGER_SCHEMA = (
         "rate_check_periods",
         "int",
         50,
-        "robot states measured at activation (state_stamps robot): activation is refused when "
-        "their period (fitted to their stamps) is off dt_s by more than rate_tolerance; "
-        "0 = no check",
+        "robot states per measurement at activation (state_stamps robot): activation is refused "
+        "when their median period is off dt_s by more than rate_tolerance in each of 3 "
+        "measurements; 0 = no check",
         min=0,
     ),
     ParamSpec(
         "rate_tolerance",
         "double",
         0.1,
-        "relative tolerance of the robot's fitted period against dt_s at activation",
+        "relative tolerance of the robot's median period against dt_s at activation",
         min=0.0,
         exclusive_min=True,
         max=1.0,
@@ -513,24 +513,60 @@ def _as_repeat(c: Command) -> Command:
     return replace(c, repeat=True)
 
 
+#: Measurements of the robot's rate at activation before it is refused: a loaded machine's
+#: stalls make one measurement read wrong now and then, a robot at another rate reads wrong in
+#: every one.
+RATE_CHECK_TRIES = 3
+
+
 def check_robot_rate(stamps_ns: Sequence[int], dt_s: float, tolerance: float) -> str | None:
     """Why the robot's stamps do not fit dt_s (a message naming both rates), or None.
 
-    stamps_ns: robot stamps (ns) of consecutive states as they arrived. The robot's period is the
-    slope of the straight line fitted (least squares) to the stamps against their index: a loop
-    that was descheduled and then bursts to catch up keeps its rate (the median single period
-    read such bursts as 3,083 Hz), jitter averages out, and a state lost in 50 moves it by 2 %.
+    stamps_ns: robot stamps (ns) of consecutive states as they arrived; the median of their
+    differences is the robot's period. A state lost, or a loop that skips the updates a stall
+    cost it, does not move it. A loop that bursts to catch up after stalls can: when most periods
+    in the window are the burst's, it reads high (3,083 Hz on a loaded machine), which is why
+    :func:`check_robot_rate_tries` measures again. A line fitted to the stamps instead read a
+    skipping loop as 760 Hz; simulating free_running_robot's loop with 1-12 ms stalls at 8 % of
+    its updates, the fit refused a 1 kHz loop in 82 % of 2,000 windows, the median in 0.2 %.
     tolerance: relative."""
     if len(stamps_ns) < 2:
         return None
-    t = np.asarray(stamps_ns, dtype=np.int64)
-    k = np.arange(len(t), dtype=float)
-    period = float(np.polyfit(k, (t - t[0]) * 1e-9, 1)[0])
+    d = np.diff(np.asarray(stamps_ns, dtype=np.int64)) * 1e-9
+    period = float(np.median(d))
     if period <= 0.0 or abs(period - dt_s) > tolerance * dt_s:
         hz = 1.0 / period if period > 0 else float("inf")
         return (
-            f"the robot publishes at {hz:.1f} Hz (period {period * 1e3:.4f} ms, fitted over "
-            f"{len(t) - 1} periods), dt_s = {dt_s:g} s wants {1.0 / dt_s:.1f} Hz: set the "
-            f"robot's update_rate to {1.0 / dt_s:g} Hz or use a scenario for its rate"
+            f"the robot publishes at {hz:.1f} Hz (median period {period * 1e3:.4f} ms over "
+            f"{len(d)} periods), dt_s = {dt_s:g} s wants {1.0 / dt_s:.1f} Hz: set the robot's "
+            f"update_rate to {1.0 / dt_s:g} Hz or use a scenario for its rate"
         )
     return None
+
+
+class RateCheck(NamedTuple):
+    """The outcome of :func:`check_robot_rate_tries`: ``why`` the rate does not fit (None: it
+    fits), how many ``measurements`` were taken, and whether the last one found ``no_state``."""
+
+    why: str | None
+    measurements: int
+    no_state: bool = False
+
+
+def check_robot_rate_tries(
+    measure: Callable[[], Sequence[int] | None],
+    dt_s: float,
+    tolerance: float,
+    tries: int = RATE_CHECK_TRIES,
+) -> RateCheck:
+    """``measure()`` (the robot stamps of a window, ns; None when no state came) up to ``tries``
+    times, until one fits dt_s (:func:`check_robot_rate`); a window without states ends it."""
+    why: str | None = None
+    for n in range(1, tries + 1):
+        stamps = measure()
+        if stamps is None:
+            return RateCheck("no robot state", n, no_state=True)
+        why = check_robot_rate(stamps, dt_s, tolerance)
+        if why is None:
+            return RateCheck(None, n)
+    return RateCheck(f"{why}, in each of {tries} measurements", tries)

@@ -106,7 +106,7 @@ from .controller_manager import (
     Command,
     ControllerManager,
     ManagerSetup,
-    check_robot_rate,
+    check_robot_rate_tries,
 )
 from .stamp_relay import Dropped
 
@@ -293,17 +293,25 @@ class ControllerManagerNode(LifecycleNode):
         c = self.mgr.config
         self._drain()
         if c.state_stamps == "robot" and c.rate_check_periods > 0:
-            stamps = self._measure_rate(c.rate_check_periods)
-            if stamps is None:
+            taken: list = []
+
+            def measure():
+                stamps = self._measure_rate(c.rate_check_periods)
+                taken[:] = stamps or []
+                return stamps
+
+            rate = check_robot_rate_tries(measure, self.mgr.dt, c.rate_tolerance)
+            if rate.no_state:
                 return self._refuse(
                     f"no robot state on {self._sub.topic_name} within {ACTIVATE_WAIT_S:g} s: is "
                     "the robot's joint_state_broadcaster running, remapped there, on this "
                     "ROS_DOMAIN_ID?"
                 )
-            why = check_robot_rate(stamps, self.mgr.dt, c.rate_tolerance)
-            if why is not None:
-                return self._refuse(f"{why}; refusing to activate")
-            self.rate_message = f"robot rate checked over {len(stamps) - 1} periods"
+            if rate.why is not None:
+                return self._refuse(f"{rate.why}; refusing to activate")
+            self.rate_message = f"robot rate checked over {len(taken) - 1} periods" + (
+                f" (measurement {rate.measurements})" if rate.measurements > 1 else ""
+            )
         # after the rate check, and not before discovery had DISCOVERY_SETTLE_S since the start:
         # another controller side already running must be seen now, not a period into the run
         settle = DISCOVERY_SETTLE_S - (time.monotonic() - self._t_created)

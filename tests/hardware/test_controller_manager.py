@@ -4,7 +4,6 @@ closed loop: its fused, compiled loop) and against the stamp relay's rules."""
 
 from __future__ import annotations
 
-import re
 
 import math
 
@@ -15,7 +14,10 @@ from dualarm_engine.inprocess import Components, run_inprocess
 from dualarm_hardware.controller_manager import (
     ControllerManager,
     ManagerSetup,
+    RATE_CHECK_TRIES,
+    RateCheck,
     check_robot_rate,
+    check_robot_rate_tries,
 )
 from dualarm_hardware.stamp_relay import Dropped
 from dualarm_msgs_util.names import CONTROLLER_NODES, JOINT_NAMES
@@ -182,31 +184,44 @@ def test_robot_rate_check_names_both_rates_and_tolerates_jitter_and_a_lost_state
     assert "over 59 periods" in why
 
 
-def _catching_up_loop(n: int, period_ns: int, stalls: dict[int, int]) -> list[int]:
-    """Stamps of a loop that runs update k at k * period, or as soon as it can after a stall:
-    ``stalls`` {update: ns the process was descheduled}; it catches up 0.1 ms per update, as
-    free_running_robot (up to 5 periods) and a ros2_control loop do."""
-    t, ready = [], 0
+def _loop(n: int, period_ns: int, stalls: dict[int, int], burst_ns: int = 100_000) -> list[int]:
+    """Stamps of free_running_robot's loop: update k is due at k * period; after a stall
+    (``stalls`` {update: ns descheduled}) it runs the updates it is late for ``burst_ns`` apart
+    to catch up when at most 5 periods late, and skips them (a new schedule) when later."""
+    t, due, now = [], 0, 0
     for k in range(n):
-        if k in stalls:
-            ready = max(ready, k * period_ns) + stalls[k]
-        now = max(k * period_ns, ready)
+        now = max(now + stalls.get(k, 0), due)
         t.append(now)
-        ready = now + 100_000
+        now += burst_ns
+        due += period_ns
+        if now - due > 5 * period_ns:
+            due = now + period_ns
     return t
 
 
-def test_robot_rate_check_keeps_the_rate_of_a_loop_that_bursts_to_catch_up():
-    """A 1 kHz loop descheduled for 4.5 ms every 8 updates: most single periods are the bursts'
-    0.1 ms (the median of single periods reads 10 kHz), yet it makes 1,000 updates a second."""
+def test_robot_rate_check_keeps_the_rate_of_a_loop_that_skips_after_stalls():
+    """Two 8 ms stalls in 50 periods, each longer than the 5 periods the loop catches up: it
+    skips them, and the states' mean period is 1.29 ms. The median period is still 1 ms."""
+    t = _loop(51, 1_000_000, {10: 8_000_000, 30: 8_000_000})
+    assert (t[-1] - t[0]) / 50 > 1.25e6
+    assert check_robot_rate(t, 0.001, 0.02) is None
+
+
+def test_a_rate_that_reads_wrong_once_is_measured_again_and_one_that_stays_wrong_is_refused():
+    """A loop bursting to catch up after 4.5 ms stalls every 8 updates: most single periods are
+    the burst's 0.1 ms, so that window reads 10 kHz. check_robot_rate_tries measures again; a
+    robot at 2 kHz reads wrong every time and is refused after RATE_CHECK_TRIES windows."""
     dt = 0.001
-    t = _catching_up_loop(51, 1_000_000, {k: 4_500_000 for k in range(0, 51, 8)})
-    assert np.median(np.diff(t)) <= 100_000
-    assert check_robot_rate(t, dt, 0.02) is None  # within 2 %
-    t2 = _catching_up_loop(51, 500_000, {k: 2_250_000 for k in range(0, 51, 8)})
-    why = check_robot_rate(t2, dt, 0.1)  # the same loop at 2 kHz: refused, named
-    hz = float(re.search(r"publishes at ([0-9.]+) Hz", why).group(1))
-    assert abs(hz - 2000.0) < 0.02 * 2000.0 and "wants 1000.0 Hz" in why, why
+    bursting = _loop(51, 1_000_000, {k: 4_500_000 for k in range(0, 51, 8)})
+    assert "10000.0 Hz" in check_robot_rate(bursting, dt, 0.1)
+    clean = _loop(51, 1_000_000, {})
+    windows = iter([bursting, clean])
+    assert check_robot_rate_tries(lambda: next(windows), dt, 0.1) == RateCheck(None, 2)
+    fast = _loop(51, 500_000, {})
+    r = check_robot_rate_tries(lambda: fast, dt, 0.1)
+    assert r.measurements == RATE_CHECK_TRIES == 3 and not r.no_state
+    assert "2000.0 Hz" in r.why and "in each of 3 measurements" in r.why, r.why
+    assert check_robot_rate_tries(lambda: None, dt, 0.1) == RateCheck("no robot state", 1, True)
 
 
 def test_a_bad_value_in_a_controller_section_names_the_file_key_and_value(tmp_path):
