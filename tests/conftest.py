@@ -358,13 +358,11 @@ WALLCLOCK_TESTS = {
 
 #: Tests that do not depend on speed but run in the serial stream all the same (marker serial), to
 #: even out the two streams' lengths: two graphs' worth of processes each, a few seconds at normal
-#: priority, and the longest of the full lockstep runs (23 CPU-s at nice 19). With the closed-chain
-#: PD run here too, the serial stream was the longer: 402 s against 346 s on a fresh clone, 368 s
-#: against 322 s on CI.
+#: priority. The full lockstep runs are all in the lockstep stream: with the mujoco PI+PD one here,
+#: the serial stream was the longer in six fresh-clone runs of six, by 5-56 s (mean 33 s).
 SERIAL_TESTS = {
     "test_a_running_graph_that_meets_another_graphs_node_fails_naming_it",
     "test_a_graph_started_beside_another_graphs_node_fails_naming_it",
-    "test_lockstep_ros_run_equals_the_inprocess_engine[mujoco-pi_pd]",
 }
 
 
