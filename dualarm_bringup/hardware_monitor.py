@@ -128,6 +128,12 @@ class HardwareMonitor:
         self.node.destroy_node()
 
 
+#: The least wall time (s) a managed node's lifecycle services may take to appear: that is our own
+#: node starting (seen: over 2 s on a loaded machine), not the robot, so a short --robot-timeout
+#: does not shorten it.
+SERVICES_WAIT_S = 30.0
+
+
 class _Lifecycle:
     """Drives one managed node through configure and activate (lifecycle_msgs services)."""
 
@@ -154,8 +160,9 @@ class _Lifecycle:
         if self.step == "wait":
             if self.client.service_is_ready():
                 self.future, self.step = self._call(self.CONFIGURE), "configuring"
-            elif elapsed_s > timeout_s:
-                return f"its lifecycle services did not appear within {timeout_s:g} s"
+            elif elapsed_s > max(timeout_s, SERVICES_WAIT_S):
+                wait_s = max(timeout_s, SERVICES_WAIT_S)
+                return f"its lifecycle services did not appear within {wait_s:g} s"
             return None
         if self.step in ("configuring", "activating"):
             if not self.future.done():
