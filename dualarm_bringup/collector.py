@@ -353,13 +353,10 @@ class Collector:
             for n in self.cfg.get("diagnostics_from", ()):
                 d = self.diagnostics.get(n, {})
                 if not d.get("sealed"):
-                    why = [d["waiting"]] if d.get("waiting") else []
                     t = self.diag_t.get(n)
-                    why.append(
-                        f"its last report {time.monotonic() - t:.1f} s ago" if t else "no report"
-                    )
-                    why = f" ({', '.join(why)})"
-                    out.append(f"{n}: the publishers of its subscriptions are not sealed{why}")
+                    age = f"its last report {time.monotonic() - t:.1f} s ago" if t else "no report"
+                    why = ", ".join([d["waiting"], age] if d.get("waiting") else [age])
+                    out.append(f"{n}: the publishers of its subscriptions are not sealed ({why})")
         # the writers' side, as each node reports it on /diagnostics: every reader the run needs
         ours = {sub.topic_name for sub, _ in self.data_subs + self.msg_subs}
         for topic, spec in self.cfg["expect"].items():

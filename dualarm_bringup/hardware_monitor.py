@@ -160,8 +160,7 @@ class _Lifecycle:
         if self.step == "wait":
             if self.client.service_is_ready():
                 self.future, self.step = self._call(self.CONFIGURE), "configuring"
-            elif elapsed_s > max(timeout_s, SERVICES_WAIT_S):
-                wait_s = max(timeout_s, SERVICES_WAIT_S)
+            elif elapsed_s > (wait_s := max(timeout_s, SERVICES_WAIT_S)):
                 return f"its lifecycle services did not appear within {wait_s:g} s"
             return None
         if self.step in ("configuring", "activating"):
