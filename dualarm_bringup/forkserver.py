@@ -4,8 +4,9 @@ already loaded what every node loads, instead of each starting a new interpreter
 Why: a node process spends about 1.0 of the 1.2 CPU-s it takes to start on numba (its import,
 0.2 s; scipy.linalg, 0.24 s, which numba imports to check for BLAS; the target context's
 registries, 0.45 s, before the first cached kernel loads). Six of a graph's nine processes load it.
-The server pays that once per launch (about 1.5 CPU-s); each forked node then starts in about
-0.2 CPU-s. docs/results.md ("Running time") gives the measurements.
+The server pays that once per launch (about 1.5 CPU-s), and fills the caches a node fills at its
+start (:func:`prime`); each forked node then starts in about 0.13 CPU-s (0.22 without the
+priming). docs/results.md ("Running time") gives the measurements.
 
 What a forked node is: a process of its own, in a session and process group of its own, with its
 log on stdout and stderr, the graph's environment and its own ``sys.argv`` -- the command line
@@ -106,6 +107,40 @@ def warm(modules: Sequence[str]) -> None:
         from dualarm_fuzzy_control.kernels import pairwise_sum
 
         pairwise_sum(np.zeros(2), 0, 2)  # loads from numba's cache: the registries come first
+    prime()
+
+
+def prime() -> None:
+    """Fill, once here, the caches that every node would otherwise fill for itself after the fork:
+
+    * the compiled core's kernels, loaded from numba's cache (``warm_up``): the plant and every
+      controller load them at construction;
+    * the type support of every message and service type loaded, and ``rosidl_generator_py``:
+      rclpy imports them at the first publisher, subscription or service of a type;
+    * :mod:`inspect`'s map from source file to module: rclpy's logger looks up its caller's
+      module through it at every call, and its first call maps every loaded module's file
+      (about 1,000 ``realpath`` calls with this preload).
+    """
+    import inspect
+    import re
+
+    import rosidl_generator_py  # noqa: F401 - what the type supports' import needs
+
+    from dualarm_engine.inprocess import warm_up
+
+    warm_up()
+    for name, mod in list(sys.modules.items()):
+        if not re.search(r"\.(msg|srv|action)\._", name):
+            continue
+        for value in vars(mod).values():
+            meta = type(value)
+            if (
+                isinstance(value, type)
+                and hasattr(meta, "__import_type_support__")
+                and getattr(meta, "_TYPE_SUPPORT", True) is None
+            ):
+                meta.__import_type_support__()
+    inspect.getmodule(compile("", "<fork server>", "exec"))
 
 
 def _child(req: dict, protocol_fd: int, pipe_fds: Sequence[int]) -> None:
