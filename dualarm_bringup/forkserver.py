@@ -115,16 +115,14 @@ def prime() -> None:
 
     * the compiled core's kernels, loaded from numba's cache (``warm_up``): the plant and every
       controller load them at construction;
-    * the type support of every message and service type loaded, and ``rosidl_generator_py``:
-      rclpy imports them at the first publisher, subscription or service of a type;
+    * the type support of every message and service type loaded: rclpy imports it at the first
+      publisher, subscription or service of a type;
     * :mod:`inspect`'s map from source file to module: rclpy's logger looks up its caller's
       module through it at every call, and its first call maps every loaded module's file
       (about 1,000 ``realpath`` calls with this preload).
     """
     import inspect
     import re
-
-    import rosidl_generator_py  # noqa: F401 - what the type supports' import needs
 
     from dualarm_engine.inprocess import warm_up
 
