@@ -357,13 +357,10 @@ WALLCLOCK_TESTS = {
 }
 
 #: Tests that do not depend on speed but run in the serial stream all the same (marker serial), to
-#: even out the two streams' lengths: two graphs' worth of processes each, a few seconds at normal
-#: priority. The full lockstep runs are all in the lockstep stream: with the mujoco PI+PD one here,
-#: the serial stream was the longer in six fresh-clone runs of six, by 5-56 s (mean 33 s).
-SERIAL_TESTS = {
-    "test_a_running_graph_that_meets_another_graphs_node_fails_naming_it",
-    "test_a_graph_started_beside_another_graphs_node_fails_naming_it",
-}
+#: even out the two streams' lengths. None now: since the fork server primes what its nodes load
+#: (forkserver.prime), the serial stream is the longer without them (368 s against 322 s in a
+#: fresh-clone run with the two "meets another graph's node" tests here, 14 s of it theirs).
+SERIAL_TESTS: set[str] = set()
 
 
 def pytest_collection_modifyitems(config, items):
