@@ -618,13 +618,17 @@ def test_cli_refuses_a_bad_params_file_before_starting_anything(
 _PROGRESS = re.compile(r"(\d+\.\d\d)/\d+\.\d\d s sim")
 
 
-def _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, sig) -> tuple[int, str, dict]:
+def _interrupt_mid_run(
+    tmp_path, ros_env, ros_domain, procs, sig, forked: bool
+) -> tuple[int, str, dict]:
     """Start a full ROS run, wait until sim time advances (progress bar), send ``sig``; returns the
-    exit code, stderr, and the graph's processes seen before the signal."""
+    exit code, stderr, and the graph's processes seen before the signal. forked: the nodes forked
+    from the launch's fork server (the default), else every node its own interpreter, as by
+    hand."""
     out = tmp_path / "run"
     p = dualarm_run(
         procs,
-        {**ros_env, "DUALARM_FORK_SERVER": "0"},  # every node its own interpreter, as by hand
+        {**ros_env, "DUALARM_FORK_SERVER": "1" if forked else "0"},
         "--engine",
         "ros",
         "--plant",
@@ -659,7 +663,8 @@ def _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, sig) -> tuple[int, 
     progressed.wait(30.0)
     assert p.poll() is None, "".join(err_text)
     seen = graph_processes(ros_domain)
-    assert len(seen) >= 9, seen  # dualarm-run, the collector and the seven nodes
+    assert len(seen) >= 9, seen  # dualarm-run, the collector and the seven nodes (and the server)
+    assert any("dualarm_bringup.forkserver" in cmd for cmd in seen.values()) == forked, seen
     os.kill(p.pid, sig)
     t_sig = time.monotonic()
     try:
@@ -689,12 +694,18 @@ def _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, sig) -> tuple[int, 
 
 @pytest.mark.ros
 def test_cli_sigint_mid_run_stops_the_whole_graph(tmp_path, ros_env, ros_domain, procs):
-    code, err, _seen = _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, signal.SIGINT)
+    """Ctrl-C of a run whose nodes are forked (what ``make run`` does); SIGTERM below stops one
+    whose nodes are interpreters of their own."""
+    code, err, _seen = _interrupt_mid_run(
+        tmp_path, ros_env, ros_domain, procs, signal.SIGINT, forked=True
+    )
     assert code == 130, err[-2000:]
     assert "interrupted" in err
 
 
 @pytest.mark.ros
 def test_cli_sigterm_mid_run_stops_the_whole_graph(tmp_path, ros_env, ros_domain, procs):
-    code, err, _seen = _interrupt_mid_run(tmp_path, ros_env, ros_domain, procs, signal.SIGTERM)
+    code, err, _seen = _interrupt_mid_run(
+        tmp_path, ros_env, ros_domain, procs, signal.SIGTERM, forked=False
+    )
     assert code != 0, err[-2000:]
