@@ -55,7 +55,7 @@ def publisher_main(argv) -> int:
 
     Waits until every reliable topic has a subscriber. Writes a JSON line with the counts sent.
     Event k is published on /plant/events every 100 steps. ``--hang`` keeps the process alive after
-    publishing until it is signalled.
+    publishing until it is signalled. ``--mark-at K`` writes ``{"at": K}`` once step K is out.
     """
     import argparse
 
@@ -76,6 +76,7 @@ def publisher_main(argv) -> int:
     ap.add_argument("--rate", type=float, default=0.0)
     ap.add_argument("--depth", type=int, default=1000)
     ap.add_argument("--hang", action="store_true")
+    ap.add_argument("--mark-at", type=int, default=-1)
     a = ap.parse_args(argv)
     from rclpy.signals import SignalHandlerOptions
 
@@ -153,6 +154,8 @@ def publisher_main(argv) -> int:
                     )
                 pubs[t.name].publish(msg)
                 sent[t.name] += 1
+            if k == a.mark_at:
+                print(json.dumps({"at": k}), flush=True)
             if a.rate > 0:
                 wait = t0 + (k + 1) / a.rate - time.monotonic()
                 if wait > 0:
@@ -216,9 +219,19 @@ def start_publisher(procs, env, *args: str) -> subprocess.Popen:
 
 def wait_sent(pub: subprocess.Popen) -> dict:
     """The JSON line the publisher prints when it has published everything."""
+    while True:
+        line = pub.stdout.readline()
+        assert line, pub.stderr.read()
+        doc = json.loads(line)
+        if "sent" in doc:
+            return doc["sent"]
+
+
+def wait_mark(pub: subprocess.Popen, k: int) -> None:
+    """Until the publisher has published step k (``--mark-at k``)."""
     line = pub.stdout.readline()
     assert line, pub.stderr.read()
-    return json.loads(line)["sent"]
+    assert json.loads(line) == {"at": k}, line
 
 
 def stop(p: subprocess.Popen, sig=signal.SIGINT, timeout=10.0) -> int:
@@ -446,24 +459,39 @@ def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path,
     """A recorder stalled (SIGSTOP) while a stream runs misses what the writers' short queues
     (depth 50) and its own socket cannot hold for it. The bag says so: per reliable topic,
     recorded + lost = sent exactly, and the steps absent from the bag are as many as it reports
-    lost. The stall lasts 2 s: with 1 s, one run lost a single message (and one lost none),
-    where this test wants more than 100; what held the rest for the stalled recorder (its socket,
-    the writer) was not measured. The publisher stays after its stream (``--hang``) until the
-    recorder has every event, which its writer still holds and reliable repair brings: a
-    publisher that ended 0.5 s or 1.5 s after the stall took 27 of 30 (36 of 40) events with it,
-    unrecorded, and the bag's lost count had none of them."""
+    lost. The stall lasts until the publisher has sent step 2,000 of its 3,000, however long that
+    takes: 2 s of wall time, the stall before, lost nothing in one run of about ten beside the
+    lockstep stream's graphs (1 s once lost a single message) where this test wants more than
+    100, and a stall to the end of the stream leaves no later message to show the last gap. What
+    held the rest for the stalled recorder (its socket, the writer) was not measured. The
+    publisher stays after its stream
+    (``--hang``) until the recorder has every event, which its writer still holds and reliable
+    repair brings: a publisher that ended 0.5 s or 1.5 s after the stall took 27 of 30 (36 of
+    40) events with it, unrecorded, and the bag's lost count had none of them."""
     from dualarm_recording.bag import bag_lost
 
     bag = tmp_path / "bag"
     rec = start_recorder(procs, ros_env, bag, "--checkpoint-period-s", "0.1")
     steps_sent = 3000
     pub = start_publisher(
-        procs, ros_env, "--steps", str(steps_sent), "--rate", "1000", "--depth", "50", "--hang"
+        procs,
+        ros_env,
+        "--steps",
+        str(steps_sent),
+        "--rate",
+        "1000",
+        "--depth",
+        "50",
+        "--hang",
+        "--mark-at",
+        "2000",
     )
     _wait_metadata_count(bag, 500)
-    os.kill(rec.pid, signal.SIGSTOP)  # 2 s of a 1 kHz stream against 50-deep queues
-    time.sleep(2.0)
-    os.kill(rec.pid, signal.SIGCONT)
+    os.kill(rec.pid, signal.SIGSTOP)  # some 2,000 steps of every topic against 50-deep queues
+    try:
+        wait_mark(pub, 2000)
+    finally:
+        os.kill(rec.pid, signal.SIGCONT)
     sent = wait_sent(pub)
     _wait_events_recorded(bag, sent)
     assert stop(pub) == 0
