@@ -493,7 +493,15 @@ def test_messages_that_never_reach_the_recorder_are_counted_not_hidden(tmp_path,
     finally:
         os.kill(rec.pid, signal.SIGCONT)
     sent = wait_sent(pub)
-    _wait_events_recorded(bag, sent)
+    try:
+        _wait_events_recorded(bag, sent)
+    except AssertionError:
+        # Seen under load: after SIGCONT the bag grew no more for 30 s. Where was the recorder?
+        if rec.poll() is None:
+            os.kill(rec.pid, signal.SIGUSR1)  # its stacks to stderr (runtime.install_stack_dump)
+            time.sleep(0.5)
+            rec.kill()
+        raise AssertionError(f"recorder stacks: {rec.stderr.read()[-4000:]}") from None
     assert stop(pub) == 0
     assert stop(rec) == 0
     out = rec.stdout.read()
