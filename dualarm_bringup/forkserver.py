@@ -137,7 +137,10 @@ def prime() -> None:
                 and hasattr(meta, "__import_type_support__")
                 and getattr(meta, "_TYPE_SUPPORT", True) is None
             ):
-                meta.__import_type_support__()
+                try:
+                    meta.__import_type_support__()
+                except Exception:  # noqa: BLE001 - the node that uses the type fails, as before
+                    continue
     inspect.getmodule(compile("", "<fork server>", "exec"))
 
 
