@@ -58,6 +58,11 @@ def test_a_forked_child_is_a_process_of_its_own_with_the_preload_in_place(server
     assert doc["pid"] == p.pid == doc["sid"] == doc["pgid"]  # its own session and group
     assert doc["ppid"] == server.proc.pid == int(doc["parent_env"])  # bound to the server
     assert doc["numba_loaded"] is True  # loaded by the server, not by the child
+    # and what each node would fill at its start (forkserver.prime): the compiled kernels, the
+    # message type supports, inspect's file-to-module map that rclpy's logger reads
+    primed = doc["primed"]
+    assert primed["kernel_signatures"] >= 1 and primed["joint_state_type_support"], primed
+    assert primed["inspect_files"] > 500, primed
     assert doc["cwd"] == str(tmp_path)
     assert not Path(f"/proc/{p.pid}").exists()  # reaped by the server
 
