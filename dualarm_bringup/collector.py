@@ -355,7 +355,7 @@ class Collector:
                 if not d.get("sealed"):
                     t = self.diag_t.get(n)
                     age = f"its last report {time.monotonic() - t:.1f} s ago" if t else "no report"
-                    why = ", ".join([d["waiting"], age] if d.get("waiting") else [age])
+                    why = ", ".join(filter(None, (d.get("waiting"), age)))
                     out.append(f"{n}: the publishers of its subscriptions are not sealed ({why})")
         # the writers' side, as each node reports it on /diagnostics: every reader the run needs
         ours = {sub.topic_name for sub, _ in self.data_subs + self.msg_subs}

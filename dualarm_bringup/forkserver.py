@@ -97,24 +97,19 @@ def enabled(env: Mapping[str, str] | None = None) -> bool:
 
 
 def warm(modules: Sequence[str]) -> None:
-    """Import ``modules`` and load numba's target context through one cached kernel, so that a
+    """Import ``modules`` and fill what their nodes fill at start (:func:`prime`), so that a
     forked child finds both in place."""
     for m in modules:
         importlib.import_module(m)
-    if "numba" in sys.modules:
-        import numpy as np
-
-        from dualarm_fuzzy_control.kernels import pairwise_sum
-
-        pairwise_sum(np.zeros(2), 0, 2)  # loads from numba's cache: the registries come first
     prime()
 
 
 def prime() -> None:
     """Fill, once here, the caches that every node would otherwise fill for itself after the fork:
 
-    * the compiled core's kernels, loaded from numba's cache (``warm_up``): the plant and every
-      controller load them at construction;
+    * when the preload loaded numba: numba's target context and the compiled core's kernels,
+      loaded from its cache (``warm_up``): the plant and every controller load them at
+      construction;
     * the type support of every message and service type loaded: rclpy imports it at the first
       publisher, subscription or service of a type;
     * :mod:`inspect`'s map from source file to module: rclpy's logger looks up its caller's
@@ -124,9 +119,10 @@ def prime() -> None:
     import inspect
     import re
 
-    from dualarm_engine.inprocess import warm_up
+    if "numba" in sys.modules:
+        from dualarm_engine.inprocess import warm_up
 
-    warm_up()
+        warm_up()
     for name, mod in list(sys.modules.items()):
         if not re.search(r"\.(msg|srv|action)\._", name):
             continue
