@@ -502,4 +502,9 @@ class ForkServer:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # Without the interpreter's teardown of a thousand modules (numba's, rclpy's): 0.5 s of every
+    # launch's stop. Its children are reaped and nothing else is left to save but the log.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

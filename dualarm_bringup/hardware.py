@@ -130,7 +130,9 @@ def run_hardware_graph(
     check_files(files, schemas)
     log_dir, result_path, bag_dir = run_dirs(out_dir, controller, record)
     side = HardwareSide(files, ov, log_dir, result_path, robot_timeout_s, final_wait_s)
-    observers = int(record) + int(live is not None)  # the run starts once they read the states
+    # The run starts once the recorder reads the states. Not the live view: it subscribes only
+    # while a client does, so waiting for it would wait for someone to open Foxglove.
+    observers = int(record)
     if controllers == "manager":
         side.manager(fifo_priority, observers)
     else:
@@ -245,12 +247,11 @@ class HardwareSide:
 
     def manager(self, fifo_priority: int, observers: int) -> None:
         """``controller_manager_node`` (the lifecycle transitions from the monitor); observers:
-        the recorder and the live view, as many as the run has."""
+        1 when the run records, else 0."""
         from dualarm_hardware.controller_manager import ManagerSetup
 
         ov = self.ov
-        # k = 0 once the recorder and the live view read the grid states: the bag holds the run
-        # from step 0 on, and a short run is not over before the live view has seen it
+        # k = 0 once the recorder reads the grid states: the bag holds the run from step 0 on
         ov.setdefault(MANAGER_NODE, {}).setdefault("min_subscribers", observers)
         ov_file = self.log_dir / "overrides.yaml"
         ov_file.write_text(overrides_yaml(ov))

@@ -459,20 +459,31 @@ def run_nodes(
 
 
 def shutdown_nodes(nodes: Sequence[Node], executor, drain_s: float = 1.0) -> None:
-    """Drain publishers (bounded, in total), shut the executor down, then destroy the nodes.
+    """Run the nodes' ``before_shutdown`` hooks and drain what those nodes sent (bounded, in
+    total), shut the executor down, then destroy the nodes.
+
+    Only a node with a hook drains: its last message (the effort bridge's and the controller
+    manager's safe command) goes to a reader that outlives the graph, the robot. The others' last
+    messages went to nodes that stop with them, or to a recorder that took them before the stop
+    (the orchestrator's catch-up). A drain ends early only once the writer has heard every
+    reader's acknowledgement, and Fast DDS's readers send it in answer to the writer's heartbeat,
+    every 3 s: a live reader of 100 messages was acknowledged after 2.8-2.9 s. So a drain of every
+    node waited its whole second in nearly every node of every stop.
 
     The nodes go last, as in ros2/examples: a node destroyed while the executor still held its
     entities has them destroyed by the executor's shutdown instead, and once that hung in a
     QoS event handler's exit (``rclpy/event_handler.py``) until the clean-up limit cut it short."""
     deadline = time.monotonic() + drain_s
+    hooked = []
     for n in nodes:  # e.g. the effort bridge's safe command, before the publishers drain
         hook = getattr(n, "before_shutdown", None)
         if hook is not None:
+            hooked.append(n)
             try:
                 hook()
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
-    for n in nodes:
+    for n in hooked:
         if isinstance(n, GraphNode):
             try:
                 n.drain(max(0.0, deadline - time.monotonic()))

@@ -34,6 +34,9 @@ class FoxgloveClient:
             url,
             subprotocols=SUBPROTOCOLS,
             open_timeout=timeout_s,
+            # A stalled client never reads: its close would wait the whole timeout for the
+            # server's close frame, queued behind the frames it left unread.
+            close_timeout=0.5 if stall else 10.0,
             max_queue=4,
             max_size=None,
             proxy=None,
