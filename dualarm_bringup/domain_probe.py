@@ -4,8 +4,10 @@
 
 Prints one JSON object ``{"<domain>": ["/ns/node", ...], ...}`` on stdout. The orchestrator (which
 does not import rclpy) runs it before it starts a graph, so that a run never shares its domain with
-another graph (:func:`dualarm_bringup.orchestrator.claim_domain`). Discovery is localhost-only
-with the graph's transport (the caller's environment, :func:`dualarm_msgs_util.dds.graph_env`).
+another graph (:func:`dualarm_bringup.preflight.claim_domain`; ``dualarm-run`` lets it listen
+while it checks its files, :class:`~dualarm_bringup.preflight.PendingClaim`). Discovery is
+localhost-only with the graph's transport (the caller's environment,
+:func:`dualarm_msgs_util.dds.graph_env`).
 
 A new participant announces itself at once and the others answer it directly, so a graph already
 on the domain shows up within a few hundred ms on localhost; ``--wait-s`` (default

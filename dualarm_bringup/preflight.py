@@ -27,6 +27,7 @@ import math
 import os
 import random
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -39,6 +40,7 @@ __all__ = [
     "DOMAIN_MAX",
     "RUN_MARKERS",
     "DomainClaim",
+    "PendingClaim",
     "UsageError",
     "check_domain_id",
     "check_out_dir",
@@ -207,6 +209,10 @@ def check_domain_id(domain: int, option: str = "--domain-id") -> None:
                 )
 
 
+#: The domain ids dualarm-run chooses from when none is given.
+CANDIDATES = range(100, 200)
+
+
 class DomainClaim:
     """A domain held by this run: the lock file stays locked (flock) until :meth:`release`."""
 
@@ -241,26 +247,123 @@ def _try_lock(domain: int):
     return fh, None
 
 
+class _Probe:
+    """A domain probe subprocess listening in the background (:func:`probe_domain` waits for it
+    at once, :class:`PendingClaim` later)."""
+
+    def __init__(self, domain: int, env: dict, wait_s: float | None = None):
+        cmd = [sys.executable, "-m", "dualarm_bringup.domain_probe", str(domain)]
+        if wait_s is not None:
+            cmd += ["--wait-s", str(wait_s)]
+        self.domain = domain
+        self.proc = subprocess.Popen(
+            cmd,
+            env=dict(env, ROS_DOMAIN_ID=str(domain)),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    def result(self, timeout_s: float = 60.0) -> list[str]:
+        """The ROS nodes the probe saw on the domain."""
+        try:
+            out, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.cancel()
+            raise RuntimeError(f"domain probe of {self.domain} did not answer in {timeout_s:g} s")
+        if self.proc.returncode != 0:
+            raise RuntimeError(
+                f"domain probe failed ({self.proc.returncode}): {err.strip().splitlines()[-1:]}"
+            )
+        return json.loads(out.strip().splitlines()[-1])[str(self.domain)]
+
+    def cancel(self) -> None:
+        """Stop the probe: SIGINT, so that its participant leaves the domain cleanly (a killed
+        one can leave its shared-memory ports locked, :mod:`dualarm_msgs_util.dds`)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.communicate(timeout=5.0)
+                return
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self.proc.communicate()
+
+
 def probe_domain(domain: int, env: dict, wait_s: float | None = None) -> list[str]:
     """ROS nodes seen on ``domain`` (a probe subprocess with the graph's environment)."""
-    cmd = [sys.executable, "-m", "dualarm_bringup.domain_probe", str(domain)]
-    if wait_s is not None:
-        cmd += ["--wait-s", str(wait_s)]
-    env = dict(env, ROS_DOMAIN_ID=str(domain))
-    r = subprocess.run(
-        cmd, env=env, capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL
-    )
-    if r.returncode != 0:
-        raise RuntimeError(
-            f"domain probe failed ({r.returncode}): {r.stderr.strip().splitlines()[-1:]}"
+    return _Probe(domain, env, wait_s).result()
+
+
+class PendingClaim:
+    """:func:`claim_domain`, begun: the domain's lock taken and its probe listening while the
+    caller goes on (``dualarm-run`` reads and checks its files meanwhile). :meth:`finish` gives the
+    :class:`DomainClaim` or raises what :func:`claim_domain` would have, in the same order after
+    the caller's own errors; :meth:`cancel` gives the domain back."""
+
+    def __init__(self, domain, env_for, wait_s=None):
+        self.domain, self.env_for, self.wait_s = domain, env_for, wait_s
+        self._fh = self._probe = None
+        self._error: UsageError | None = None
+        if domain is None:  # a free-looking candidate; finish() searches on if it is busy
+            fh = None
+            for d in random.sample(CANDIDATES, len(CANDIDATES)):
+                fh, _ = _try_lock(d)
+                if fh is not None:
+                    break
+            if fh is None:
+                return
+        else:
+            d = domain
+            try:
+                check_domain_id(d)
+            except UsageError as exc:
+                self._error = exc
+                return
+            fh, holder = _try_lock(d)
+            if fh is None:
+                self._error = UsageError(
+                    f"--domain-id {d}: in use by another dualarm-run (pid {holder or '?'})"
+                )
+                return
+        self._fh, self._d = fh, d
+        self._probe = _Probe(d, env_for(d), wait_s)
+
+    def finish(self) -> DomainClaim:
+        if self._error is not None:
+            raise self._error
+        if self._probe is None:  # no candidate could be locked here: the full search
+            return claim_domain(self.domain, self.env_for, wait_s=self.wait_s)
+        probe, fh, self._probe, self._fh = self._probe, self._fh, None, None
+        try:
+            seen = probe.result()
+        except BaseException:
+            fh.close()
+            raise
+        if not seen:
+            return DomainClaim(self._d, fh)
+        fh.close()
+        if self.domain is None:  # taken since the lock was free: try the other candidates
+            return claim_domain(None, self.env_for, wait_s=self.wait_s)
+        raise UsageError(
+            f"--domain-id {self._d}: not free, {len(seen)} ROS nodes are on it "
+            f"({', '.join(seen[:4])}{', ...' if len(seen) > 4 else ''}); choose another id"
         )
-    return json.loads(r.stdout.strip().splitlines()[-1])[str(domain)]
+
+    def cancel(self) -> None:
+        if self._probe is not None:
+            self._probe.cancel()
+            self._probe = None
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
 
 
 def claim_domain(
     domain: int | None,
     env_for,
-    candidates: Iterable[int] = range(100, 200),
+    candidates: Iterable[int] = CANDIDATES,
     wait_s: float | None = None,
 ) -> DomainClaim:
     """Hold a free domain for this run: ``domain`` (UsageError when another dualarm-run holds it or

@@ -388,13 +388,18 @@ def main(argv=None) -> int:
     faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)
     from dualarm_trajectory.reference import TrajectoryError, TrajectoryGenerator
 
-    from .preflight import check_out_dir, claim_domain, prepare_out_dir, run_bytes
+    from .preflight import PendingClaim, check_out_dir, prepare_out_dir, run_bytes
 
     files = default_param_files(args.scenario) + list(args.params)
-    claim = None
+    claim = pending = None
     try:
         check_options(args)
         args.namespace = check_namespace(args.namespace)
+        if args.engine == "ros":
+            from dualarm_msgs_util.dds import graph_env
+
+            # The domain probe listens (1.5 s) while the files are read and checked below.
+            pending = PendingClaim(args.domain_id, graph_env)
         # Every params file is read, parsed and checked once (cache: the plant models' runs
         # share the node files and the scenario).
         check_documents(load_documents(files, cache=True))
@@ -430,10 +435,8 @@ def main(argv=None) -> int:
         out = args.out or Path("results") / time.strftime("%Y%m%d-%H%M%S")
         need = run_bytes(task.n_steps, len(comps))
         check_out_dir(out, overwrite=args.overwrite, need_bytes=need)
-        if args.engine == "ros":
-            from dualarm_msgs_util.dds import graph_env
-
-            claim = claim_domain(args.domain_id, graph_env)
+        if pending is not None:
+            claim, pending = pending.finish(), None
             args.domain_id = claim.domain
     except (ParamError, ValueError) as exc:  # preflight's UsageError is a ValueError
         print(f"dualarm-run: error: {' '.join(str(exc).split())}", file=sys.stderr)
@@ -441,6 +444,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("dualarm-run: interrupted before the run started", file=sys.stderr)
         return 130
+    finally:
+        if pending is not None:  # a bad file or option: the probe is not needed
+            pending.cancel()
     if task.t_end < task.t_grasp:
         src = "--t-end" if args.t_end is not None else "t_end_s"
         print(

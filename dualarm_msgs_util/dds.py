@@ -1,14 +1,17 @@
 """The environment of an isolated dualarm graph: its own domain, localhost-only discovery, and the
 DDS transport. No rclpy.
 
-Transport: Fast DDS's shared-memory transport keeps per-participant ports in ``/dev/shm``; a
-process
-that is SIGKILLed (the last step of stopping a graph) or SIGSTOPped leaves its ports locked, and a
-later participant that reuses such a port can lose every sample of a topic without an error
-(eProsima/Fast-DDS#5469, #2811; seen here: a recorder that got no ``/joint_states`` at all after
-earlier runs were killed). So the graph uses UDPv4 on loopback only, which no dead process can
-corrupt; measured cost: about 7 % of the lockstep wall time (10.3 s instead of 9.7 s for the 4 s
-paper run). A ``FASTDDS_BUILTIN_TRANSPORTS`` already set by the user wins.
+Transport, as measured (the receive threads each process starts, ``/proc/<pid>/task/*/comm``):
+with localhost-only discovery (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), rmw_fastrtps sets the
+participant's transports itself, UDPv4 on 127.0.0.1 and shared memory, and the
+``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` set here has no effect. Every node of a graph has
+``dds.shm.*`` threads, and they carry the data: 0.1-0.4 CPU-s each in a 4 s lockstep run, against
+0.01 on ``dds.udp.*``. The setting was meant to keep the graph off shared memory, whose ports a
+SIGKILLed or SIGSTOPped process can leave locked, so that a later participant on such a port loses
+every sample of a topic without an error (eProsima/Fast-DDS#5469, #2811). The graph runs over
+shared memory all the same; its stop ends every node with SIGINT first. Whether the rare 30 s
+without repair of the recorder-stall test (it SIGSTOPs the recorder) is this hazard is not known.
+A ``FASTDDS_BUILTIN_TRANSPORTS`` already set by the user is kept.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from __future__ import annotations
 import os
 from typing import Mapping
 
-#: Fast DDS builtin transports of the graph (``FASTDDS_BUILTIN_TRANSPORTS``).
+#: Fast DDS builtin transports asked for (``FASTDDS_BUILTIN_TRANSPORTS``); no effect with the
+#: localhost discovery range (module doc).
 TRANSPORT = "UDPv4"
 
 
