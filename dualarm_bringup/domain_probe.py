@@ -9,12 +9,15 @@ while it checks its files, :class:`~dualarm_bringup.preflight.PendingClaim`). Di
 localhost-only with the graph's transport (the caller's environment,
 :func:`dualarm_msgs_util.dds.graph_env`).
 
-A new participant announces itself at once and the others answer it directly, so a graph already
-on the domain shows up within a few hundred ms on localhost; ``--wait-s`` (default
-:data:`WAIT_S`) is the time the probe listens, and it returns early once every domain showed a
-node. ``DUALARM_DOMAIN_PROBE_WAIT_S`` in the environment changes the default: on a machine so
-loaded that discovery takes longer, a longer wait costs nothing when the domain is taken (the
-probe returns at the first node) and that wait when it is free.
+How soon a graph already on the domain shows up, measured on the idle machine (a node of one
+process on the domain, the probe started 10 times with a 10 s window, returning at the first
+node): after 0.29-0.65 s in eight tries, 2.0 s and 3.3 s in the other two. Its topics show up no
+sooner. So the default window, ``--wait-s`` (:data:`WAIT_S`, 1.5 s), misses a busy domain about
+one time in five; such a run fails at the first foreign publisher on one of its topics, naming
+it (the guard, :mod:`dualarm_msgs_util.guard`; ``tests/bringup/test_faults.py``). The probe
+returns early once every domain showed a node, so a longer window costs nothing when the domain
+is taken and its length when it is free: ``DUALARM_DOMAIN_PROBE_WAIT_S=4`` in the environment
+covers the slowest of the ten tries, at 4 s a run.
 """
 
 from __future__ import annotations
