@@ -348,4 +348,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from dualarm_msgs_util.runtime import exit_now
+
+    # Its record is written: no interpreter teardown, in which Python has given SIGINT back to
+    # the default action, so that the stop's SIGINT would end it with -2 instead of 0.
+    exit_now(main())
