@@ -357,10 +357,10 @@ WALLCLOCK_TESTS = {
 }
 
 #: Tests that do not depend on speed but run in the serial stream all the same (marker serial), to
-#: even out the two streams' lengths. None now: since the fork server primes what its nodes load
-#: (forkserver.prime), the serial stream is the longer without them (368 s against 322 s in a
-#: fresh-clone run with the two "meets another graph's node" tests here, 14 s of it theirs).
-SERIAL_TESTS: set[str] = set()
+#: even out the two streams' lengths. Since stops lost their fixed waits the lockstep stream is the
+#: longer (371 s against 356 s and 338 s in two fresh-clone runs): its mujoco full lockstep run
+#: (13 CPU-s at the machine's fast speed) runs here.
+SERIAL_TESTS: set[str] = {"test_lockstep_ros_run_equals_the_inprocess_engine[mujoco-pi_pd]"}
 
 
 def pytest_collection_modifyitems(config, items):
