@@ -331,6 +331,7 @@ class PendingClaim:
         self._probe = _Probe(d, env_for(d), wait_s)
 
     def finish(self) -> DomainClaim:
+        """Wait for the probe; the claim, or UsageError (the domain busy, or not usable)."""
         if self._error is not None:
             raise self._error
         if self._probe is None:  # no candidate could be locked here: the full search
@@ -338,7 +339,8 @@ class PendingClaim:
         probe, fh, self._probe, self._fh = self._probe, self._fh, None, None
         try:
             seen = probe.result()
-        except BaseException:
+        except BaseException:  # also Ctrl-C while it listens
+            probe.cancel()
             fh.close()
             raise
         if not seen:

@@ -426,6 +426,53 @@ def test_without_the_window_a_collector_that_falls_behind_loses_messages_and_say
         _paused_collector_run(tmp_path, ros_domain, 0, stall_timeout_s=8.0)
 
 
+def _probes_on(domain: int) -> list[int]:
+    """Live domain-probe processes of ``domain``."""
+    from conftest import pid_alive
+
+    out = []
+    for e in os.listdir("/proc"):
+        try:
+            cmd = Path(f"/proc/{e}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"dualarm_bringup.domain_probe" in cmd and str(domain).encode() in cmd:
+            if pid_alive(int(e)):
+                out.append(int(e))
+    return out
+
+
+@pytest.mark.ros
+def test_the_probe_listens_while_the_files_are_checked_and_their_errors_come_first(
+    tmp_path, ros_env, ros_domain, procs
+):
+    """dualarm-run starts the domain's probe before it reads its files: a bad file is still
+    reported first (exit 2, before the domain's own error), and its probe is stopped."""
+    from dualarm_bringup.preflight import PendingClaim
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant:\n  ros__parameters:\n    substepz: 4\n")
+    run = Run(procs, ros_env, *cli(ros_domain, tmp_path / "run", "--params", str(bad)))
+    code, err = run.wait(60)
+    assert code == 2 and "plant.substepz = 4" in err and "domain" not in err, err
+    assert not (tmp_path / "run").exists()
+    assert _probes_on(ros_domain) == []
+    # the domain held by another run (this test's claim): the file's error still comes first,
+    # and with a good file the domain's
+    claim = PendingClaim(ros_domain, lambda d: ros_env, wait_s=0.1).finish()
+    try:
+        assert claim.domain == ros_domain
+        code, err = Run(
+            procs, ros_env, *cli(ros_domain, tmp_path / "a", "--params", str(bad))
+        ).wait(60)
+        assert code == 2 and "plant.substepz = 4" in err and "in use by another" not in err, err
+        code, err = Run(procs, ros_env, *cli(ros_domain, tmp_path / "b")).wait(60)
+        assert code == 2 and f"--domain-id {ros_domain}: in use by another dualarm-run" in err, err
+    finally:
+        claim.release()
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
 @pytest.mark.ros
 def test_a_second_run_on_a_busy_domain_is_refused_and_the_first_stays_bit_identical(
     tmp_path, ros_env, ros_domain, procs
