@@ -503,8 +503,8 @@ class ForkServer:
 
 if __name__ == "__main__":
     code = main()
+    from dualarm_msgs_util.runtime import exit_now  # rclpy: loaded by every node's module
+
     # Without the interpreter's teardown of a thousand modules (numba's, rclpy's): 0.5 s of every
     # launch's stop. Its children are reaped and nothing else is left to save but the log.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    exit_now(code)

@@ -335,7 +335,7 @@ class PendingClaim:
         if self._error is not None:
             raise self._error
         if self._probe is None:  # no candidate could be locked here: the full search
-            return claim_domain(self.domain, self.env_for, wait_s=self.wait_s)
+            return claim_domain(None, self.env_for, wait_s=self.wait_s)
         probe, fh, self._probe, self._fh = self._probe, self._fh, None, None
         try:
             seen = probe.result()
@@ -372,20 +372,7 @@ def claim_domain(
     any participant is on it) or, when None, the first free one of ``candidates`` (shuffled).
     ``env_for(d)`` is the graph environment of domain d (the probe discovers as the graph will)."""
     if domain is not None:
-        check_domain_id(domain)
-        fh, holder = _try_lock(domain)
-        if fh is None:
-            raise UsageError(
-                f"--domain-id {domain}: in use by another dualarm-run (pid {holder or '?'})"
-            )
-        seen = probe_domain(domain, env_for(domain), wait_s)
-        if seen:
-            fh.close()
-            raise UsageError(
-                f"--domain-id {domain}: not free, {len(seen)} ROS nodes are on it "
-                f"({', '.join(seen[:4])}{', ...' if len(seen) > 4 else ''}); choose another id"
-            )
-        return DomainClaim(domain, fh)
+        return PendingClaim(domain, env_for, wait_s).finish()
     cands = list(candidates)
     random.shuffle(cands)
     tried = []
